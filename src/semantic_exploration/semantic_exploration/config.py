@@ -1,0 +1,201 @@
+"""Presets: every number of the method in one place.
+
+``paper`` holds the paper's sizes (257x257 RGB, 5 cm cells, two 257x257 AEM crops at scales 1 and 3,
+threshold 0.8, +-20, 40 cm / 90 deg actions, 200-step episodes, n = 20, gamma = 0.99, Adam 2e-5).
+``lite`` is the same method with sizes that train on a 2-core CPU. Same code, different numbers.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class CameraConfig:
+    """A calibrated pinhole camera rigidly mounted on the robot, looking along the robot's heading."""
+
+    width: int = 257
+    """Image width in pixels."""
+    height: int = 257
+    """Image height in pixels."""
+    hfov_deg: float = 90.0
+    """Horizontal field of view in degrees; square pixels, so the vertical FOV follows from the size."""
+    mount_height_m: float = 0.5
+    """Height of the optical centre above the floor (m)."""
+    pitch_deg: float = 0.0
+    """Downward tilt of the optical axis (deg); 0 is a level camera."""
+    max_depth_m: float = 20.0
+    """Rays stop here; pixels that hit nothing closer get this depth."""
+    pixel_noise_std: float = 4.0
+    """Std of additive Gaussian sensor noise on RGB, in 0-255 units."""
+
+    @property
+    def fx(self) -> float:
+        """Focal length in pixels (fx = fy)."""
+        return (self.width / 2.0) / math.tan(math.radians(self.hfov_deg) / 2.0)
+
+    @property
+    def fy(self) -> float:
+        """Focal length in pixels along v."""
+        return self.fx
+
+    @property
+    def cx(self) -> float:
+        """Principal point u; pixel centres sit at integer coordinates."""
+        return (self.width - 1) / 2.0
+
+    @property
+    def cy(self) -> float:
+        """Principal point v."""
+        return (self.height - 1) / 2.0
+
+    def intrinsics(self) -> np.ndarray:
+        """The 3x3 matrix K."""
+        return np.array([[self.fx, 0.0, self.cx], [0.0, self.fy, self.cy], [0.0, 0.0, 1.0]])
+
+
+@dataclass(frozen=True)
+class RobotConfig:
+    """The cylindrical omni-directional robot, its six actions and its odometry."""
+
+    radius_m: float = 0.18
+    """Footprint radius (m); a move is refused when the swept disk touches an obstacle."""
+    step_m: float = 0.4
+    """Length of the four translation actions (m)."""
+    turn_rad: float = math.pi / 2
+    """Angle of the two turn actions (rad)."""
+    odom_trans_mean_m: float = 0.0
+    """Mean of the per-move translation error of the reported odometry (m)."""
+    odom_trans_std_m: float = 0.0
+    """Std of the per-move translation error (m); errors accumulate like the paper's noise tables."""
+    odom_rot_mean_deg: float = 0.0
+    """Mean of the per-step heading error of the reported odometry (deg)."""
+    odom_rot_std_deg: float = 0.0
+    """Std of the per-step heading error (deg)."""
+
+
+@dataclass(frozen=True)
+class MapConfig:
+    """Bird-view maps (AEM, BEM) and the policy's egocentric crops."""
+
+    cell_m: float = 0.05
+    """Grid cell edge (m)."""
+    size_cells: int = 1025
+    """Edge of the square allocentric map in cells (odd: the start pose sits on the centre cell).
+    Evidence falling outside is dropped; crops read outside as 0 (unknown)."""
+    projection_range_m: float = 5.0
+    """Floor confidence is projected only onto cells closer than this to the camera (m)."""
+    crop_cells: int = 257
+    """Edge of each egocentric crop in cells (odd, so the robot sits on its centre cell)."""
+    crop_scales: tuple[int, ...] = (1, 3)
+    """Map cells per crop cell, one crop per scale."""
+    free_threshold: float = 0.8
+    """BEM marks a cell free when the projected floor confidence exceeds this."""
+    visit_bonus: float = 20.0
+    """Added to the AEM cells under the robot at each new position."""
+    bump_penalty: float = 20.0
+    """Subtracted from the AEM cells of a move's target that the robot failed to reach."""
+    aem_saturation: float = 40.0
+    """AEM values are encoded as round(127 * tanh(a / aem_saturation)) for ROS and the policy."""
+
+
+@dataclass(frozen=True)
+class NetworkConfig:
+    """Sizes of the segmentation and policy networks."""
+
+    seg_backbone: str = "resnet50"
+    """'resnet50' (DeepLab-v3 style, output stride 8) or 'lite' (a small dilated residual net)."""
+    seg_width: int = 64
+    """Base channel count of the lite backbone."""
+    aspp_channels: int = 256
+    """Channels of each atrous spatial pyramid pooling branch."""
+    aspp_rates: tuple[int, ...] = (6, 12, 18)
+    """Dilation rates of the ASPP branches."""
+    policy_trunk: str = "resnet18"
+    """'resnet18' or 'lite' (a small CNN)."""
+    policy_width: int = 64
+    """Base channel count of the lite policy CNN."""
+    num_classes: int = 4
+    """Semantic super-classes: floor, structure, furniture, clutter."""
+
+
+@dataclass(frozen=True)
+class RewardConfig:
+    """Weights of the three reward terms."""
+
+    new_free_cell: float = 1.0
+    """Per BEM cell that turned free this step."""
+    false_free_pixel: float = 1.0
+    """Per image pixel predicted floor that is not floor."""
+    collision: float = 10.0
+    """Per failed move."""
+    scale: float = 0.01
+    """Multiplies the sum of the terms, so returns stay O(1) for the critic."""
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """Advantage actor-critic hyper-parameters."""
+
+    num_envs: int = 16
+    """Parallel simulated robots."""
+    episode_steps: int = 200
+    """Steps per episode before the environment resets."""
+    n_steps: int = 20
+    """Rollout length of the n-step return."""
+    gamma: float = 0.99
+    """Discount factor."""
+    learning_rate: float = 2e-5
+    """Adam learning rate."""
+    value_coef: float = 0.5
+    """Scale of the critic loss."""
+    entropy_coef: float = 0.01
+    """Scale of the entropy bonus."""
+    seg_coef: float = 1.0
+    """Scale of the segmentation cross-entropy."""
+    max_grad_norm: float = 0.5
+    """Gradient clipping norm."""
+
+
+@dataclass(frozen=True)
+class Preset:
+    """A complete configuration of the method."""
+
+    name: str
+    camera: CameraConfig = field(default_factory=CameraConfig)
+    robot: RobotConfig = field(default_factory=RobotConfig)
+    map: MapConfig = field(default_factory=MapConfig)
+    network: NetworkConfig = field(default_factory=NetworkConfig)
+    reward: RewardConfig = field(default_factory=RewardConfig)
+    train: TrainConfig = field(default_factory=TrainConfig)
+
+    def replace(self, **sections: object) -> Preset:
+        """A copy with whole sections replaced, e.g. ``preset.replace(robot=noisy_robot)``."""
+        return dataclasses.replace(self, **sections)
+
+
+PAPER = Preset(name="paper")
+
+LITE = Preset(
+    name="lite",
+    camera=CameraConfig(width=64, height=64),
+    map=MapConfig(size_cells=641, crop_cells=65, crop_scales=(2, 6)),
+    network=NetworkConfig(
+        seg_backbone="lite", seg_width=16, aspp_channels=32, aspp_rates=(2, 4, 6), policy_trunk="lite", policy_width=16
+    ),
+    train=TrainConfig(num_envs=32, learning_rate=3e-4),
+)
+
+PRESETS: dict[str, Preset] = {"paper": PAPER, "lite": LITE}
+
+
+def get_preset(name: str) -> Preset:
+    """The preset called ``name``; a clear error lists the known ones."""
+    try:
+        return PRESETS[name]
+    except KeyError:
+        raise ValueError(f"unknown preset {name!r}; known presets: {', '.join(PRESETS)}") from None
