@@ -92,7 +92,7 @@ class MapConfig:
     crop_cells: int = 257
     """Edge of each egocentric crop in cells (odd, so the robot sits on its centre cell)."""
     crop_scales: tuple[int, ...] = (1, 3)
-    """Map cells per crop cell, one crop per scale."""
+    """Map cells per crop cell, one crop per scale (odd, so each crop cell is centred on a map cell)."""
     free_threshold: float = 0.8
     """BEM marks a cell free when the projected floor confidence exceeds this."""
     visit_bonus: float = 20.0
@@ -183,7 +183,7 @@ PAPER = Preset(name="paper")
 LITE = Preset(
     name="lite",
     camera=CameraConfig(width=64, height=64),
-    map=MapConfig(size_cells=641, crop_cells=65, crop_scales=(2, 6)),
+    map=MapConfig(size_cells=641, crop_cells=65, crop_scales=(1, 5)),
     network=NetworkConfig(
         seg_backbone="lite", seg_width=16, aspp_channels=32, aspp_rates=(2, 4, 6), policy_trunk="lite", policy_width=16
     ),
