@@ -199,3 +199,46 @@ def get_preset(name: str) -> Preset:
         return PRESETS[name]
     except KeyError:
         raise ValueError(f"unknown preset {name!r}; known presets: {', '.join(PRESETS)}") from None
+
+
+def field_docs(section: type) -> dict[str, str]:
+    """The one-line docstring under each field of a config dataclass (for ROS parameter descriptions)."""
+    import ast
+    import inspect
+
+    tree = ast.parse(inspect.getsource(section))
+    body = tree.body[0].body  # type: ignore[attr-defined]
+    docs: dict[str, str] = {}
+    for node, following in zip(body, body[1:], strict=False):
+        if (
+            isinstance(node, ast.AnnAssign)
+            and isinstance(node.target, ast.Name)
+            and isinstance(following, ast.Expr)
+            and isinstance(following.value, ast.Constant)
+        ):
+            docs[node.target.id] = " ".join(str(following.value.value).split())
+    return docs
+
+
+SECTIONS = ("camera", "robot", "map", "network", "reward", "train")
+"""The sections of a Preset, each a frozen dataclass of numbers."""
+
+
+def with_overrides(preset: Preset, overrides: dict[str, object]) -> Preset:
+    """A copy of ``preset`` with ``{'section.field': value}`` overrides applied (type-checked)."""
+    changes: dict[str, dict[str, object]] = {}
+    for key, value in overrides.items():
+        section, _, name = key.partition(".")
+        if section not in SECTIONS or not name:
+            raise ValueError(f"unknown preset field {key!r}")
+        current = getattr(getattr(preset, section), name, None)
+        if current is None and name not in {f.name for f in dataclasses.fields(getattr(preset, section))}:
+            raise ValueError(f"unknown preset field {key!r}")
+        if isinstance(current, tuple):
+            value = tuple(type(current[0])(v) for v in value)  # type: ignore[union-attr]
+        elif isinstance(current, bool):
+            value = bool(value)
+        elif isinstance(current, (int, float, str)):
+            value = type(current)(value)
+        changes.setdefault(section, {})[name] = value
+    return preset.replace(**{s: dataclasses.replace(getattr(preset, s), **c) for s, c in changes.items()})

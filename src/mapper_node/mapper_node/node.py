@@ -1,0 +1,154 @@
+"""mapper_node: floor confidence + odometry + the base's move feedback -> AEM/BEM maps, the policy's
+egocentric crops, and the trajectory. Uses only what a real robot has (no ground truth)."""
+
+from __future__ import annotations
+
+import numpy as np
+import rclpy
+import torch
+from exploration_msgs.msg import MoveFeedback
+from nav_msgs.msg import OccupancyGrid, Odometry, Path
+from rclpy.node import Node
+from sensor_msgs.msg import CameraInfo, Image
+
+from semantic_exploration.agent import NO_ACTION, MoveReport, build_agent
+from semantic_exploration.mapping.occupancy import (
+    crop_grid_geometry,
+    crop_to_grid_rows,
+    encode_aem,
+    encode_bem,
+    map_origin_xy,
+)
+from semantic_exploration.ros import convert, qos, topics
+from semantic_exploration.ros.node_main import spin
+from semantic_exploration.ros.parameters import declare_device, declare_preset
+from semantic_exploration.ros.sync import ExactStampSync
+
+
+class MapperNode(Node):
+    """Keeps one robot's AEM and BEM, exactly as the in-process agent does."""
+
+    def __init__(self) -> None:
+        super().__init__("mapper_node")
+        self.preset = declare_preset(self, ("camera", "robot", "map", "network"))
+        self.device = declare_device(self)
+        self.agent = build_agent(self.preset, device=self.device)
+        self.maps = self.agent.init_maps(1, self.device)
+        self.trajectory: list[np.ndarray] = []
+        self.last_outputs: list[tuple[object, OccupancyGrid]] = []
+        self.sync = ExactStampSync((topics.FLOOR_CONFIDENCE, topics.ODOM, topics.MOVE_FEEDBACK))
+        self.camera_checked = False
+
+        self.map_pub = self.create_publisher(OccupancyGrid, topics.MAP, qos.LATCHED_MAP)
+        self.aem_pub = self.create_publisher(OccupancyGrid, topics.AEM, qos.LATCHED_MAP)
+        self.crop_pubs = {
+            scale: self.create_publisher(OccupancyGrid, topics.crop_topic(scale), qos.LOCKSTEP)
+            for scale in self.preset.map.crop_scales
+        }
+        self.path_pub = self.create_publisher(Path, topics.TRAJECTORY, qos.LATCHED_MAP)
+        self.create_subscription(Image, topics.FLOOR_CONFIDENCE, self.on_confidence, qos.LOCKSTEP)
+        self.create_subscription(Odometry, topics.ODOM, self.on_odom, qos.LOCKSTEP)
+        self.create_subscription(MoveFeedback, topics.MOVE_FEEDBACK, self.on_feedback, qos.LOCKSTEP)
+        self.create_subscription(CameraInfo, topics.CAMERA_INFO, self.on_camera_info, qos.LOCKSTEP)
+
+    # -- inputs: convert and validate, then hand to the synchroniser -------------------------------
+    def on_confidence(self, msg: Image) -> None:
+        size = (self.preset.camera.height, self.preset.camera.width)
+        try:
+            confidence = convert.array_from_image(msg, "32FC1", size)
+        except convert.BadMessage as error:
+            self.get_logger().warning(f"{topics.FLOOR_CONFIDENCE}: {error}; dropped")
+            return
+        if not np.all(np.isfinite(confidence)):
+            self.get_logger().warning(f"{topics.FLOOR_CONFIDENCE}: NaN or inf confidence; dropped")
+            return
+        self.add(topics.FLOOR_CONFIDENCE, msg.header, confidence.copy())
+
+    def on_odom(self, msg: Odometry) -> None:
+        try:
+            pose = convert.pose_from_odometry(msg)
+        except convert.BadMessage as error:
+            self.get_logger().warning(f"{topics.ODOM}: {error}; dropped")
+            return
+        self.add(topics.ODOM, msg.header, pose)
+
+    def on_feedback(self, msg: MoveFeedback) -> None:
+        if msg.action != MoveFeedback.NO_ACTION and msg.action > 5:
+            self.get_logger().warning(f"{topics.MOVE_FEEDBACK}: unknown action {msg.action}; dropped")
+            return
+        self.add(topics.MOVE_FEEDBACK, msg.header, msg)
+
+    def on_camera_info(self, msg: CameraInfo) -> None:
+        if self.camera_checked:
+            return
+        self.camera_checked = True
+        expected = self.preset.camera.intrinsics().flatten()
+        if (msg.width, msg.height) != (self.preset.camera.width, self.preset.camera.height) or not np.allclose(
+            np.asarray(msg.k), expected, rtol=1e-4
+        ):
+            self.get_logger().error(
+                f"camera_info ({msg.width}x{msg.height}, K={list(msg.k)}) differs from the configured camera "
+                f"({self.preset.camera.width}x{self.preset.camera.height}, K={expected.tolist()}): "
+                "the projection uses the configured one; set the camera.* parameters to match"
+            )
+
+    def add(self, topic: str, header: object, value: object) -> None:
+        stamp = convert.stamp_ns(header.stamp)  # type: ignore[attr-defined]
+        if stamp == self.sync.last_complete:
+            # a re-sent frame: the policy may not have had our answer, so say it again, unchanged
+            for publisher, msg in self.last_outputs:
+                publisher.publish(msg)  # type: ignore[attr-defined]
+            return
+        frame, warning = self.sync.add(topic, stamp, value)
+        if warning:
+            self.get_logger().warning(warning)
+        if frame is not None:
+            self.on_frame(header, frame)
+
+    # -- one synchronised frame -------------------------------------------------------------------
+    def on_frame(self, header: object, frame: dict[str, object]) -> None:
+        feedback: MoveFeedback = frame[topics.MOVE_FEEDBACK]  # type: ignore[assignment]
+        pose = np.asarray(frame[topics.ODOM], dtype=np.float64)
+        confidence = torch.from_numpy(frame[topics.FLOOR_CONFIDENCE]).unsqueeze(0).to(self.device)  # type: ignore[arg-type]
+        action = NO_ACTION if feedback.action == MoveFeedback.NO_ACTION else int(feedback.action)
+        move = MoveReport(
+            last_action=torch.tensor([action], device=self.device),
+            collided=torch.tensor([bool(feedback.collided)], device=self.device),
+            episode_start=torch.tensor([bool(feedback.episode_start)], device=self.device),
+        )
+        if feedback.episode_start:
+            self.trajectory = []
+        self.trajectory.append(pose)
+        with torch.no_grad():
+            self.maps, _, crops = self.agent.map_step(
+                self.maps, confidence, torch.from_numpy(pose).unsqueeze(0).to(self.device), move
+            )
+        self.publish(header, pose, crops[0].cpu(), final=bool(feedback.episode_end))
+
+    def publish(self, header: object, pose: np.ndarray, crops: torch.Tensor, final: bool) -> None:
+        map_cfg = self.preset.map
+        odom_header = convert.header(header.stamp, topics.ODOM_FRAME)  # type: ignore[attr-defined]
+        origin = (*map_origin_xy(map_cfg), 0.0)
+        outputs: list[tuple[object, OccupancyGrid]] = []
+        if not final:
+            # The last frame of an episode is only mapped and scored: no action follows it.
+            for index, scale in enumerate(map_cfg.crop_scales):
+                code = torch.round(crops[index] * 127.0).to(torch.int8).numpy()
+                geometry = crop_grid_geometry(pose, map_cfg.crop_cells, scale, map_cfg.cell_m)
+                grid = convert.occupancy_grid_msg(
+                    crop_to_grid_rows(code), map_cfg.cell_m * scale, geometry, odom_header
+                )
+                outputs.append((self.crop_pubs[scale], grid))
+        bem = encode_bem(self.maps.bem[0].cpu().numpy(), self.maps.bumped[0].cpu().numpy())
+        aem = encode_aem(self.maps.aem[0].detach().cpu().numpy(), map_cfg.aem_saturation)
+        outputs.insert(0, (self.map_pub, convert.occupancy_grid_msg(bem, map_cfg.cell_m, origin, odom_header)))
+        outputs.insert(1, (self.aem_pub, convert.occupancy_grid_msg(aem, map_cfg.cell_m, origin, odom_header)))
+        self.path_pub.publish(convert.path_msg(self.trajectory, odom_header))
+        for publisher, msg in outputs:
+            publisher.publish(msg)
+        self.last_outputs = outputs
+
+
+def main(args: list[str] | None = None) -> None:
+    rclpy.init(args=args)
+    spin(MapperNode())

@@ -1,0 +1,71 @@
+"""policy_node: the mapper's egocentric crops -> one discrete action per frame, as a /cmd_vel Twist."""
+
+from __future__ import annotations
+
+import rclpy
+import torch
+from geometry_msgs.msg import Twist
+from nav_msgs.msg import OccupancyGrid
+from rclpy.node import Node
+
+from semantic_exploration.actions import twist_of_action
+from semantic_exploration.agent import build_agent, select_actions
+from semantic_exploration.mapping.occupancy import crop_from_grid_rows
+from semantic_exploration.ros import convert, qos, topics
+from semantic_exploration.ros.node_main import spin
+from semantic_exploration.ros.parameters import (
+    declare,
+    declare_checkpoint,
+    declare_device,
+    declare_preset,
+    declare_seed,
+)
+from semantic_exploration.ros.sync import ExactStampSync
+
+
+class PolicyNode(Node):
+    """Runs the shared actor-critic on the crops of each frame."""
+
+    def __init__(self) -> None:
+        super().__init__("policy_node")
+        self.preset = declare_preset(self, ("camera", "map", "network"))
+        self.device = declare_device(self)
+        checkpoint = declare_checkpoint(self)
+        seed = declare_seed(self)
+        self.greedy = bool(declare(self, "greedy", False, "Take the most likely action instead of sampling."))
+        self.agent = build_agent(self.preset, seed, checkpoint or None, self.device)
+        if not checkpoint:
+            self.get_logger().warning("no checkpoint given: the policy is UNTRAINED (random weights)")
+        self.generator = torch.Generator().manual_seed(seed)
+        scales = self.preset.map.crop_scales
+        self.sync = ExactStampSync(tuple(topics.crop_topic(s) for s in scales))
+        self.cmd_pub = self.create_publisher(Twist, topics.CMD_VEL, qos.LOCKSTEP)
+        for scale in scales:
+            topic = topics.crop_topic(scale)
+            self.create_subscription(OccupancyGrid, topic, lambda msg, t=topic: self.on_crop(t, msg), qos.LOCKSTEP)
+
+    def on_crop(self, topic: str, msg: OccupancyGrid) -> None:
+        cells = self.preset.map.crop_cells
+        try:
+            grid = convert.array_from_occupancy_grid(msg, (cells, cells))
+        except convert.BadMessage as error:
+            self.get_logger().warning(f"{topic}: {error}; dropped")
+            return
+        frame, warning = self.sync.add(topic, convert.stamp_ns(msg.header.stamp), crop_from_grid_rows(grid))
+        if warning:
+            self.get_logger().warning(warning)
+        if frame is None:
+            return
+        codes = torch.stack([torch.from_numpy(frame[t].astype("float32")) for t in self.sync.topics])
+        with torch.no_grad():
+            logits, _ = self.agent.act((codes / 127.0).unsqueeze(0).to(self.device))
+        action = int(select_actions(logits.cpu(), self.generator, self.greedy)[0])
+        linear_x, linear_y, angular_z = twist_of_action(action)
+        twist = Twist()
+        twist.linear.x, twist.linear.y, twist.angular.z = linear_x, linear_y, angular_z
+        self.cmd_pub.publish(twist)
+
+
+def main(args: list[str] | None = None) -> None:
+    rclpy.init(args=args)
+    spin(PolicyNode())

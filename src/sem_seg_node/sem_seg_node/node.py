@@ -1,0 +1,50 @@
+"""sem_seg_node: RGB image -> floor confidence (32FC1, same header) and optionally class labels."""
+
+from __future__ import annotations
+
+import rclpy
+import torch
+from rclpy.node import Node
+from sensor_msgs.msg import Image
+
+from semantic_exploration.agent import build_agent
+from semantic_exploration.ros import convert, qos, topics
+from semantic_exploration.ros.node_main import spin
+from semantic_exploration.ros.parameters import declare, declare_checkpoint, declare_device, declare_preset, declare_seed
+
+
+class SemSegNode(Node):
+    """Runs the shared segmentation network on every camera frame."""
+
+    def __init__(self) -> None:
+        super().__init__("sem_seg_node")
+        self.preset = declare_preset(self, ("camera", "map", "network"))
+        self.device = declare_device(self)
+        checkpoint = declare_checkpoint(self)
+        seed = declare_seed(self)
+        self.publish_labels = bool(declare(self, "publish_labels", False, "Also publish argmax class ids (mono8)."))
+        self.agent = build_agent(self.preset, seed, checkpoint or None, self.device)
+        if not checkpoint:
+            self.get_logger().warning("no checkpoint given: the segmentation network is UNTRAINED")
+        self.confidence_pub = self.create_publisher(Image, topics.FLOOR_CONFIDENCE, qos.LOCKSTEP)
+        self.labels_pub = self.create_publisher(Image, topics.SEMANTIC_LABELS, qos.LOCKSTEP)
+        self.create_subscription(Image, topics.IMAGE, self.on_image, qos.LOCKSTEP)
+
+    def on_image(self, msg: Image) -> None:
+        size = (self.preset.camera.height, self.preset.camera.width)
+        try:
+            rgb = convert.array_from_image(msg, "rgb8", size)
+        except convert.BadMessage as error:
+            self.get_logger().warning(f"{topics.IMAGE}: {error}; dropped")
+            return
+        with torch.no_grad():
+            logits, confidence = self.agent.perceive(torch.from_numpy(rgb.copy()).unsqueeze(0).to(self.device))
+        self.confidence_pub.publish(convert.image_msg(confidence[0].cpu().numpy(), "32FC1", msg.header))
+        if self.publish_labels:
+            labels = logits[0].argmax(dim=0).to(torch.uint8).cpu().numpy()
+            self.labels_pub.publish(convert.image_msg(labels, "mono8", msg.header))
+
+
+def main(args: list[str] | None = None) -> None:
+    rclpy.init(args=args)
+    spin(SemSegNode())

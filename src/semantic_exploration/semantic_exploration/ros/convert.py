@@ -1,0 +1,156 @@
+"""Conversions between ROS messages and numpy arrays, with the validation every node needs.
+
+Each ``*_from_msg`` raises :class:`BadMessage` with a sentence saying what is wrong; nodes log it and
+drop the message, they never crash on bad input.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from builtin_interfaces.msg import Time
+from geometry_msgs.msg import Pose, PoseStamped, Quaternion
+from nav_msgs.msg import OccupancyGrid, Odometry, Path
+from sensor_msgs.msg import CameraInfo, Image
+from std_msgs.msg import Header
+
+from semantic_exploration.config import CameraConfig
+
+
+class BadMessage(ValueError):
+    """A message that cannot be used; the text says why."""
+
+
+# encoding -> (channels, numpy dtype)
+_ENCODINGS: dict[str, tuple[int, np.dtype]] = {
+    "rgb8": (3, np.dtype(np.uint8)),
+    "mono8": (1, np.dtype(np.uint8)),
+    "32FC1": (1, np.dtype(np.float32)),
+}
+
+
+def header(stamp: Time, frame_id: str) -> Header:
+    """A Header with the given stamp and frame."""
+    return Header(stamp=stamp, frame_id=frame_id)
+
+
+def stamp_ns(stamp: Time) -> int:
+    """A builtin_interfaces/Time in integer nanoseconds."""
+    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+
+
+def stamp_of_ns(ns: int) -> Time:
+    """Integer nanoseconds as builtin_interfaces/Time."""
+    return Time(sec=int(ns // 1_000_000_000), nanosec=int(ns % 1_000_000_000))
+
+
+def image_msg(array: np.ndarray, encoding: str, msg_header: Header) -> Image:
+    """An Image holding ``array`` ([H, W, 3] uint8 for rgb8, [H, W] for mono8 / 32FC1)."""
+    channels, dtype = _ENCODINGS[encoding]
+    data = np.ascontiguousarray(array, dtype=dtype)
+    height, width = data.shape[:2]
+    msg = Image(header=msg_header, height=height, width=width, encoding=encoding, is_bigendian=0)
+    msg.step = width * channels * dtype.itemsize
+    msg.data = data.tobytes()
+    return msg
+
+
+def array_from_image(msg: Image, encoding: str, size: tuple[int, int] | None = None) -> np.ndarray:
+    """The pixels of ``msg`` as an array, checking its encoding, size and layout."""
+    if msg.encoding != encoding:
+        raise BadMessage(f"image encoding is {msg.encoding!r}, expected {encoding!r}")
+    if size is not None and (msg.height, msg.width) != tuple(size):
+        raise BadMessage(f"image is {msg.width}x{msg.height}, expected {size[1]}x{size[0]}")
+    channels, dtype = _ENCODINGS[encoding]
+    row_bytes = msg.width * channels * dtype.itemsize
+    if msg.step != row_bytes:
+        raise BadMessage(f"image step is {msg.step}, expected {row_bytes} for {msg.width} px of {encoding}")
+    if len(msg.data) != row_bytes * msg.height:
+        raise BadMessage(f"image data has {len(msg.data)} bytes, expected {row_bytes * msg.height}")
+    if msg.is_bigendian and dtype.itemsize > 1:
+        raise BadMessage("big-endian images are not supported")
+    array = np.frombuffer(bytes(msg.data), dtype=dtype)
+    shape = (msg.height, msg.width, channels) if channels > 1 else (msg.height, msg.width)
+    return array.reshape(shape)
+
+
+def camera_info_msg(camera: CameraConfig, msg_header: Header) -> CameraInfo:
+    """CameraInfo matching the simulator's pinhole camera (no distortion)."""
+    k = camera.intrinsics()
+    msg = CameraInfo(header=msg_header, width=camera.width, height=camera.height, distortion_model="plumb_bob")
+    msg.d = [0.0] * 5
+    msg.k = k.flatten().tolist()
+    msg.r = np.eye(3).flatten().tolist()
+    msg.p = np.hstack([k, np.zeros((3, 1))]).flatten().tolist()
+    return msg
+
+
+def quaternion_of_yaw(yaw: float) -> Quaternion:
+    """A rotation about z."""
+    return Quaternion(x=0.0, y=0.0, z=math.sin(yaw / 2.0), w=math.cos(yaw / 2.0))
+
+
+def yaw_of_quaternion(q: Quaternion) -> float:
+    """The heading of a quaternion (rotation about z of its x axis)."""
+    return math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
+
+
+def planar_pose(x: float, y: float, yaw: float) -> Pose:
+    """A Pose on the floor plane."""
+    pose = Pose()
+    pose.position.x, pose.position.y = float(x), float(y)
+    pose.orientation = quaternion_of_yaw(float(yaw))
+    return pose
+
+
+def odometry_msg(pose_xyyaw: np.ndarray, msg_header: Header, child_frame_id: str = "base_link") -> Odometry:
+    """Odometry reporting a planar pose (x, y, yaw) in ``msg_header.frame_id``."""
+    msg = Odometry(header=msg_header, child_frame_id=child_frame_id)
+    msg.pose.pose = planar_pose(*pose_xyyaw[:3])
+    return msg
+
+
+def pose_from_odometry(msg: Odometry) -> np.ndarray:
+    """(x, y, yaw) float64 of an Odometry message; rejects NaN/inf and non-unit quaternions."""
+    p, q = msg.pose.pose.position, msg.pose.pose.orientation
+    values = np.array([p.x, p.y, p.z, q.x, q.y, q.z, q.w], dtype=np.float64)
+    if not np.all(np.isfinite(values)):
+        raise BadMessage("odometry pose contains NaN or inf")
+    norm = math.sqrt(q.x**2 + q.y**2 + q.z**2 + q.w**2)
+    if abs(norm - 1.0) > 1e-3:
+        raise BadMessage(f"odometry orientation is not a unit quaternion (norm {norm:.4f})")
+    return np.array([p.x, p.y, yaw_of_quaternion(q)], dtype=np.float64)
+
+
+def occupancy_grid_msg(
+    data_int8: np.ndarray, resolution: float, origin_xyyaw: tuple[float, float, float], msg_header: Header
+) -> OccupancyGrid:
+    """An OccupancyGrid of int8 ``data_int8`` [rows, cols], already in OccupancyGrid row order."""
+    rows, cols = data_int8.shape
+    msg = OccupancyGrid(header=msg_header)
+    msg.info.map_load_time = msg_header.stamp
+    msg.info.resolution = float(resolution)
+    msg.info.width, msg.info.height = cols, rows
+    msg.info.origin = planar_pose(*origin_xyyaw)
+    msg.data = np.ascontiguousarray(data_int8, dtype=np.int8).tobytes()
+    return msg
+
+
+def array_from_occupancy_grid(msg: OccupancyGrid, shape: tuple[int, int] | None = None) -> np.ndarray:
+    """The int8 cells of an OccupancyGrid as [rows, cols], checking its size."""
+    rows, cols = msg.info.height, msg.info.width
+    if shape is not None and (rows, cols) != tuple(shape):
+        raise BadMessage(f"grid is {cols}x{rows}, expected {shape[1]}x{shape[0]}")
+    if len(msg.data) != rows * cols:
+        raise BadMessage(f"grid data has {len(msg.data)} cells, expected {rows * cols}")
+    raw = msg.data
+    buffer = raw.tobytes() if hasattr(raw, "tobytes") else bytes(np.asarray(raw, dtype=np.int8))
+    return np.frombuffer(buffer, dtype=np.int8).reshape(rows, cols)
+
+
+def path_msg(poses_xyyaw: list[np.ndarray], msg_header: Header) -> Path:
+    """A Path through planar poses, all stamped like the header."""
+    msg = Path(header=msg_header)
+    msg.poses = [PoseStamped(header=msg_header, pose=planar_pose(*p[:3])) for p in poses_xyyaw]
+    return msg

@@ -1,0 +1,54 @@
+"""ROS parameters shared by every node: the preset, its per-field overrides, device and checkpoint.
+
+Each preset field is a parameter ``<section>.<field>`` (e.g. ``camera.width``, ``map.size_cells``),
+declared with the chosen preset's value as default and the field's docstring as description, so one
+params file configures the whole graph consistently.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.node import Node
+
+from semantic_exploration.config import SECTIONS, Preset, field_docs, get_preset, with_overrides
+
+
+def declare(node: Node, name: str, default: object, description: str) -> object:
+    """Declare one parameter with a description and return its value."""
+    descriptor = ParameterDescriptor(description=description, dynamic_typing=True)
+    return node.declare_parameter(name, default, descriptor).value
+
+
+def declare_preset(node: Node, sections: tuple[str, ...] = SECTIONS) -> Preset:
+    """Declare ``preset`` and the ``<section>.<field>`` overrides of ``sections``; return the result."""
+    name = str(declare(node, "preset", "lite", "Configuration preset: 'paper' (the paper's sizes) or 'lite'."))
+    preset = get_preset(name)
+    overrides: dict[str, object] = {}
+    for section in sections:
+        values = getattr(preset, section)
+        docs = field_docs(type(values))
+        for field in dataclasses.fields(values):
+            default = getattr(values, field.name)
+            if isinstance(default, tuple):
+                default = list(default)
+            key = f"{section}.{field.name}"
+            value = declare(node, key, default, docs.get(field.name, key))
+            overrides[key] = value
+    return with_overrides(preset, overrides)
+
+
+def declare_device(node: Node) -> str:
+    """Declare ``device`` (torch device of the networks)."""
+    return str(declare(node, "device", "cpu", "Torch device for the networks, e.g. 'cpu' or 'cuda:0'."))
+
+
+def declare_checkpoint(node: Node) -> str:
+    """Declare ``checkpoint`` (path of trained weights; empty = initialised from ``seed``)."""
+    return str(declare(node, "checkpoint", "", "Trained checkpoint (.pt); empty = weights initialised from 'seed'."))
+
+
+def declare_seed(node: Node) -> int:
+    """Declare ``seed`` (weight initialisation, action sampling, simulator)."""
+    return int(declare(node, "seed", 0, "Seed of weight initialisation, action sampling and the simulator."))

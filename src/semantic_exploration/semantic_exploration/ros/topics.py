@@ -1,0 +1,27 @@
+"""Default topic names of the node graph (each can be remapped with ``-r``)."""
+
+IMAGE = "/camera/image_raw"
+CAMERA_INFO = "/camera/camera_info"
+DEPTH = "/camera/depth"
+SEMANTIC = "/camera/semantic"
+ODOM = "/odom"
+MOVE_FEEDBACK = "/base/move_feedback"
+CMD_VEL = "/cmd_vel"
+GROUND_TRUTH_MAP = "/ground_truth/map"
+STATUS = "/exploration/status"
+FLOOR_CONFIDENCE = "/floor_confidence"
+SEMANTIC_LABELS = "/semantic/labels"
+MAP = "/map"
+AEM = "/aem"
+TRAJECTORY = "/trajectory"
+CROP_PREFIX = "/policy/crop_s"
+"""Crop topics are CROP_PREFIX + scale, e.g. /policy/crop_s1 and /policy/crop_s3."""
+
+ODOM_FRAME = "odom"
+BASE_FRAME = "base_link"
+CAMERA_FRAME = "camera_optical_frame"
+
+
+def crop_topic(scale: int) -> str:
+    """The topic of the egocentric crop at ``scale``."""
+    return f"{CROP_PREFIX}{scale}"

@@ -1,0 +1,1 @@
+"""Training: rewards, segmentation pre-training, advantage actor-critic, checkpoints."""

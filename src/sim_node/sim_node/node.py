@@ -1,0 +1,234 @@
+"""sim_node: the simulated robot. Publishes camera, odometry and the base's move feedback; executes
+each /cmd_vel Twist as one discrete action; scores each /map it hears against ground truth.
+
+Lock-step by default: the next frame is published right after the action it follows. With
+``rate_hz > 0`` at most ``rate_hz`` actions are executed per second (the latest command waits).
+"""
+
+from __future__ import annotations
+
+import sys
+from dataclasses import dataclass
+
+import numpy as np
+import rclpy
+import torch
+from exploration_msgs.msg import ExplorationStatus, MoveFeedback
+from geometry_msgs.msg import Twist
+from nav_msgs.msg import OccupancyGrid
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from sensor_msgs.msg import CameraInfo, Image
+
+from semantic_exploration.actions import action_from_twist
+from semantic_exploration.mapping.occupancy import decode_bem
+from semantic_exploration.ros import convert, qos, topics
+from semantic_exploration.ros.parameters import declare, declare_preset, declare_seed
+from semantic_exploration.ros.ground_truth import ground_truth_grid
+from semantic_exploration.sim.building import Building
+from semantic_exploration.sim.env import ExplorationVectorEnv
+from semantic_exploration.sim.score import score_odom_map
+
+FRAME_PERIOD_NS = 100_000_000
+"""Stamps of consecutive frames are this far apart (the lock-step clock)."""
+
+
+@dataclass(frozen=True)
+class FrameRecord:
+    """What the sim needs to score the map made from one published frame."""
+
+    episode: int
+    step: int
+    is_final: bool
+    start_pose: np.ndarray
+    building: Building
+
+
+class SimNode(Node):
+    """One simulated robot in a procedural building."""
+
+    def __init__(self) -> None:
+        super().__init__("sim_node")
+        self.preset = declare_preset(self, ("camera", "robot", "map", "train"))
+        self.seed = declare_seed(self)
+        split = str(declare(self, "split", "test", "Building split: 'train', 'val' or 'test'."))
+        pool = int(declare(self, "building_pool", 1, "Number of buildings of the split to draw episodes from."))
+        start_kind = str(declare(self, "start_kind", "any", "Where episodes start: 'any', 'room' or 'corridor'."))
+        self.episode_budget = int(declare(self, "episodes", 0, "Stop after this many episodes; 0 = never."))
+        self.rate_hz = float(declare(self, "rate_hz", 0.0, "Actions per second; 0 = lock-step."))
+        self.publish_extras = bool(declare(self, "publish_depth_and_semantic", True, "Publish depth and labels."))
+        self.startup_delay_s = float(
+            declare(self, "startup_delay_s", 1.0, "Wait this long after a /cmd_vel publisher appears.")
+        )
+        self.env = ExplorationVectorEnv(
+            self.preset, num_envs=1, split=split, start_kind=start_kind, building_pool=pool
+        )
+        self.image_pub = self.create_publisher(Image, topics.IMAGE, qos.LOCKSTEP)
+        self.info_pub = self.create_publisher(CameraInfo, topics.CAMERA_INFO, qos.LOCKSTEP)
+        self.depth_pub = self.create_publisher(Image, topics.DEPTH, qos.LOCKSTEP)
+        self.semantic_pub = self.create_publisher(Image, topics.SEMANTIC, qos.LOCKSTEP)
+        self.odom_pub = self.create_publisher(convert.Odometry, topics.ODOM, qos.LOCKSTEP)
+        self.feedback_pub = self.create_publisher(MoveFeedback, topics.MOVE_FEEDBACK, qos.LOCKSTEP)
+        self.status_pub = self.create_publisher(ExplorationStatus, topics.STATUS, qos.LOCKSTEP)
+        self.gt_pub = self.create_publisher(OccupancyGrid, topics.GROUND_TRUTH_MAP, qos.LATCHED_MAP)
+        self.create_subscription(Twist, topics.CMD_VEL, self.on_cmd_vel, qos.LOCKSTEP)
+        self.create_subscription(OccupancyGrid, topics.MAP, self.on_map, qos.LATCHED_MAP)
+
+        self.frame_index = 0
+        self.stamp_base_ns = self.get_clock().now().nanoseconds
+        self.frames: dict[int, FrameRecord] = {}
+        self.collisions = 0
+        self.last_action = ExplorationStatus.NO_ACTION
+        self.episodes_done = 0
+        self.pending_action: int | None = None
+        self.next_episode_obs: tuple[dict, dict] | None = None
+        self.waiting_for_final_map: int | None = None
+        self.finished = False
+        self.obs, self.info = self.env.reset(seed=self.seed)
+        self.started = False
+        self.ready_since_ns: int | None = None
+        self.create_timer(0.05, self.try_start)
+        if self.rate_hz > 0:
+            self.create_timer(1.0 / self.rate_hz, self.on_rate_tick)
+
+    # -- startup -------------------------------------------------------------------------------------
+    def try_start(self) -> None:
+        """Publish the first frame once the graph is there (lock-step frames must not be lost)."""
+        if self.started:
+            return
+        if self.count_publishers(topics.CMD_VEL) == 0 or self.count_subscribers(topics.IMAGE) == 0:
+            self.ready_since_ns = None
+            return
+        now = self.get_clock().now().nanoseconds
+        self.ready_since_ns = self.ready_since_ns or now
+        if now - self.ready_since_ns >= self.startup_delay_s * 1e9:
+            self.started = True
+            self.get_logger().info("graph is up; publishing the first frame")
+            self.publish_episode_start()
+
+    # -- commands ------------------------------------------------------------------------------------
+    def on_cmd_vel(self, msg: Twist) -> None:
+        action = action_from_twist(msg.linear.x, msg.linear.y, msg.angular.z)
+        if action is None:
+            self.get_logger().warning(
+                f"/cmd_vel ({msg.linear.x:.3f}, {msg.linear.y:.3f}, {msg.angular.z:.3f}) is no known action; dropped"
+            )
+            return
+        if self.finished or not self.started or self.waiting_for_final_map is not None:
+            self.get_logger().warning("command arrived while no frame awaits an action; dropped")
+            return
+        if self.rate_hz > 0:
+            self.pending_action = action
+        else:
+            self.execute(action)
+
+    def on_rate_tick(self) -> None:
+        if self.pending_action is not None:
+            action, self.pending_action = self.pending_action, None
+            self.execute(action)
+
+    def execute(self, action: int) -> None:
+        self.obs, rewards, terminated, truncated, self.info = self.env.step(np.array([action]))
+        collided = bool(self.obs["collided"][0]) if not truncated[0] else bool(self.info["final_obs"]["collided"][0])
+        self.collisions += int(collided)
+        self.last_action = action
+        if truncated[0]:
+            self.next_episode_obs = (self.obs, self.info)
+            final_obs = self.info["final_obs"]
+            final_info = self.info["final_info"]
+            self.waiting_for_final_map = self.publish_frame(final_obs, final_info, action, collided, is_final=True)
+        else:
+            self.publish_frame(self.obs, self.info, action, collided, is_final=False)
+
+    # -- frames --------------------------------------------------------------------------------------
+    def publish_episode_start(self) -> None:
+        self.collisions = 0
+        self.last_action = ExplorationStatus.NO_ACTION
+        self.publish_ground_truth()
+        self.publish_frame(self.obs, self.info, MoveFeedback.NO_ACTION, False, is_final=False)
+
+    def publish_frame(self, obs: dict, info: dict, action: int, collided: bool, is_final: bool) -> int:
+        """Publish one frame on every sensor topic with one shared stamp; returns the stamp."""
+        stamp_ns = self.stamp_base_ns + self.frame_index * FRAME_PERIOD_NS
+        self.frame_index += 1
+        stamp = convert.stamp_of_ns(stamp_ns)
+        episode, step = int(info["episode"][0]), int(info["step"][0])
+        building = self.env.buildings[int(info["building_index"][0])]
+        self.frames[stamp_ns] = FrameRecord(episode, step, is_final, np.asarray(info["start_pose"][0]), building)
+        feedback = MoveFeedback(header=convert.header(stamp, topics.BASE_FRAME), episode=episode, step=step)
+        feedback.action = int(action)
+        feedback.collided = collided
+        feedback.episode_start = bool(obs["episode_start"][0])
+        feedback.episode_end = is_final
+        self.feedback_pub.publish(feedback)
+        self.odom_pub.publish(
+            convert.odometry_msg(obs["odom"][0].cpu().numpy(), convert.header(stamp, topics.ODOM_FRAME))
+        )
+        camera_header = convert.header(stamp, topics.CAMERA_FRAME)
+        self.info_pub.publish(convert.camera_info_msg(self.preset.camera, camera_header))
+        if self.publish_extras:
+            self.depth_pub.publish(convert.image_msg(obs["depth"][0].cpu().numpy(), "32FC1", camera_header))
+            self.semantic_pub.publish(convert.image_msg(obs["labels"][0].cpu().numpy(), "mono8", camera_header))
+        self.image_pub.publish(convert.image_msg(obs["rgb"][0].cpu().numpy(), "rgb8", camera_header))
+        return stamp_ns
+
+    def publish_ground_truth(self) -> None:
+        building = self.env.building_of(0)
+        data, resolution, origin = ground_truth_grid(building, np.asarray(self.info["start_pose"][0]))
+        stamp = convert.stamp_of_ns(self.stamp_base_ns + self.frame_index * FRAME_PERIOD_NS)
+        self.gt_pub.publish(convert.occupancy_grid_msg(data, resolution, origin, convert.header(stamp, "odom")))
+
+    # -- scoring -------------------------------------------------------------------------------------
+    def on_map(self, msg: OccupancyGrid) -> None:
+        stamp_ns = convert.stamp_ns(msg.header.stamp)
+        frame = self.frames.pop(stamp_ns, None)
+        if frame is None:
+            return  # a map this sim did not cause (e.g. a latched one from an earlier run)
+        size = self.preset.map.size_cells
+        try:
+            grid = convert.array_from_occupancy_grid(msg, (size, size))
+        except convert.BadMessage as error:
+            self.get_logger().warning(f"/map: {error}; not scored")
+            return
+        free, _ = decode_bem(grid)
+        score = score_odom_map(free, self.preset.map.cell_m, frame.start_pose, frame.building)
+        status = ExplorationStatus(header=msg.header, episode=frame.episode, step=frame.step)
+        status.collisions = self.collisions
+        status.explored_free_area_m2 = float(score.correct_m2)
+        status.falsely_free_area_m2 = float(score.false_m2)
+        status.score_m2 = float(score.score_m2)
+        status.last_action = int(self.last_action)
+        self.status_pub.publish(status)
+        if frame.is_final and stamp_ns == self.waiting_for_final_map:
+            self.finish_episode(status)
+
+    def finish_episode(self, status: ExplorationStatus) -> None:
+        self.episodes_done += 1
+        self.get_logger().info(
+            f"episode {status.episode} done: explored {status.explored_free_area_m2:.2f} m^2, "
+            f"falsely free {status.falsely_free_area_m2:.2f} m^2, score {status.score_m2:.2f} m^2, "
+            f"{status.collisions} collisions"
+        )
+        self.waiting_for_final_map = None
+        if self.episode_budget and self.episodes_done >= self.episode_budget:
+            self.finished = True
+            self.get_logger().info(f"episode budget of {self.episode_budget} done")
+            return
+        self.obs, self.info = self.next_episode_obs  # type: ignore[misc]
+        self.next_episode_obs = None
+        self.publish_episode_start()
+
+
+def main(args: list[str] | None = None) -> None:
+    rclpy.init(args=args)
+    torch.set_num_threads(1)
+    node = SimNode()
+    try:
+        while rclpy.ok() and not node.finished:
+            rclpy.spin_once(node, timeout_sec=0.1)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+    sys.exit(0)
