@@ -109,6 +109,17 @@ def _shortcut(in_channels: int, out_channels: int, stride: int, norm_layer: Norm
     return nn.Sequential(conv1x1(in_channels, out_channels, stride), norm_layer(out_channels))
 
 
+def halved_size(size: int, num_halvings: int) -> int:
+    """Edge of a square map after ``num_halvings`` stride-2 layers with "same" padding.
+
+    A k x k conv with padding k // 2 or a 3x3 max-pool with padding 1, at stride 2, maps n to ceil(n / 2),
+    so odd sizes keep a centre cell.
+    """
+    for _ in range(num_halvings):
+        size = (size + 1) // 2
+    return size
+
+
 class ResNet(nn.Module):
     """Stem (k x k conv stride 2 + 3x3 max-pool stride 2) followed by residual stages; returns features.
 
@@ -168,15 +179,8 @@ class ResNet(nn.Module):
         reset_resnet_parameters(self, generator)
 
     def output_size(self, input_size: int) -> int:
-        """Edge of the feature map for a square input of edge ``input_size``.
-
-        Every downsampling (k x k conv with padding k // 2, 3x3 max-pool or 3x3 conv with padding 1, all
-        stride 2) maps n to ceil(n / 2), so odd sizes keep a centre cell.
-        """
-        size, stride = input_size, self.output_stride
-        while stride > 1:
-            size, stride = (size + 1) // 2, stride // 2
-        return size
+        """Edge of the feature map for a square input of edge ``input_size``."""
+        return halved_size(input_size, self.output_stride.bit_length() - 1)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         """[B, in_channels, H, W] -> [B, out_channels, H', W'] with H' = output_size(H)."""
