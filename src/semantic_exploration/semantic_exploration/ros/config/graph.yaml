@@ -1,0 +1,18 @@
+# Parameters of the whole exploration graph, read by every node (`--params-file`), as `ros2 launch`
+# would pass them. Any `<section>.<field>` of the preset can be set here, e.g. `camera.width: 128`.
+/**:
+  ros__parameters:
+    preset: lite
+    seed: 0
+    device: cpu
+    checkpoint: ""
+sim_node:
+  ros__parameters:
+    split: test
+    building_pool: 1
+    start_kind: any
+    episodes: 1
+    rate_hz: 0.0
+policy_node:
+  ros__parameters:
+    greedy: false

@@ -1,0 +1,145 @@
+"""explore-launch: start the four nodes as separate processes from one params file, as `ros2 launch`
+would; stream their logs with node prefixes; stop them all on Ctrl-C or when sim_node finishes its
+episode budget. ``--record DIR`` also records every topic to a rosbag2 MCAP bag.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import selectors
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+
+NODES = ("sim_node", "sem_seg_node", "mapper_node", "policy_node")
+COLOURS = {"sim_node": 36, "sem_seg_node": 35, "mapper_node": 33, "policy_node": 32, "recorder": 34}
+
+
+def default_params_file() -> Path:
+    """The graph.yaml shipped with the package."""
+    return Path(str(resources.files("semantic_exploration.ros") / "config" / "graph.yaml"))
+
+
+def executable(name: str) -> str:
+    """A console script of this environment (next to the running Python first, then PATH)."""
+    local = Path(sys.executable).parent / name
+    if local.exists():
+        return str(local)
+    found = shutil.which(name)
+    if found is None:
+        raise SystemExit(f"explore-launch: executable {name!r} not found; is the workspace installed (make venv)?")
+    return found
+
+
+@dataclass
+class Child:
+    """One launched process and its log prefix."""
+
+    name: str
+    process: subprocess.Popen[bytes]
+
+
+def build_commands(args: argparse.Namespace) -> list[tuple[str, list[str]]]:
+    """The command line of each process to start."""
+    commands = []
+    for node in NODES:
+        ros_args = ["--ros-args", "--params-file", str(args.params)]
+        for assignment in args.param:
+            ros_args += ["-p", assignment]
+        if node == "sim_node" and args.episodes is not None:
+            ros_args += ["-p", f"episodes:={args.episodes}"]
+        commands.append((node, [executable(node), *ros_args]))
+    if args.record:
+        commands.insert(0, ("recorder", [executable("explore-bag"), "record", "-o", str(args.record), "-a"]))
+    return commands
+
+
+def stop(children: list[Child], timeout_s: float = 5.0) -> None:
+    """SIGINT every child, wait, then SIGTERM and SIGKILL whatever is left."""
+    for sig, wait_s in ((signal.SIGINT, timeout_s), (signal.SIGTERM, 2.0), (signal.SIGKILL, 1.0)):
+        alive = [c for c in children if c.process.poll() is None]
+        if not alive:
+            return
+        for child in alive:
+            child.process.send_signal(sig)
+        deadline = time.monotonic() + wait_s
+        for child in alive:
+            try:
+                child.process.wait(max(0.0, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                pass
+
+
+def run(args: argparse.Namespace) -> int:
+    """Start everything, stream logs, stop cleanly; returns sim_node's exit code."""
+    env = dict(os.environ, PYTHONUNBUFFERED="1", RCUTILS_COLORIZED_OUTPUT="0")
+    children: list[Child] = []
+    selector = selectors.DefaultSelector()
+    for name, command in build_commands(args):
+        process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, env=env)
+        children.append(Child(name, process))
+        selector.register(process.stdout, selectors.EVENT_READ, name)  # type: ignore[arg-type]
+        if name == "recorder":
+            time.sleep(1.0)  # the recorder should see the topics from their first message on
+    sim = next(c for c in children if c.name == "sim_node")
+    colour = sys.stdout.isatty()
+    interrupted = False
+    deadline = time.monotonic() + args.timeout if args.timeout else None
+
+    def emit(name: str, line: bytes) -> None:
+        prefix = f"[{name}] "
+        if colour:
+            prefix = f"\033[{COLOURS.get(name, 37)}m{prefix}\033[0m"
+        sys.stdout.write(prefix + line.decode(errors="replace").rstrip("\n") + "\n")
+        sys.stdout.flush()
+
+    try:
+        while True:
+            for key, _ in selector.select(timeout=0.2):
+                line = key.fileobj.readline()  # type: ignore[union-attr]
+                if line:
+                    emit(key.data, line)
+                else:
+                    selector.unregister(key.fileobj)
+            if sim.process.poll() is not None:
+                break
+            if any(c.process.poll() not in (None, 0) for c in children):
+                failed = [c.name for c in children if c.process.poll() not in (None, 0)]
+                emit("launch", f"{', '.join(failed)} exited with an error; stopping the graph".encode())
+                break
+            if deadline and time.monotonic() > deadline:
+                emit("launch", f"timeout of {args.timeout} s reached; stopping the graph".encode())
+                break
+    except KeyboardInterrupt:
+        interrupted = True
+        emit("launch", b"Ctrl-C: stopping the graph")
+    stop(children)
+    for key in list(selector.get_map().values()):
+        for line in key.fileobj.readlines():  # type: ignore[union-attr]
+            emit(key.data, line)
+    code = sim.process.returncode
+    return 130 if interrupted else (code if code is not None else 1)
+
+
+def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
+    parser = argparse.ArgumentParser(prog="explore-launch", description=__doc__.split("\n\n")[0])
+    parser.add_argument("--params", type=Path, default=default_params_file(), help="ROS params file for all nodes")
+    parser.add_argument("-p", "--param", action="append", default=[], metavar="NAME:=VALUE", help="extra -p for all")
+    parser.add_argument("--episodes", type=int, default=None, help="episode budget (overrides the params file)")
+    parser.add_argument("--record", type=Path, default=None, metavar="DIR", help="record all topics to this bag")
+    parser.add_argument("--timeout", type=float, default=0.0, help="stop after this many seconds (0 = never)")
+    return parser.parse_args(argv)
+
+
+def main(argv: list[str] | None = None) -> None:
+    sys.exit(run(parse_args(argv)))
+
+
+if __name__ == "__main__":
+    main()
