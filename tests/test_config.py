@@ -1,0 +1,42 @@
+"""Presets: the paper's numbers, documented fields, overrides."""
+
+import dataclasses
+
+import pytest
+
+from semantic_exploration.config import LITE, PAPER, SECTIONS, field_docs, get_preset, with_overrides
+
+
+def test_paper_numbers() -> None:
+    assert (PAPER.camera.width, PAPER.camera.height) == (257, 257)
+    assert PAPER.map.cell_m == 0.05
+    assert PAPER.map.crop_cells == 257 and PAPER.map.crop_scales == (1, 3)
+    assert PAPER.map.free_threshold == 0.8
+    assert PAPER.map.visit_bonus == 20.0 and PAPER.map.bump_penalty == 20.0
+    assert PAPER.robot.step_m == 0.4
+    assert PAPER.train.episode_steps == 200 and PAPER.train.n_steps == 20 and PAPER.train.gamma == 0.99
+    assert PAPER.train.learning_rate == 2e-5
+    assert PAPER.network.seg_backbone == "resnet50" and PAPER.network.policy_trunk == "resnet18"
+
+
+@pytest.mark.parametrize("section", SECTIONS)
+def test_every_field_has_a_docstring(section: str) -> None:
+    cls = type(getattr(PAPER, section))
+    docs = field_docs(cls)
+    assert {f.name for f in dataclasses.fields(cls)} == set(docs)
+
+
+def test_crop_geometry_is_centred() -> None:
+    for preset in (PAPER, LITE):
+        assert preset.map.size_cells % 2 == 1 and preset.map.crop_cells % 2 == 1
+        assert all(scale % 2 == 1 for scale in preset.map.crop_scales)
+
+
+def test_overrides_and_errors() -> None:
+    changed = with_overrides(LITE, {"camera.width": 32, "map.crop_scales": [1, 3], "camera.hfov_deg": 60})
+    assert changed.camera.width == 32 and changed.map.crop_scales == (1, 3)
+    assert isinstance(changed.camera.hfov_deg, float)
+    with pytest.raises(ValueError, match="unknown preset field"):
+        with_overrides(LITE, {"camera.nope": 1})
+    with pytest.raises(ValueError, match="known presets"):
+        get_preset("huge")

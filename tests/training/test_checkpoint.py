@@ -1,0 +1,66 @@
+"""Checkpoints: atomic writes, weights_only loads, clear errors."""
+
+from pathlib import Path
+
+import pytest
+import torch
+from torch import nn
+
+from semantic_exploration.config import LITE, with_overrides
+from semantic_exploration.training.checkpoint import (
+    CheckpointError,
+    check_preset,
+    load_checkpoint,
+    load_module_weights,
+    preset_fingerprint,
+    save_checkpoint,
+)
+
+
+def payload(module: nn.Module) -> dict:
+    return {"preset": preset_fingerprint(LITE), "model": {f"policy.{k}": v for k, v in module.state_dict().items()}}
+
+
+def test_round_trip_with_weights_only(tmp_path: Path) -> None:
+    module = nn.Linear(3, 2)
+    save_checkpoint(tmp_path / "c.pt", payload(module))
+    loaded = load_checkpoint(tmp_path / "c.pt")
+    other = nn.Linear(3, 2)
+    load_module_weights(other, loaded, "policy", tmp_path / "c.pt")
+    assert torch.equal(other.weight, module.weight)
+    torch.load(tmp_path / "c.pt", weights_only=True)  # opens without pickled code
+
+
+def test_corrupt_and_foreign_files(tmp_path: Path) -> None:
+    (tmp_path / "junk.pt").write_bytes(b"not a checkpoint")
+    with pytest.raises(CheckpointError, match="corrupt"):
+        load_checkpoint(tmp_path / "junk.pt")
+    torch.save({"weights": 1}, tmp_path / "foreign.pt")
+    with pytest.raises(CheckpointError, match="format"):
+        load_checkpoint(tmp_path / "foreign.pt")
+    with pytest.raises(CheckpointError, match="does not exist"):
+        load_checkpoint(tmp_path / "missing.pt")
+    good = tmp_path / "good.pt"
+    save_checkpoint(good, payload(nn.Linear(3, 2)))
+    good.write_bytes(good.read_bytes()[:-20])
+    with pytest.raises(CheckpointError, match=str(good)):
+        load_checkpoint(good)
+
+
+def test_mismatches_are_named(tmp_path: Path) -> None:
+    save_checkpoint(tmp_path / "c.pt", payload(nn.Linear(3, 2)))
+    loaded = load_checkpoint(tmp_path / "c.pt")
+    with pytest.raises(CheckpointError, match=r"map.crop_cells: checkpoint 65, configured 33"):
+        check_preset(loaded, with_overrides(LITE, {"map.crop_cells": 33}), "c.pt", ("map",))
+    with pytest.raises(CheckpointError, match="missing"):
+        load_module_weights(nn.Sequential(nn.Linear(3, 2), nn.Linear(2, 2)), loaded, "policy", "c.pt")
+
+
+def test_a_failed_write_keeps_the_old_file(tmp_path: Path) -> None:
+    target = tmp_path / "c.pt"
+    save_checkpoint(target, payload(nn.Linear(3, 2)))
+    before = target.read_bytes()
+    with pytest.raises(TypeError):
+        save_checkpoint(target, {"model": object.__new__(type("Unpicklable", (), {"__reduce__": None}))})
+    assert target.read_bytes() == before
+    assert not list(tmp_path.glob(".c.pt.*"))
