@@ -109,6 +109,8 @@ class NetworkConfig:
 
     seg_backbone: str = "resnet50"
     """'resnet50' (DeepLab-v3 style, output stride 8) or 'lite' (a small dilated residual net)."""
+    seg_output_stride: int = 16
+    """Input pixels per feature cell of the ResNet-50 backbone: 16 (DeepLab-v3's training setting) or 8."""
     seg_width: int = 64
     """Base channel count of the lite backbone."""
     aspp_channels: int = 256

@@ -102,7 +102,10 @@ def build_segmenter(cfg: NetworkConfig, generator: torch.Generator | None = None
     ``generator=None`` draws from torch's global RNG, so ``torch.manual_seed`` also makes it repeatable.
     """
     if cfg.seg_backbone == "resnet50":
-        backbone = resnet50(replace_stride_with_dilation=(False, True, True), generator=generator)
+        if cfg.seg_output_stride not in (8, 16):
+            raise ValueError(f"seg_output_stride must be 8 or 16, got {cfg.seg_output_stride}")
+        dilate_layer3 = cfg.seg_output_stride == 8
+        backbone = resnet50(replace_stride_with_dilation=(False, dilate_layer3, True), generator=generator)
     elif cfg.seg_backbone == "lite":
         backbone = ResNet(
             BasicBlock,
