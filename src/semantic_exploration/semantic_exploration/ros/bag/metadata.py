@@ -6,6 +6,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import yaml
+
 from semantic_exploration.ros.bag.yaml_style import dump_yaml
 
 METADATA_FILENAME = "metadata.yaml"

@@ -15,6 +15,7 @@ from rclpy.qos import (
     QoSProfile,
     QoSReliabilityPolicy,
 )
+
 from semantic_exploration.ros.bag.yaml_style import dump_yaml
 
 DEFAULT_HISTORY_DEPTH = 10

@@ -23,6 +23,7 @@ from mcap.exceptions import McapError
 from mcap.opcode import Opcode
 from mcap.records import Channel, Chunk, DataEnd, Footer, Header, McapRecord, Message, Metadata, Schema
 from mcap.stream_reader import breakup_chunk
+
 from semantic_exploration.ros.bag.metadata import (
     MCAP_METADATA_NAME,
     METADATA_FILENAME,

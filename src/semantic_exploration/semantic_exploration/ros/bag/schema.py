@@ -152,7 +152,7 @@ def message_definition(type_name: str) -> MessageDefinition:
         return MessageDefinition("ros2idl", _full_text(type_name, ".idl"))
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def type_description_hash(type_name: str) -> str:
     """The ``RIHS01_<hex>`` hash of ``pkg/msg/Type`` from its installed type description (``<Type>.json``).
 

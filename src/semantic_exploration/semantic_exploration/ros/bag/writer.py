@@ -10,6 +10,8 @@ from types import TracebackType
 from typing import Self
 
 from mcap.writer import CompressionType, Writer
+
+from semantic_exploration import __version__
 from semantic_exploration.ros.bag.metadata import (
     MCAP_METADATA_NAME,
     METADATA_FILENAME,
@@ -24,8 +26,6 @@ from semantic_exploration.ros.bag.schema import (
     message_definition,
     normalize_type_name,
 )
-
-from semantic_exploration import __version__
 
 DEFAULT_CHUNK_SIZE = 1024 * 1024
 LIBRARY = f"semantic_exploration.ros.bag {__version__} (rosbag2-compatible)"
