@@ -1,0 +1,51 @@
+# Developer entry points. Everything runs inside .venv (Python 3.11), created by scripts/bootstrap.sh.
+#   make venv    create/refresh .venv (idempotent; content-hash stamps in .venv/.stamp-*; a no-op rerun is ~0.3 s)
+#   make test    bootstrap, ruff check, pytest -q tests
+#   make lint    bootstrap, ruff check
+#   make demo    bootstrap, .venv/bin/explore-demo $(ARGS)
+#   make bench   bootstrap, .venv/bin/python benchmarks/run_all.py $(ARGS)
+#   make clean   remove .venv, build/ and caches
+SHELL := /bin/bash
+.SHELLFLAGS := -eu -o pipefail -c
+.DEFAULT_GOAL := help
+
+PYTHON ?= python3.11
+VENV := .venv
+VPY := $(VENV)/bin/python
+ARGS ?=
+
+.PHONY: help venv bootstrap test lint format demo bench clean
+
+help:
+	@sed -n 's/^#   //p' $(firstword $(MAKEFILE_LIST))
+
+venv bootstrap:
+	@PYTHON="$(PYTHON)" scripts/bootstrap.sh
+
+lint: venv
+	$(VENV)/bin/ruff check .
+
+# Fix what ruff can fix (import order, pyupgrade) in place.
+format: venv
+	$(VENV)/bin/ruff check --fix .
+
+# ruff and pytest both run so one report shows everything; either failing fails the target.
+# pytest exit code 5 (no tests collected) is a failure too, with a message saying so.
+test: venv
+	@lint_rc=0; $(VENV)/bin/ruff check . || lint_rc=$$?; \
+	test_rc=0; $(VPY) -m pytest -q tests || test_rc=$$?; \
+	if [ $$test_rc -eq 5 ]; then echo "make test: FAILED: pytest collected no tests (exit 5)" >&2; fi; \
+	if [ $$lint_rc -ne 0 ]; then echo "make test: FAILED: ruff check (exit $$lint_rc)" >&2; fi; \
+	if [ $$test_rc -ne 0 ] && [ $$test_rc -ne 5 ]; then echo "make test: FAILED: pytest (exit $$test_rc)" >&2; fi; \
+	[ $$lint_rc -eq 0 ] && [ $$test_rc -eq 0 ]
+
+demo: venv
+	$(VENV)/bin/explore-demo $(ARGS)
+
+bench: venv
+	$(VPY) benchmarks/run_all.py $(ARGS)
+
+clean:
+	rm -rf $(VENV) build .pytest_cache .ruff_cache
+	find src -depth -type d \( -name '*.egg-info' -o -name __pycache__ \) -prune -exec rm -rf {} +
+	find tests benchmarks -depth -type d -name __pycache__ -prune -exec rm -rf {} + 2>/dev/null || true

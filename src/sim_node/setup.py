@@ -1,0 +1,25 @@
+"""ament_python packaging of the sim_node ROS 2 node (colcon or `pip install -e`)."""
+
+from setuptools import find_packages, setup
+
+PACKAGE_NAME = "sim_node"
+
+setup(
+    name=PACKAGE_NAME,
+    version="0.1.0",
+    description="Simulated robot base: RGB-D camera, odometry and bump feedback.",
+    license="Apache-2.0",
+    python_requires=">=3.11",
+    packages=find_packages(exclude=["test", "test.*", "tests", "tests.*"]),
+    data_files=[
+        ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE_NAME}"]),
+        (f"share/{PACKAGE_NAME}", ["package.xml"]),
+    ],
+    install_requires=["setuptools"],
+    zip_safe=False,
+    entry_points={
+        "console_scripts": [
+            "sim_node = sim_node.node:main",
+        ],
+    },
+)
