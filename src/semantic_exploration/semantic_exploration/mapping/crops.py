@@ -1,0 +1,101 @@
+"""Egocentric multi-scale crops of the allocentric maps: the policy's view of the AEM.
+
+This is where the paper's transform T_t (the robot's motion) is applied: the maps stay allocentric
+(:mod:`.maps`) and each crop is sampled in the robot's frame. Crop layout, per scale ``s``:
+
+* ``C = crop_cells`` (odd) square, crop cell = ``s x s`` map cells, value = the mean of those cells;
+* rotated so the robot faces up: row 0 is the far end AHEAD of the robot, column 0 is the robot's LEFT,
+  and the robot sits on the centre cell ``[(C-1)/2, (C-1)/2]``;
+* outside the map reads as 0 (unknown).
+
+Each crop cell's centre is located in the map, snapped to the exact cell centre when it is within 1e-4
+cells of one, and the s x s block means (summed in map-axis order, the same for every heading) are
+interpolated bilinearly. So with perfect odometry (poses on multiples of 8 cells and 90 deg) a turn or a
+step moves the crop exactly, with no interpolation blur, and with noisy odometry the crop follows the
+reported pose smoothly. Differentiable wrt the map.
+"""
+
+from __future__ import annotations
+
+import torch
+
+from semantic_exploration.config import MapConfig
+from semantic_exploration.mapping.grid import cell_coordinates
+
+# Sampling positions this close to a cell centre (in cells) are treated as exactly on it.
+_SNAP_CELLS = 1e-4
+
+
+def _crop_body_offsets(crop_cells: int, scale: int, cell_m: float, device: torch.device) -> torch.Tensor:
+    """[C, C, 2] (forward, left) in metres of each crop cell's centre relative to the robot."""
+    centre = (crop_cells - 1) / 2.0
+    steps = (centre - torch.arange(crop_cells, dtype=torch.float64, device=device)) * scale * cell_m
+    forward = steps[:, None].expand(crop_cells, crop_cells)
+    left = steps[None, :].expand(crop_cells, crop_cells)
+    return torch.stack((forward, left), dim=-1)
+
+
+def _snap(coordinate: torch.Tensor) -> torch.Tensor:
+    """Coordinates within _SNAP_CELLS of an integer, set to that integer."""
+    nearest = torch.round(coordinate)
+    return torch.where((coordinate - nearest).abs() < _SNAP_CELLS, nearest, coordinate)
+
+
+def _block_means(maps: torch.Tensor, row: torch.Tensor, col: torch.Tensor, scale: int) -> torch.Tensor:
+    """Bilinear interpolation of the s x s block means of ``maps`` [B, S, S] at continuous (row, col) [B, N]."""
+    batch, size, _ = maps.shape
+    half = (scale - 1) // 2
+    row0, col0 = torch.floor(row), torch.floor(col)
+    row_frac, col_frac = (row - row0).to(maps.dtype), (col - col0).to(maps.dtype)
+    # The (s+1) x (s+1) patch that holds the s x s blocks of all four bilinear corners.
+    patch = torch.arange(-half, half + 2, device=maps.device)
+    patch_row = row0.long()[:, :, None] + patch  # [B, N, s+1]
+    patch_col = col0.long()[:, :, None] + patch
+    row_ok = (patch_row >= 0) & (patch_row < size)
+    col_ok = (patch_col >= 0) & (patch_col < size)
+    flat = patch_row.clamp(0, size - 1)[:, :, :, None] * size + patch_col.clamp(0, size - 1)[:, :, None, :]
+    values = maps.reshape(batch, -1).gather(1, flat.reshape(batch, -1)).view(flat.shape)
+    values = values * (row_ok[:, :, :, None] & col_ok[:, :, None, :])
+
+    # Sum in a fixed map-axis order (columns, then rows) so a block's mean is bit-identical for any heading.
+    def column_sums(start: int) -> torch.Tensor:
+        total = values[..., start]
+        for offset in range(1, scale):
+            total = total + values[..., start + offset]
+        return total
+
+    def block_sum(row_start: int, column_total: torch.Tensor) -> torch.Tensor:
+        total = column_total[..., row_start]
+        for offset in range(1, scale):
+            total = total + column_total[..., row_start + offset]
+        return total
+
+    left_columns, right_columns = column_sums(0), column_sums(1)
+    area = float(scale * scale)
+    low_left, low_right = block_sum(0, left_columns) / area, block_sum(0, right_columns) / area
+    high_left, high_right = block_sum(1, left_columns) / area, block_sum(1, right_columns) / area
+    return (1 - row_frac) * ((1 - col_frac) * low_left + col_frac * low_right) + row_frac * (
+        (1 - col_frac) * high_left + col_frac * high_right
+    )
+
+
+def egocentric_crops(maps: torch.Tensor, pose: torch.Tensor, map_cfg: MapConfig) -> torch.Tensor:
+    """[B, n_scales, C, C] crops of ``maps`` [B, S, S] around odom ``pose`` [B, 3], one per ``crop_scales``.
+
+    Float maps (the AEM) give block means; bool maps (the BEM, for visualisation) give the free fraction.
+    """
+    if not maps.is_floating_point():
+        maps = maps.float()
+    batch = maps.shape[0]
+    crop_cells = map_cfg.crop_cells
+    pose = pose.to(device=maps.device, dtype=torch.float64)
+    cos_yaw, sin_yaw = torch.cos(pose[:, 2])[:, None], torch.sin(pose[:, 2])[:, None]
+    crops = []
+    for scale in map_cfg.crop_scales:
+        offsets = _crop_body_offsets(crop_cells, scale, map_cfg.cell_m, maps.device).reshape(1, -1, 2)
+        forward, left = offsets[..., 0], offsets[..., 1]
+        x = pose[:, :1] + cos_yaw * forward - sin_yaw * left
+        y = pose[:, 1:2] + sin_yaw * forward + cos_yaw * left
+        row, col = cell_coordinates(x, y, map_cfg)
+        crops.append(_block_means(maps, _snap(row), _snap(col), scale).view(batch, crop_cells, crop_cells))
+    return torch.stack(crops, dim=1)

@@ -1,0 +1,153 @@
+"""The accumulative evidence map (AEM) and the binary exploration map (BEM) of each robot.
+
+The paper keeps egocentric maps and writes ``A_t = T_t(A_{t-1}) + M_t`` with T_t the motion since the last
+frame. Here the maps are stored allocentric in the odom frame (layout in :mod:`.grid`), so the update is a
+plain sum ``A_t = A_{t-1} + M_t`` and T_t is applied when cropping (:mod:`.crops`), which is exact for
+grid-aligned motion and never resamples the stored evidence.
+
+Per step, with M_t the projected floor confidence on the observed cells (0 elsewhere):
+
+* ``A_t = A_{t-1} + M_t``, plus ``visit_bonus`` on the cells under the robot's footprint disk at each new
+  position and minus ``bump_penalty`` on the cells of a refused move's target footprint that the robot did
+  not reach (not normalised);
+* ``B_t = B_{t-1} or (M_t > free_threshold)``: a cell turns free once and stays free;
+* ``bumped``: the cells that received a bump penalty, known to be occupied.
+
+The AEM is differentiable wrt the confidence (out-of-place updates); the BEM and ``bumped`` are not.
+All updates are one ``index_add`` over the flattened batch of maps: measured on 2 CPU cores with a 203 x 203
+window, it beats per-robot slicing, whose backward copies the whole map once per robot.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import torch
+
+from semantic_exploration.config import MapConfig, RobotConfig
+from semantic_exploration.mapping.grid import cell_centre_xy, nearest_cell
+from semantic_exploration.mapping.projection import ProjectedFrame
+
+
+@dataclass(frozen=True)
+class MapState:
+    """The maps of B robots, allocentric in each robot's odom frame."""
+
+    aem: torch.Tensor
+    """[B, S, S] float: accumulated floor evidence, visit bonuses and bump penalties."""
+    bem: torch.Tensor
+    """[B, S, S] bool: cells seen as floor with confidence above the threshold at least once."""
+    bumped: torch.Tensor
+    """[B, S, S] bool: cells a refused move tried to enter (known occupied)."""
+
+    def detached(self) -> MapState:
+        """The same maps cut from the autograd graph (e.g. at the start of a rollout)."""
+        return MapState(aem=self.aem.detach(), bem=self.bem, bumped=self.bumped)
+
+
+def init_maps(batch: int, map_cfg: MapConfig, device: torch.device | str = "cpu") -> MapState:
+    """Empty (all unknown) maps for ``batch`` robots."""
+    shape = (batch, map_cfg.size_cells, map_cfg.size_cells)
+    return MapState(
+        aem=torch.zeros(shape, dtype=torch.float32, device=device),
+        bem=torch.zeros(shape, dtype=torch.bool, device=device),
+        bumped=torch.zeros(shape, dtype=torch.bool, device=device),
+    )
+
+
+def reset_maps(state: MapState, mask: torch.Tensor) -> MapState:
+    """Empty the maps of the robots where ``mask`` [B] bool is set (a new episode); the others are kept."""
+    keep = ~mask.to(device=state.aem.device, dtype=torch.bool)[:, None, None]
+    return MapState(aem=state.aem * keep, bem=state.bem & keep, bumped=state.bumped & keep)
+
+
+@dataclass(frozen=True)
+class _Cells:
+    """A batch of map cells, by (row, col) and as flat indices into the flattened [B * S * S] maps."""
+
+    row: torch.Tensor
+    """[B, N] int64 (may lie outside the map)."""
+    col: torch.Tensor
+    """[B, N] int64."""
+    flat: torch.Tensor
+    """[B, N] int64; cells outside the map are clamped onto its border and must be masked by ``in_map``."""
+    in_map: torch.Tensor
+    """[B, N] bool."""
+
+
+def _window_cells(row0: torch.Tensor, col0: torch.Tensor, rows: int, cols: int, size: int) -> _Cells:
+    """The cells of a rows x cols window starting at map cell (row0, col0) [B], row-major."""
+    batch = row0.shape[0]
+    row = (row0[:, None, None] + torch.arange(rows, device=row0.device)[None, :, None]).expand(-1, -1, cols)
+    col = (col0[:, None, None] + torch.arange(cols, device=row0.device)[None, None, :]).expand(-1, rows, -1)
+    row, col = row.reshape(batch, -1), col.reshape(batch, -1)
+    in_map = (row >= 0) & (row < size) & (col >= 0) & (col < size)
+    robot = torch.arange(batch, device=row0.device)[:, None]
+    flat = (robot * size + row.clamp(0, size - 1)) * size + col.clamp(0, size - 1)
+    return _Cells(row=row, col=col, flat=flat, in_map=in_map)
+
+
+def _within(cells: _Cells, xy: torch.Tensor, radius_m: float, map_cfg: MapConfig) -> torch.Tensor:
+    """[B, N] whether the cell centres lie within ``radius_m`` of the odom positions ``xy`` [B, 2]."""
+    x, y = cell_centre_xy(cells.row.double(), cells.col.double(), map_cfg)
+    xy = xy.double()
+    return (x - xy[:, :1]).square() + (y - xy[:, 1:]).square() <= radius_m**2
+
+
+def _footprint_cells(xy: torch.Tensor, radius_m: float, map_cfg: MapConfig) -> tuple[_Cells, torch.Tensor]:
+    """The cells of a square around odom positions ``xy`` [B, 2], and [B, N] whether each is under the disk."""
+    half = math.ceil(radius_m / map_cfg.cell_m + 0.5)
+    row_c, col_c = nearest_cell(xy[:, 0], xy[:, 1], map_cfg)
+    cells = _window_cells(row_c - half, col_c - half, 2 * half + 1, 2 * half + 1, map_cfg.size_cells)
+    return cells, _within(cells, xy, radius_m, map_cfg)
+
+
+def update_maps(
+    state: MapState,
+    frame: ProjectedFrame,
+    pose: torch.Tensor,
+    moved: torch.Tensor,
+    collided: torch.Tensor,
+    attempted_pose: torch.Tensor,
+    robot_cfg: RobotConfig,
+    map_cfg: MapConfig,
+) -> tuple[MapState, torch.Tensor]:
+    """Fold one step into the maps; returns (new maps, [B] int64 count of BEM cells that turned free).
+
+    ``pose`` [B, 3] is the (odom) pose the frame was taken from. ``moved`` [B] bool: the robot stands at a
+    new position, i.e. a translation succeeded or the episode just started (pass True on the first step so
+    the start position gets its visit bonus). ``collided`` [B] bool: a move was refused and the robot stayed
+    at ``pose``; ``attempted_pose`` [B, 3] is where that move would have put it (ignored elsewhere).
+    """
+    size = map_cfg.size_cells
+    batch = state.aem.shape[0]
+    device = state.aem.device
+    window = frame.confidence.shape[-1]
+    seen = _window_cells(frame.row0.to(device), frame.col0.to(device), window, window, size)
+    confidence = frame.confidence.reshape(batch, -1)
+    valid = seen.in_map & frame.observed.reshape(batch, -1)
+    evidence = torch.where(valid, confidence, torch.zeros_like(confidence))
+
+    xy = pose[:, :2].to(device)
+    here, under_robot = _footprint_cells(xy, robot_cfg.radius_m, map_cfg)
+    visited = under_robot & here.in_map & moved.to(device)[:, None]
+    target, under_target = _footprint_cells(attempted_pose[:, :2].to(device), robot_cfg.radius_m, map_cfg)
+    not_reached = ~_within(target, xy, robot_cfg.radius_m, map_cfg)
+    hit = under_target & not_reached & target.in_map & collided.to(device)[:, None]
+
+    indices = torch.cat((seen.flat, here.flat, target.flat), dim=1)
+    values = torch.cat(
+        (evidence, visited.to(evidence.dtype) * map_cfg.visit_bonus, hit.to(evidence.dtype) * -map_cfg.bump_penalty),
+        dim=1,
+    )
+    aem = state.aem.reshape(-1).index_add(0, indices.reshape(-1), values.reshape(-1)).view_as(state.aem)
+
+    free_now = valid & (confidence.detach() > map_cfg.free_threshold)
+    old_bem = state.bem.reshape(-1)
+    newly_free = (free_now & ~old_bem[seen.flat]).sum(dim=1)
+    bem = old_bem.clone()
+    bem[seen.flat[free_now]] = True
+    bumped = state.bumped.reshape(-1).clone()
+    bumped[target.flat[hit]] = True
+    return MapState(aem=aem, bem=bem.view_as(state.bem), bumped=bumped.view_as(state.bumped)), newly_free

@@ -1,0 +1,107 @@
+"""The int8 encodings of the maps and crops that travel as ``nav_msgs/OccupancyGrid``, and their geometry.
+
+Training feeds the policy exactly what the ROS policy node decodes from the crop topics:
+
+* BEM: ternary, ``0`` free, ``100`` known occupied (a refused move's target, ``bumped``), ``-1`` unknown;
+  a bumped cell is occupied even if it was once seen as floor.
+* AEM: the saturating signed code ``round(127 * tanh(a / aem_saturation))`` in [-127, 127]; decoded as
+  ``code / 127`` in [-1, 1]. :func:`policy_input` is that encode->decode in training, with a straight-through
+  gradient, so the policy's input is bit-identical in training and in the ROS node.
+
+All codecs take numpy arrays or torch tensors and return the same kind; numpy goes through the same torch
+operations so both give identical bits. Rounding is torch's (half to even).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import TypeVar
+
+import numpy as np
+import torch
+
+from semantic_exploration.config import MapConfig
+
+FREE = 0
+"""OccupancyGrid value of a free cell."""
+OCCUPIED = 100
+"""OccupancyGrid value of a known-occupied cell."""
+UNKNOWN = -1
+"""OccupancyGrid value of an unknown cell."""
+AEM_CODE_MAX = 127
+"""Largest magnitude of the AEM code."""
+
+ArrayLike = TypeVar("ArrayLike", np.ndarray, torch.Tensor)
+
+
+def _to_tensor(values: np.ndarray | torch.Tensor) -> torch.Tensor:
+    return values if isinstance(values, torch.Tensor) else torch.from_numpy(np.ascontiguousarray(values))
+
+
+def _like(result: torch.Tensor, template: np.ndarray | torch.Tensor) -> np.ndarray | torch.Tensor:
+    return result if isinstance(template, torch.Tensor) else result.numpy()
+
+
+def encode_bem(bem: ArrayLike, bumped: ArrayLike) -> ArrayLike:
+    """int8 OccupancyGrid values of a BEM and its bumped cells (same shapes, bool)."""
+    free, occupied = _to_tensor(bem).bool(), _to_tensor(bumped).bool()
+    codes = torch.full(free.shape, UNKNOWN, dtype=torch.int8, device=free.device)
+    codes = codes.masked_fill(free, FREE).masked_fill(occupied, OCCUPIED)
+    return _like(codes, bem)  # type: ignore[return-value]
+
+
+def decode_bem(codes: ArrayLike) -> tuple[ArrayLike, ArrayLike]:
+    """(free, occupied) bool masks of int8 OccupancyGrid values; anything else is unknown."""
+    values = _to_tensor(codes)
+    return _like(values == FREE, codes), _like(values == OCCUPIED, codes)  # type: ignore[return-value]
+
+
+def encode_aem(aem: ArrayLike, saturation: float) -> ArrayLike:
+    """int8 code ``round(127 * tanh(a / saturation))`` of AEM values (computed in float32)."""
+    values = _to_tensor(aem).float()
+    codes = torch.round(AEM_CODE_MAX * torch.tanh(values / saturation)).to(torch.int8)
+    return _like(codes, aem)  # type: ignore[return-value]
+
+
+def decode_aem_code(codes: ArrayLike) -> ArrayLike:
+    """float32 ``code / 127`` in [-1, 1] of int8 AEM codes."""
+    return _like(_to_tensor(codes).float() / AEM_CODE_MAX, codes)  # type: ignore[return-value]
+
+
+def policy_input(crops: torch.Tensor, saturation: float) -> torch.Tensor:
+    """The policy's input from float AEM crops: forward exactly ``decode_aem_code(encode_aem(crops))``,
+    backward the gradient of ``tanh(crops / saturation)`` (straight through the rounding)."""
+    smooth = torch.tanh(crops / saturation)
+    quantised = decode_aem_code(encode_aem(crops.detach(), saturation))
+    # smooth - smooth.detach() is exactly 0 in the forward pass, so the value is the quantised code itself.
+    return quantised + (smooth - smooth.detach())
+
+
+def map_origin_xy(map_cfg: MapConfig) -> tuple[float, float]:
+    """OccupancyGrid origin (odom-frame corner of cell [0, 0], yaw 0) of the allocentric map."""
+    corner = -map_cfg.size_cells * map_cfg.cell_m / 2.0
+    return corner, corner
+
+
+def crop_grid_geometry(
+    pose: tuple[float, float, float] | np.ndarray, crop_cells: int, scale: int, cell_m: float
+) -> tuple[float, float, float]:
+    """(origin_x, origin_y, origin_yaw) of the OccupancyGrid that shows a crop in place over the odom map.
+
+    The grid's +x axis points to the robot's right and its +y axis forward, so its row 0 is the crop's last
+    (rearmost) row: publish ``crop_to_grid_rows(crop)`` with resolution ``scale * cell_m``. The origin is the
+    rear-left corner of the crop.
+    """
+    x, y, yaw = (float(value) for value in pose)
+    half_extent = (crop_cells / 2.0) * scale * cell_m
+    forward, left = -half_extent, half_extent
+    origin_x = x + math.cos(yaw) * forward - math.sin(yaw) * left
+    origin_y = y + math.sin(yaw) * forward + math.cos(yaw) * left
+    return origin_x, origin_y, yaw - math.pi / 2.0
+
+
+def crop_to_grid_rows(crop: ArrayLike) -> ArrayLike:
+    """A crop [..., C, C] (row 0 ahead) in OccupancyGrid row order (row 0 behind), and back (its own inverse)."""
+    if isinstance(crop, torch.Tensor):
+        return torch.flip(crop, dims=(-2,))
+    return np.ascontiguousarray(crop[..., ::-1, :])
