@@ -3,6 +3,8 @@ egocentric crops, and the trajectory. Uses only what a real robot has (no ground
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 import rclpy
 import torch
@@ -28,8 +30,8 @@ from semantic_exploration.ros.sync import ExactStampSync
 class MapperNode(Node):
     """Keeps one robot's AEM and BEM, exactly as the in-process agent does."""
 
-    def __init__(self) -> None:
-        super().__init__("mapper_node")
+    def __init__(self, **node_options: Any) -> None:
+        super().__init__("mapper_node", **node_options)
         self.preset = declare_preset(self, ("camera", "robot", "map", "network"))
         self.device = declare_device(self)
         self.agent = build_agent(self.preset, device=self.device)

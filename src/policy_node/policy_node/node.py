@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import rclpy
 import torch
 from geometry_msgs.msg import Twist
@@ -10,7 +12,7 @@ from rclpy.node import Node
 
 from semantic_exploration.actions import twist_of_action
 from semantic_exploration.agent import build_agent, select_actions
-from semantic_exploration.mapping.occupancy import crop_from_grid_rows
+from semantic_exploration.mapping.occupancy import crop_to_grid_rows
 from semantic_exploration.ros import convert, qos, topics
 from semantic_exploration.ros.node_main import spin
 from semantic_exploration.ros.parameters import (
@@ -26,8 +28,8 @@ from semantic_exploration.ros.sync import ExactStampSync
 class PolicyNode(Node):
     """Runs the shared actor-critic on the crops of each frame."""
 
-    def __init__(self) -> None:
-        super().__init__("policy_node")
+    def __init__(self, **node_options: Any) -> None:
+        super().__init__("policy_node", **node_options)
         self.preset = declare_preset(self, ("camera", "map", "network"))
         self.device = declare_device(self)
         checkpoint = declare_checkpoint(self)
@@ -51,7 +53,7 @@ class PolicyNode(Node):
         except convert.BadMessage as error:
             self.get_logger().warning(f"{topic}: {error}; dropped")
             return
-        frame, warning = self.sync.add(topic, convert.stamp_ns(msg.header.stamp), crop_from_grid_rows(grid))
+        frame, warning = self.sync.add(topic, convert.stamp_ns(msg.header.stamp), crop_to_grid_rows(grid))
         if warning:
             self.get_logger().warning(warning)
         if frame is None:

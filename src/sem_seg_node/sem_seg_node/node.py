@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import rclpy
 import torch
 from rclpy.node import Node
@@ -16,8 +18,8 @@ from semantic_exploration.ros.parameters import declare, declare_checkpoint, dec
 class SemSegNode(Node):
     """Runs the shared segmentation network on every camera frame."""
 
-    def __init__(self) -> None:
-        super().__init__("sem_seg_node")
+    def __init__(self, **node_options: Any) -> None:
+        super().__init__("sem_seg_node", **node_options)
         self.preset = declare_preset(self, ("camera", "map", "network"))
         self.device = declare_device(self)
         checkpoint = declare_checkpoint(self)

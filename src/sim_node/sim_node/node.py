@@ -7,6 +7,8 @@ Lock-step by default: the next frame is published right after the action it foll
 
 from __future__ import annotations
 
+from typing import Any
+
 import sys
 from dataclasses import dataclass
 
@@ -47,8 +49,8 @@ class FrameRecord:
 class SimNode(Node):
     """One simulated robot in a procedural building."""
 
-    def __init__(self) -> None:
-        super().__init__("sim_node")
+    def __init__(self, **node_options: Any) -> None:
+        super().__init__("sim_node", **node_options)
         self.preset = declare_preset(self, ("camera", "robot", "map", "train"))
         self.seed = declare_seed(self)
         split = str(declare(self, "split", "test", "Building split: 'train', 'val' or 'test'."))

@@ -1,0 +1,7 @@
+"""Test-session settings: DDS traffic stays on this machine, in a domain of its own."""
+
+import os
+
+# Keep every DDS packet on loopback and away from other test sessions on the same machine.
+os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+os.environ.setdefault("ROS_DOMAIN_ID", str(1 + os.getpid() % 200))

@@ -1,0 +1,84 @@
+"""The whole graph, one node per process over DDS, against the in-process agent loop."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import rclpy
+import torch
+from exploration_msgs.msg import ExplorationStatus
+from geometry_msgs.msg import Twist
+from nav_msgs.msg import OccupancyGrid
+from ros_harness import Harness
+
+from semantic_exploration.actions import action_from_twist
+from semantic_exploration.agent import build_agent
+from semantic_exploration.config import LITE, with_overrides
+from semantic_exploration.evaluation.rollout import policy_actions, run_episodes
+from semantic_exploration.mapping.occupancy import decode_bem
+from semantic_exploration.ros import convert, qos
+from semantic_exploration.sim.env import ExplorationVectorEnv
+
+OVERRIDES = {
+    "camera.width": 32, "camera.height": 32, "map.size_cells": 321, "map.crop_cells": 33,
+    "map.projection_range_m": 3.0, "train.episode_steps": 25,
+}  # fmt: skip
+SEED = 7
+
+pytestmark = pytest.mark.ros
+
+
+def params_file(tmp_path: Path) -> Path:
+    lines = ["/**:", "  ros__parameters:", "    preset: lite", f"    seed: {SEED}"]
+    lines += [f"    {key}: {value}" for key, value in OVERRIDES.items()]
+    lines += ["sim_node:", "  ros__parameters:", "    split: test", "    building_pool: 1", "    episodes: 1"]
+    lines += ["    startup_delay_s: 1.0"]
+    path = tmp_path / "graph.yaml"
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def run_graph(tmp_path: Path) -> tuple[list[int], np.ndarray, list[ExplorationStatus]]:
+    """Launch the four nodes; return the actions they took, the final BEM and the status messages."""
+    rclpy.init()
+    harness = Harness()
+    twists = harness.collect(Twist, "/cmd_vel", qos.LOCKSTEP)
+    maps = harness.collect(OccupancyGrid, "/map", qos.LATCHED_MAP)
+    statuses = harness.collect(ExplorationStatus, "/exploration/status", qos.LOCKSTEP)
+    launcher = subprocess.Popen(
+        [str(Path(sys.executable).parent / "explore-launch"), "--params", str(params_file(tmp_path)), "--timeout", "150"]
+    )
+    try:
+        harness.spin_until(lambda: launcher.poll() is not None, timeout_s=180)
+        harness.spin_for(0.5)
+    finally:
+        if launcher.poll() is None:
+            launcher.kill()
+        for node in harness.nodes:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    assert launcher.returncode == 0, "the graph did not finish its episode"
+    actions = [action_from_twist(t.linear.x, t.linear.y, t.angular.z) for t in twists]
+    free, _ = decode_bem(convert.array_from_occupancy_grid(maps[-1]))
+    return actions, free, statuses
+
+
+def test_graph_reproduces_the_in_process_episode(tmp_path: Path) -> None:
+    actions, graph_free, statuses = run_graph(tmp_path)
+
+    preset = with_overrides(LITE, OVERRIDES)
+    agent = build_agent(preset, seed=SEED)
+    env = ExplorationVectorEnv(preset, num_envs=1, split="test", building_pool=1)
+    torch.set_num_threads(1)
+    episode = run_episodes(agent, env, seed=SEED, choose=policy_actions(), generator=torch.Generator().manual_seed(SEED))
+
+    assert actions == episode.actions[0].tolist()
+    np.testing.assert_array_equal(graph_free, episode.bem[0])
+    final = statuses[-1]
+    assert final.step == OVERRIDES["train.episode_steps"]
+    assert final.score_m2 == pytest.approx(float(episode.score_m2[0]), abs=1e-3)
+    assert final.explored_free_area_m2 > 0

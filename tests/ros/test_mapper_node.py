@@ -1,0 +1,77 @@
+"""mapper_node's callbacks: confidence + odometry + move feedback in, the library's maps and crops out."""
+
+import math
+
+import numpy as np
+import torch
+from exploration_msgs.msg import MoveFeedback
+from mapper_node.node import MapperNode
+from nav_msgs.msg import OccupancyGrid, Odometry, Path
+from ros_harness import TINY, Harness
+from sensor_msgs.msg import Image
+
+from semantic_exploration.actions import Action
+from semantic_exploration.agent import NO_ACTION, MoveReport, build_agent
+from semantic_exploration.config import LITE, with_overrides
+from semantic_exploration.mapping.occupancy import crop_to_grid_rows, encode_aem, encode_bem
+from semantic_exploration.ros import convert, qos
+
+PRESET = with_overrides(
+    LITE,
+    {"camera.width": 32, "camera.height": 32, "map.size_cells": 161, "map.crop_cells": 33,
+     "map.projection_range_m": 2.0},
+)  # fmt: skip
+
+
+def test_maps_match_the_library_and_bad_input_is_dropped(ros: Harness) -> None:
+    ros.add(MapperNode(cli_args=["--ros-args", *TINY]))
+    maps = ros.collect(OccupancyGrid, "/map", qos.LATCHED_MAP)
+    aems = ros.collect(OccupancyGrid, "/aem", qos.LATCHED_MAP)
+    crops = {s: ros.collect(OccupancyGrid, f"/policy/crop_s{s}", qos.LOCKSTEP) for s in (1, 5)}
+    paths = ros.collect(Path, "/trajectory", qos.LATCHED_MAP)
+    conf_pub = ros.probe.create_publisher(Image, "/floor_confidence", qos.LOCKSTEP)
+    odom_pub = ros.probe.create_publisher(Odometry, "/odom", qos.LOCKSTEP)
+    feedback_pub = ros.probe.create_publisher(MoveFeedback, "/base/move_feedback", qos.LOCKSTEP)
+    for pub in (conf_pub, odom_pub, feedback_pub):
+        ros.wait_for_subscribers(pub)
+
+    rng = np.random.default_rng(0)
+    frames = [  # (confidence, pose, action, collided, episode start)
+        (rng.random((32, 32), dtype=np.float32), np.array([0.0, 0.0, 0.0]), NO_ACTION, False, True),
+        (rng.random((32, 32), dtype=np.float32), np.array([0.4, 0.0, 0.0]), int(Action.FORWARD), False, False),
+        (rng.random((32, 32), dtype=np.float32), np.array([0.4, 0.0, math.pi / 2]), int(Action.TURN_LEFT), False, False),
+        (rng.random((32, 32), dtype=np.float32), np.array([0.4, 0.0, math.pi / 2]), int(Action.FORWARD), True, False),
+    ]  # fmt: skip
+    agent = build_agent(PRESET)
+    expected = agent.init_maps(1)
+    for index, (confidence, pose, action, collided, start) in enumerate(frames):
+        header = convert.header(convert.stamp_of_ns(1_000 + index), "odom")
+        if index == 1:  # bad inputs first: a NaN pose and a mis-sized confidence image are dropped
+            bad = convert.odometry_msg(pose, header)
+            bad.pose.pose.position.y = float("nan")
+            odom_pub.publish(bad)
+            conf_pub.publish(convert.image_msg(confidence[:8], "32FC1", header))
+            ros.spin_for(0.2)
+        feedback = MoveFeedback(header=header, step=index, collided=collided, episode_start=start)
+        feedback.action = MoveFeedback.NO_ACTION if action == NO_ACTION else action
+        feedback_pub.publish(feedback)
+        odom_pub.publish(convert.odometry_msg(pose, header))
+        conf_pub.publish(convert.image_msg(confidence, "32FC1", header))
+        assert ros.spin_until(lambda n=index: len(crops[5]) > n and len(maps) > n), f"no output for frame {index}"
+        move = MoveReport(torch.tensor([action]), torch.tensor([collided]), torch.tensor([start]))
+        with torch.no_grad():
+            expected, _, policy_input = agent.map_step(
+                expected, torch.from_numpy(confidence)[None], torch.from_numpy(pose)[None], move
+            )
+        np.testing.assert_array_equal(
+            convert.array_from_occupancy_grid(maps[index]), encode_bem(expected.bem[0].numpy(), expected.bumped[0].numpy())
+        )
+        np.testing.assert_array_equal(
+            convert.array_from_occupancy_grid(aems[index]), encode_aem(expected.aem[0].numpy(), 40.0)
+        )
+        for scale_index, scale in enumerate((1, 5)):
+            grid = crop_to_grid_rows(convert.array_from_occupancy_grid(crops[scale][index]))
+            np.testing.assert_array_equal(grid, torch.round(policy_input[0, scale_index] * 127).to(torch.int8).numpy())
+    assert expected.bumped.any()  # the refused move was marked
+    assert len(paths[-1].poses) == len(frames)
+    assert maps[-1].header.frame_id == "odom" and maps[-1].info.resolution == np.float32(0.05)
