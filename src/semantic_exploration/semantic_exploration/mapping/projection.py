@@ -18,7 +18,7 @@ import math
 from dataclasses import dataclass
 
 import torch
-import torch.nn.functional as F
+from torch.nn.functional import grid_sample
 
 from semantic_exploration.config import CameraConfig, MapConfig
 from semantic_exploration.mapping.grid import cell_centre_xy, nearest_cell
@@ -106,7 +106,7 @@ class FloorProjector:
         grid_u = 2.0 * u.clamp(0.0, width - 1) / max(width - 1, 1) - 1.0
         grid_v = 2.0 * v.clamp(0.0, height - 1) / max(height - 1, 1) - 1.0
         grid = torch.stack((grid_u, grid_v), dim=-1).to(dtype)
-        sampled = F.grid_sample(confidence[:, None], grid, mode="bilinear", padding_mode="border", align_corners=True)[
+        sampled = grid_sample(confidence[:, None], grid, mode="bilinear", padding_mode="border", align_corners=True)[
             :, 0
         ]
         return ProjectedFrame(

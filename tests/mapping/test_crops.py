@@ -1,0 +1,128 @@
+"""Egocentric crops: orientation, exactness on the 40 cm / 90 deg lattice, block means, borders, gradients."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import pytest
+import torch
+from torch.nn.functional import avg_pool2d, pad
+
+from semantic_exploration.config import LITE
+from semantic_exploration.mapping.crops import egocentric_crops
+
+MAP = dataclasses.replace(LITE.map, size_cells=161, crop_cells=33, crop_scales=(1, 3, 5))
+CENTRE = (MAP.size_cells - 1) // 2
+MID = (MAP.crop_cells - 1) // 2
+
+
+def random_map(seed: int = 0) -> torch.Tensor:
+    return torch.randn((1, MAP.size_cells, MAP.size_cells), generator=torch.Generator().manual_seed(seed))
+
+
+def cell_of(x: float, y: float) -> tuple[int, int]:
+    return round(y / MAP.cell_m) + CENTRE, round(x / MAP.cell_m) + CENTRE
+
+
+def blob_map(x: float, y: float) -> torch.Tensor:
+    """A map with a 3 x 3 obstacle (negative AEM) around odom point (x, y)."""
+    aem = torch.zeros((1, MAP.size_cells, MAP.size_cells))
+    row, col = cell_of(x, y)
+    aem[0, row - 1 : row + 2, col - 1 : col + 2] = -20.0
+    return aem
+
+
+@pytest.mark.parametrize("yaw_deg", [0, 90, 180, 270])
+def test_obstacles_ahead_and_left_appear_at_top_and_left(yaw_deg: int) -> None:
+    x, y, yaw = 0.4, -0.8, math.radians(yaw_deg)
+    pose = torch.tensor([[x, y, yaw]])
+    ahead = egocentric_crops(blob_map(x + 0.6 * math.cos(yaw), y + 0.6 * math.sin(yaw)), pose, MAP)[0]
+    left = egocentric_crops(blob_map(x - 0.6 * math.sin(yaw), y + 0.6 * math.cos(yaw)), pose, MAP)[0]
+    for crop in ahead:
+        rows, cols = torch.nonzero(crop < 0.5 * crop.min(), as_tuple=True)
+        assert len(rows) > 0 and (rows < MID).all() and (cols - MID).abs().max() <= 1
+    for crop in left:
+        rows, cols = torch.nonzero(crop < 0.5 * crop.min(), as_tuple=True)
+        assert len(rows) > 0 and (cols < MID).all() and (rows - MID).abs().max() <= 1
+
+
+def lattice_pose(steps_x: int, steps_y: int, quarter_turns: int) -> torch.Tensor:
+    """A pose reached with perfect odometry: float32 sums of 40 cm steps and 90 deg turns."""
+    pose = torch.zeros(3)
+    for _ in range(abs(steps_x)):
+        pose = pose + torch.tensor([0.4 * math.copysign(1, steps_x), 0.0, 0.0])
+    for _ in range(abs(steps_y)):
+        pose = pose + torch.tensor([0.0, 0.4 * math.copysign(1, steps_y), 0.0])
+    for _ in range(quarter_turns):
+        pose = pose + torch.tensor([0.0, 0.0, math.pi / 2])
+    return pose[None]
+
+
+@pytest.mark.parametrize("quarter_turns", [0, 1, 2, 3])
+def test_turning_left_rotates_the_crops_exactly(quarter_turns: int) -> None:
+    aem = random_map()
+    before = egocentric_crops(aem, lattice_pose(2, -3, quarter_turns), MAP)
+    after = egocentric_crops(aem, lattice_pose(2, -3, quarter_turns + 1), MAP)
+    # A left turn swings the world clockwise in the robot's view.
+    assert torch.equal(after, torch.rot90(before, k=-1, dims=(-2, -1)))
+
+
+@pytest.mark.parametrize("quarter_turns", [0, 1, 2, 3])
+def test_moving_the_robot_equals_moving_the_world_exactly(quarter_turns: int) -> None:
+    aem = torch.zeros((1, MAP.size_cells, MAP.size_cells))
+    aem[:, 40:120, 40:120] = random_map()[:, 40:120, 40:120]
+    start = lattice_pose(0, 0, quarter_turns)
+    yaw = float(start[0, 2])
+    step = torch.tensor([[0.4 * math.cos(yaw), 0.4 * math.sin(yaw), 0.0]])
+    moved = egocentric_crops(aem, start + step, MAP)
+    shift = (-round(math.sin(yaw)) * 8, -round(math.cos(yaw)) * 8)  # (rows, cols) the world moves instead
+    world_moved = egocentric_crops(torch.roll(aem, shifts=shift, dims=(1, 2)), start, MAP)
+    assert torch.equal(moved, world_moved)
+    # At scale 1 a 40 cm step is 8 crop rows: the old crop slides down.
+    before = egocentric_crops(aem, start, MAP)
+    assert torch.equal(moved[0, 0, 8:], before[0, 0, :-8])
+
+
+def test_lattice_crops_are_block_means() -> None:
+    aem = random_map(1)
+    pose = lattice_pose(-1, 2, 0)
+    crops = egocentric_crops(aem, pose, MAP)[0]
+    row, col = cell_of(float(pose[0, 0]), float(pose[0, 1]))
+    steps = MID - torch.arange(MAP.crop_cells)
+    for crop, scale in zip(crops, MAP.crop_scales, strict=True):
+        outside_is_zero = pad(aem, (MAP.size_cells,) * 4)
+        padded = avg_pool2d(outside_is_zero[:, None], scale, stride=1, padding=scale // 2)[0, 0]
+        # At yaw 0, crop rows go from ahead (+x, columns) and crop columns from the left (+y, rows).
+        expected = padded[MAP.size_cells + row + scale * steps[None, :], MAP.size_cells + col + scale * steps[:, None]]
+        torch.testing.assert_close(crop, expected, rtol=0, atol=1e-5)
+
+
+def test_off_lattice_poses_interpolate_bilinearly() -> None:
+    aem = random_map(2).expand(3, -1, -1)
+    crops = egocentric_crops(aem, torch.tensor([[0.0, 0.0, 0.0], [0.025, 0.0, 0.0], [0.05, 0.0, 0.0]]), MAP)
+    torch.testing.assert_close(crops[1], (crops[0] + crops[2]) / 2, rtol=0, atol=1e-5)
+    turned = egocentric_crops(aem[:1], torch.tensor([[0.0, 0.0, 0.3]]), MAP)
+    assert not torch.equal(turned[0], crops[0])
+    assert turned[0, :, MID, MID].allclose(crops[0, :, MID, MID])  # the robot's own cell does not move
+
+
+def test_outside_the_map_reads_unknown() -> None:
+    aem = torch.ones((2, MAP.size_cells, MAP.size_cells))
+    edge = (MAP.size_cells // 2) * MAP.cell_m
+    crops = egocentric_crops(aem, torch.tensor([[edge, 0.0, 0.0], [3 * edge, 0.0, 0.0]]), MAP)
+    at_edge = crops[0, 0]
+    assert float(at_edge[: MID - 1].abs().max()) == 0.0  # ahead is beyond the east edge
+    assert bool((at_edge[MID + 1 :] == 1.0).all())
+    assert float(crops[1].abs().max()) == 0.0
+
+
+def test_crops_are_differentiable_and_accept_the_bem() -> None:
+    aem = random_map(3).requires_grad_(True)
+    pose = torch.tensor([[0.1, -0.2, 1.0]])
+    egocentric_crops(aem, pose, MAP).sum().backward()
+    assert aem.grad is not None and float(aem.grad.abs().sum()) > 0
+    bem = random_map(4) > 0
+    fractions = egocentric_crops(bem, lattice_pose(1, 1, 1), MAP)
+    assert fractions.dtype == torch.float32 and float(fractions.min()) >= 0 and float(fractions.max()) <= 1
+    assert torch.equal(fractions, egocentric_crops(bem.float(), lattice_pose(1, 1, 1), MAP))
