@@ -47,5 +47,5 @@ bench: venv
 
 clean:
 	rm -rf $(VENV) build .pytest_cache .ruff_cache
-	find src -depth -type d \( -name '*.egg-info' -o -name __pycache__ \) -prune -exec rm -rf {} +
-	find tests benchmarks -depth -type d -name __pycache__ -prune -exec rm -rf {} + 2>/dev/null || true
+	rm -rf src/*/build src/*/*.egg-info
+	find src tests $(wildcard benchmarks) -type d -name __pycache__ -prune -exec rm -rf {} +

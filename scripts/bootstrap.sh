@@ -250,7 +250,8 @@ if stamp_ok verify "$VERIFY_HASH"; then
   say "verify: already verified"
 else
   say "verify: exploration_msgs import + rclpy publish/subscribe round trip, with no extra env vars"
-  vpy_clean - <<'PY'
+  # Discovery kept on loopback: the check must not talk to (or hear from) other hosts.
+  ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST vpy_clean - <<'PY'
 import importlib.util
 import os
 import sys
