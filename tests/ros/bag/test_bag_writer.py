@@ -14,7 +14,8 @@ import yaml
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import PoseStamped, Twist
 from mcap.reader import make_reader
-from nav_msgs.msg import OccupancyGrid, Odometry, Path as PathMsg
+from nav_msgs.msg import OccupancyGrid, Odometry
+from nav_msgs.msg import Path as PathMsg
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message, serialize_message
 from rosgraph_msgs.msg import Clock
@@ -254,9 +255,8 @@ def test_qos_profiles_round_trip_and_adapt() -> None:
 
 
 def test_writer_refuses_existing_bag_and_unknown_topic(tmp_path: Path) -> None:
-    with BagWriter(tmp_path / "bag") as writer:
-        with pytest.raises(KeyError):
-            writer.write("/never_added", b"", 0)
+    with BagWriter(tmp_path / "bag") as writer, pytest.raises(KeyError):
+        writer.write("/never_added", b"", 0)
     with pytest.raises(FileExistsError):
         BagWriter(tmp_path / "bag")
 

@@ -74,10 +74,13 @@ class Player(Node):
         self.published_count = 0
 
     def wait_for_subscribers(self, count: int = 1, timeout_s: float = 5.0) -> bool:
-        """Wait until every topic publisher has ``count`` matched subscriptions; False on timeout."""
+        """Wait until every publisher (/clock included) has ``count`` matched subscriptions; False on timeout."""
+        publishers = list(self.publishers_by_topic.values())
+        if self._clock_publisher is not None:
+            publishers.append(self._clock_publisher)
         deadline = time.monotonic() + timeout_s
         while time.monotonic() < deadline:
-            if all(pub.get_subscription_count() >= count for pub in self.publishers_by_topic.values()):
+            if all(publisher.get_subscription_count() >= count for publisher in publishers):
                 return True
             time.sleep(0.01)
         return False

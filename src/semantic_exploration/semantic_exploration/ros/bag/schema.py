@@ -34,7 +34,7 @@ _TYPE_WITH_NAMESPACE = re.compile(rf"^({_ROS_NAME})/({_ROS_NAME})/({_ROS_NAME})$
 _MAX_RECURSION_DEPTH = 50
 
 
-class MessageDefinitionNotFound(LookupError):
+class MessageDefinitionNotFoundError(LookupError):
     """No installed ``.msg`` or ``.idl`` file defines the requested type."""
 
 
@@ -93,7 +93,7 @@ def package_share_directory(package: str) -> Path:
     for candidate in _share_directory_candidates(package):
         if candidate.is_dir():
             return candidate
-    raise MessageDefinitionNotFound(f"package {package!r} has no share directory")
+    raise MessageDefinitionNotFoundError(f"package {package!r} has no share directory")
 
 
 @functools.cache
@@ -103,7 +103,7 @@ def _load_definition_file(type_name: str, extension: str) -> str:
     try:
         return path.read_text(encoding="utf-8")
     except OSError as error:
-        raise MessageDefinitionNotFound(f"no {extension} file for {type_name} ({path})") from error
+        raise MessageDefinitionNotFoundError(f"no {extension} file for {type_name} ({path})") from error
 
 
 def _dependencies(text: str, extension: str, package: str) -> list[str]:
@@ -144,11 +144,11 @@ def _full_text(root_type: str, extension: str) -> str:
 def message_definition(type_name: str) -> MessageDefinition:
     """The schema rosbag2 would store for ``type_name`` (``pkg/msg/Type``): ``.msg`` text, else ``.idl`` text.
 
-    Raises ``MessageDefinitionNotFound`` when neither is installed and ``ValueError`` for a malformed name.
+    Raises ``MessageDefinitionNotFoundError`` when neither is installed and ``ValueError`` for a malformed name.
     """
     try:
         return MessageDefinition("ros2msg", _full_text(type_name, ".msg"))
-    except MessageDefinitionNotFound:
+    except MessageDefinitionNotFoundError:
         return MessageDefinition("ros2idl", _full_text(type_name, ".idl"))
 
 
@@ -162,7 +162,7 @@ def type_description_hash(type_name: str) -> str:
     try:
         path = package_share_directory(package) / namespace / f"{name}.json"
         description = json.loads(path.read_text(encoding="utf-8"))
-    except (MessageDefinitionNotFound, OSError, ValueError):
+    except (MessageDefinitionNotFoundError, OSError, ValueError):
         return ""
     wanted = f"{package}/{namespace}/{name}"
     for entry in description.get("type_hashes", []):

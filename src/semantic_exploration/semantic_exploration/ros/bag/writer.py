@@ -22,7 +22,7 @@ from semantic_exploration.ros.bag.metadata import (
 from semantic_exploration.ros.bag.reader import metadata_from_mcap
 from semantic_exploration.ros.bag.schema import (
     MessageDefinition,
-    MessageDefinitionNotFound,
+    MessageDefinitionNotFoundError,
     message_definition,
     normalize_type_name,
 )
@@ -147,7 +147,7 @@ class BagWriter:
             if definition is None:
                 try:
                     definition = message_definition(type_name)
-                except MessageDefinitionNotFound as error:
+                except MessageDefinitionNotFoundError as error:
                     _LOG.warning("no message definition for %s (%s): its schema will be empty", type_name, error)
                     definition = MessageDefinition("unknown", "")
             schema = definition
