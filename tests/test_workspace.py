@@ -51,6 +51,8 @@ MOVE_FEEDBACK_FIELDS = {
     "collided": "boolean",
     "episode_start": "boolean",
 }
+# Optional later additions to MoveFeedback (by the sim/mapper engineers), with their required types.
+MOVE_FEEDBACK_OPTIONAL_FIELDS = {"episode_end": "boolean"}
 
 
 def _manifest(path: Path) -> ET.Element:
@@ -175,7 +177,11 @@ def test_exploration_status_definition() -> None:
 def test_move_feedback_definition() -> None:
     from exploration_msgs.msg import MoveFeedback
 
-    assert MoveFeedback.get_fields_and_field_types() == MOVE_FEEDBACK_FIELDS
+    fields = MoveFeedback.get_fields_and_field_types()
+    assert list(fields)[: len(MOVE_FEEDBACK_FIELDS)] == list(MOVE_FEEDBACK_FIELDS)
+    assert {name: fields[name] for name in MOVE_FEEDBACK_FIELDS} == MOVE_FEEDBACK_FIELDS
+    extra = {name: kind for name, kind in fields.items() if name not in MOVE_FEEDBACK_FIELDS}
+    assert extra.items() <= MOVE_FEEDBACK_OPTIONAL_FIELDS.items(), f"unexpected MoveFeedback fields {extra}"
     assert MoveFeedback.NO_ACTION == 255
     msg = MoveFeedback()
     assert msg.collided is False and msg.episode_start is False
