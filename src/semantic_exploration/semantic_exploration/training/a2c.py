@@ -1,0 +1,563 @@
+"""explore-train: end-to-end n-step advantage actor-critic (synchronous A3C) over a batch of simulated robots.
+
+One file, read top to bottom (in the spirit of cleanrl's ``ppo_atari.py``):
+
+1. ``Args``: every knob of a run, one line of doc each (``explore-train --help`` prints them).
+2. The rollout: for t = 0..n-1 the policy acts on the crops of the current frame, the simulator renders
+   the next frame, and the agent processes it (segmentation -> floor projection -> AEM/BEM -> crops).
+   The reward of action a_t is computed from that next frame: BEM cells it turned free, pixels its
+   segmentation calls floor that are not, and whether a_t collided. The graph is kept over the whole
+   rollout, so the policy gradient reaches the segmenter through the floor confidence written into the
+   AEM (and through the AEM over later steps); the maps are detached between rollouts.
+3. Episode ends: the env truncates every ``episode_steps`` and resets in the same step, returning the last
+   frame as ``info['final_obs']``. That frame yields the reward of the last action; the episode is then
+   treated as finished (**bootstrap value 0**: the horizon is fixed and part of the task), and the new
+   episode's first frame is processed on empty maps to give the next action's crops.
+4. The update: n-step returns ``R_t = r_t + gamma R_{t+1}`` from ``V(s_n)``, advantage ``R_t - V(s_t)``,
+   ``loss = policy + value_coef * value - entropy_coef * entropy + seg_coef * cross-entropy`` (the
+   segmentation loss on the simulator's super-class labels of every processed frame), gradients averaged
+   over ranks, clipped to ``max_grad_norm``, one Adam step.
+
+Resumability. A rollout's state (simulator poses, maps) is not saved, so training runs in *segments* of
+``checkpoint_every`` updates: at the first update of every segment the env is reset with a seed derived from
+``(seed, rank, update)`` and the maps are emptied. A straight run does exactly the same, so resuming from a
+checkpoint taken at a segment boundary reproduces the straight run bit for bit (same thread count). The
+checkpoint holds the weights, Adam's state, each rank's torch CPU RNG state and action-sampling generator
+state; the env's numpy generators need not be saved because the env is reseeded at the boundary. With the
+defaults a segment is 50 updates x 20 steps = 1000 steps = 5 whole 200-step episodes, so the reseeding
+never cuts an episode. The checkpoint written at the very end may sit inside a segment: resuming from it
+continues correctly but from a fresh reset there.
+
+Multi-process: ``torchrun --nproc_per_node K -m semantic_exploration.training.a2c ...``; every rank owns
+``num_envs`` robots with its own seeds, rank 0 logs, validates and checkpoints (see :mod:`.distributed`).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import math
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, TypeVar
+
+import numpy as np
+import torch
+from torch.distributions import Categorical
+from torch.nn.functional import cross_entropy, mse_loss
+
+from semantic_exploration.agent import NO_ACTION, ExplorationAgent, MoveReport, build_agent, select_actions
+from semantic_exploration.config import SECTIONS, Preset, field_docs, get_preset, with_overrides
+from semantic_exploration.mapping.maps import MapState
+from semantic_exploration.sim.env import ExplorationVectorEnv
+from semantic_exploration.training.checkpoint import (
+    CheckpointError,
+    check_preset,
+    load_agent_part,
+    load_checkpoint,
+    load_module_weights,
+    preset_fingerprint,
+    save_checkpoint,
+)
+from semantic_exploration.training.distributed import (
+    DistContext,
+    average_float_buffers,
+    average_gradients,
+    broadcast_module,
+    gather_objects,
+    init_distributed,
+    mean_over_ranks,
+    shutdown_distributed,
+)
+from semantic_exploration.training.metrics import JsonlLog, ProgressBar, SectionTimer, plot_curves, read_jsonl
+from semantic_exploration.training.rewards import RewardTerms, exploration_reward
+
+Obs = dict[str, torch.Tensor]
+ArgsT = TypeVar("ArgsT")
+
+
+@dataclass
+class Args:
+    """One training run."""
+
+    preset: str = "lite"
+    """Preset name ('lite' or 'paper')."""
+    override: list[str] = field(default_factory=list)
+    """Preset overrides 'section.field=value' (e.g. camera.width=32); they become part of the checkpoint's preset."""
+    total_steps: int = 2_000_000
+    """Env steps to train for, summed over all robots of all ranks (rounded up to whole updates)."""
+    seed: int = 0
+    """Seed of the weights, the env resets and the action sampling."""
+    num_envs: int = 0
+    """Robots per rank; 0 takes the preset's train.num_envs."""
+    building_pool: int = 8
+    """Train buildings each rank's env draws its episodes from."""
+    device: str = "cpu"
+    """'cpu' or 'cuda' (each torchrun rank takes cuda:LOCAL_RANK)."""
+    run_dir: str = "runs/a2c"
+    """Where the log (train.jsonl), the curves (reward.png) and the checkpoints go."""
+    checkpoint_every: int = 50
+    """Updates per segment: a checkpoint is written and the env reseeded from (seed, rank, update) at each boundary."""
+    eval_every: int = 100
+    """Updates between validation runs on 'val' buildings (0: only at the end)."""
+    eval_envs: int = 8
+    """Robots (one episode each) per validation run; 0 disables validation."""
+    eval_greedy: bool = False
+    """Validate with the most likely action instead of sampling."""
+    resume: str = ""
+    """Checkpoint to continue from (weights, optimiser, RNG states, step and update counters)."""
+    init_from: str = ""
+    """Pre-trained segmentation checkpoint (explore-pretrain-seg) to initialise the segmenter from."""
+    threads: int = 2
+    """torch intra-op threads per rank."""
+    plot_every: int = 25
+    """Updates between redraws of reward.png."""
+    progress: bool = True
+    """Draw a progress bar with ETA on stderr (rank 0)."""
+
+
+@dataclass
+class Carry:
+    """What one rollout hands to the next: the state after the last processed frame."""
+
+    maps: MapState
+    """Maps after that frame (detached at the rollout boundary)."""
+    crops: torch.Tensor
+    """Its policy input, on which the next action is chosen."""
+    episode_return: torch.Tensor
+    """[N] reward summed since the episode began."""
+    episode_free_cells: torch.Tensor
+    """[N] BEM cells turned free since the episode began."""
+
+
+@dataclass
+class Advance:
+    """The outcome of one action: the next frame processed, and its reward."""
+
+    terms: RewardTerms
+    """Reward of the action, per robot."""
+    seg_ce: torch.Tensor
+    """[M] mean segmentation cross-entropy of every frame processed (M = N, plus one per new episode)."""
+    maps: MapState
+    """Maps after the frame (empty-started where a new episode began)."""
+    crops: torch.Tensor
+    """Policy input for the next action."""
+    ended: torch.Tensor
+    """[N] bool: the action ended its robot's episode."""
+
+
+def n_step_returns(rewards: torch.Tensor, ended: torch.Tensor, bootstrap: torch.Tensor, gamma: float) -> torch.Tensor:
+    """Discounted n-step returns [T, N] of rewards [T, N], cut where ``ended`` [T, N] (the episode ended after
+    step t, so nothing after it counts) and bootstrapped from ``bootstrap`` [N] = V(s_T) otherwise."""
+    returns = torch.empty_like(rewards)
+    running = bootstrap
+    for t in reversed(range(rewards.shape[0])):
+        running = rewards[t] + gamma * running * (~ended[t]).to(rewards.dtype)
+        returns[t] = running
+    return returns
+
+
+ACTION_STREAM, RESET_STREAM = 0, 1
+"""Keys that keep the seeds derived for action sampling and for env resets apart."""
+
+
+def derive_seed(seed: int, rank: int, stream: int, update: int = 0) -> int:
+    """A 32-bit seed for one purpose (``stream``) of one rank, e.g. the env reset of the segment at ``update``."""
+    return int(np.random.SeedSequence([seed, rank, stream, update]).generate_state(1)[0])
+
+
+def _move_report(obs: Obs, last_actions: torch.Tensor, device: torch.device) -> MoveReport:
+    """The base's report of the move that produced ``obs`` (NO_ACTION where an episode starts)."""
+    starts = obs["episode_start"].to(torch.bool).cpu()
+    actions = torch.where(starts, torch.full_like(last_actions, NO_ACTION), last_actions)
+    return MoveReport(actions.to(device), obs["collided"].to(torch.bool).to(device), starts.to(device))
+
+
+def _select_rows(obs: Obs, rows: torch.Tensor) -> Obs:
+    """The robots ``rows`` of a batched observation."""
+    return {key: value[rows.to(value.device)] for key, value in obs.items()}
+
+
+def _where_rows(mask: torch.Tensor, chosen: Obs, other: Obs) -> Obs:
+    """Per robot, ``chosen`` where ``mask`` [N] is set and ``other`` elsewhere (same keys)."""
+    merged = {}
+    for key, value in other.items():
+        rows = mask.to(value.device).view(-1, *([1] * (value.dim() - 1)))
+        merged[key] = torch.where(rows, chosen[key].to(value.device), value)
+    return merged
+
+
+def _merge_maps(maps: MapState, rows: torch.Tensor, replacement: MapState) -> MapState:
+    """``maps`` with the robots ``rows`` replaced (differentiably for the AEM)."""
+    rows = rows.to(maps.aem.device)
+    return MapState(
+        aem=maps.aem.index_copy(0, rows, replacement.aem),
+        bem=maps.bem.index_copy(0, rows, replacement.bem),
+        bumped=maps.bumped.index_copy(0, rows, replacement.bumped),
+    )
+
+
+class Stepper:
+    """Runs frames through the agent and actions through the env, with the time of each stage recorded."""
+
+    def __init__(self, agent: ExplorationAgent, env: ExplorationVectorEnv, device: torch.device, timer: SectionTimer):
+        self.agent = agent
+        self.env = env
+        self.device = device
+        self.timer = timer
+
+    def process(
+        self, obs: Obs, last_actions: torch.Tensor, maps: MapState
+    ) -> tuple[torch.Tensor, MapState, torch.Tensor, torch.Tensor]:
+        """One frame -> (segmentation logits, maps, newly free cells, policy input)."""
+        with self.timer("segmentation"):
+            seg_logits, confidence = self.agent.perceive(obs["rgb"].to(self.device))
+        with self.timer("projection_maps"):
+            move = _move_report(obs, last_actions, self.device)
+            maps, newly_free, crops = self.agent.map_step(maps, confidence, obs["odom"].to(self.device), move)
+        return seg_logits, maps, newly_free, crops
+
+    def reset(self, seed: int) -> tuple[MapState, torch.Tensor]:
+        """Reset the env from ``seed`` and process the first frames on empty maps: (maps, crops)."""
+        with self.timer("render"):
+            obs, _ = self.env.reset(seed=seed)
+        empty = self.agent.init_maps(self.env.num_envs, self.device)
+        no_actions = torch.full((self.env.num_envs,), NO_ACTION, dtype=torch.long)
+        _, maps, _, crops = self.process(obs, no_actions, empty)
+        return maps, crops
+
+    def advance(self, actions: torch.Tensor, maps: MapState) -> Advance:
+        """Execute ``actions`` [N] (CPU long), process the resulting frame and score the actions."""
+        with self.timer("render"):
+            obs, _, terminated, truncated, info = self.env.step(actions.numpy())
+        ended = (torch.as_tensor(terminated) | torch.as_tensor(truncated)).to(torch.bool).cpu()
+        # Where an episode ended, the reward of its last action is in the final frame, not in the reset one.
+        scored = _where_rows(ended, info["final_obs"], obs) if bool(ended.any()) else obs
+        seg_logits, maps, newly_free, crops = self.process(scored, actions, maps)
+        labels = scored["labels"].to(self.device)
+        with self.timer("loss"):
+            terms = exploration_reward(newly_free, seg_logits, labels, scored["collided"], self.agent.preset.reward)
+            seg_ce = [cross_entropy(seg_logits, labels.long(), reduction="none").mean(dim=(1, 2))]
+        if bool(ended.any()):
+            rows = ended.nonzero().squeeze(1)
+            fresh = _select_rows(obs, rows)
+            empty = self.agent.init_maps(len(rows), self.device)
+            no_actions = torch.full((len(rows),), NO_ACTION, dtype=torch.long)
+            start_logits, start_maps, _, start_crops = self.process(fresh, no_actions, empty)
+            maps = _merge_maps(maps, rows, start_maps)
+            crops = crops.index_copy(0, rows.to(self.device), start_crops)
+            with self.timer("loss"):
+                start_labels = fresh["labels"].to(self.device).long()
+                seg_ce.append(cross_entropy(start_logits, start_labels, reduction="none").mean(dim=(1, 2)))
+        return Advance(terms, torch.cat(seg_ce), maps, crops, ended)
+
+
+def act(agent: ExplorationAgent, crops: torch.Tensor, generator: torch.Generator, greedy: bool = False):
+    """(actions [N] CPU long, log-probabilities [N], entropies [N], values [N]) of the policy on ``crops``."""
+    logits, values = agent.act(crops)
+    actions = select_actions(logits.detach().cpu(), generator, greedy).to(torch.long)
+    distribution = Categorical(logits=logits)
+    return actions, distribution.log_prob(actions.to(logits.device)), distribution.entropy(), values
+
+
+def preset_with_overrides(name: str, overrides: list[str]) -> Preset:
+    """Preset ``name`` with ``section.field=value`` overrides (comma-separated values make a tuple)."""
+    parsed: dict[str, object] = {}
+    for item in overrides:
+        key, separator, value = item.partition("=")
+        if not separator:
+            raise ValueError(f"override {item!r} is not 'section.field=value'")
+        parsed[key.strip()] = value.split(",") if "," in value else value.strip()
+    return with_overrides(get_preset(name), parsed)
+
+
+KIND = "a2c"
+"""``kind`` entry of the checkpoints written here."""
+
+RESUME_FIELDS = ("seed", "num_envs", "building_pool", "checkpoint_every")
+"""Args that must match between a checkpoint and the run resuming it (they decide the rollouts)."""
+
+
+def _check_resumable(payload: dict[str, Any], args: Args, num_envs: int, world_size: int, path: str) -> None:
+    """CheckpointError naming every run setting that differs from the checkpoint's."""
+    if payload.get("kind") != KIND:
+        raise CheckpointError(
+            f"checkpoint {path} is a {payload.get('kind')!r} checkpoint, not an {KIND!r} one, so it cannot be resumed"
+            " (a pre-trained segmenter goes to --init-from)"
+        )
+    missing = [key for key in ("optimizer", "rng", "update", "step", "args") if key not in payload]
+    if missing:
+        raise CheckpointError(f"checkpoint {path} lacks {', '.join(missing)}, so it cannot be resumed")
+    stored = payload["args"]
+    wanted = {**{name: getattr(args, name) for name in RESUME_FIELDS}, "num_envs": num_envs, "world_size": world_size}
+    have = {**{name: stored.get(name) for name in RESUME_FIELDS}, "world_size": payload.get("world_size")}
+    mismatches = [f"{key}: checkpoint {have[key]!r}, configured {value!r}" for key, value in wanted.items()
+                  if have[key] != value]
+    if mismatches:
+        raise CheckpointError(f"checkpoint {path} cannot be resumed by this run: " + "; ".join(mismatches))
+
+
+@torch.no_grad()
+def validate(agent: ExplorationAgent, env: ExplorationVectorEnv, seed: int, greedy: bool, device: torch.device):
+    """One episode per robot of ``env`` from ``reset(seed)``, eval mode: mean return and explored area."""
+    was_training = agent.training
+    agent.eval()
+    stepper = Stepper(agent, env, device, SectionTimer(device))
+    generator = torch.Generator().manual_seed(seed)
+    maps, crops = stepper.reset(seed)
+    returns = torch.zeros(env.num_envs, device=device)
+    free_cells = torch.zeros(env.num_envs, device=device)
+    false_pixels = torch.zeros(env.num_envs, device=device)
+    collisions = torch.zeros(env.num_envs, device=device)
+    for _ in range(env.episode_steps):
+        actions = act(agent, crops, generator, greedy)[0]
+        step = stepper.advance(actions, maps)
+        maps, crops = step.maps, step.crops
+        returns += step.terms.total
+        free_cells += step.terms.newly_free_cells
+        false_pixels += step.terms.false_free_pixels
+        collisions += step.terms.collisions
+    agent.train(was_training)
+    cell_m2 = agent.preset.map.cell_m**2
+    return {
+        "return": float(returns.mean()),
+        "return_std": float(returns.std(unbiased=False)),
+        "explored_m2": float(free_cells.mean() * cell_m2),
+        "false_free_pixels": float(false_pixels.mean()),
+        "collisions": float(collisions.mean()),
+    }
+
+
+def _rng_state(generator: torch.Generator, context: DistContext) -> dict[str, Any]:
+    """Every rank's RNG states, gathered so rank 0 can store them (tensors only: loadable with weights_only)."""
+    states = gather_objects((torch.get_rng_state(), generator.get_state()), context)
+    return {
+        "torch_cpu": [cpu for cpu, _ in states],
+        "action_sampling": [sampling for _, sampling in states],
+        "env": "reset at every segment start from derive_seed(seed, rank, RESET_STREAM, update); no state to store",
+    }
+
+
+def plot_log(log_path: Path, png_path: Path) -> None:
+    """reward.png: episodic training return and validation return against env steps."""
+    records = read_jsonl(log_path)
+    train = [(r["step"], r["return"]) for r in records if r.get("kind") == "episodes"]
+    val = [(r["step"], r["return"]) for r in records if r.get("kind") == "val"]
+    curves = {"train return": tuple(zip(*train, strict=True)) if train else ((), ()),
+              "val return": tuple(zip(*val, strict=True)) if val else ((), ())}
+    plot_curves(png_path, curves, "episode return (raw, and smoothed 0.85)")  # type: ignore[arg-type]
+
+
+def train(args: Args) -> dict[str, Any]:
+    """Run the training described by ``args``; returns a summary (steps, updates, steps/s, seconds per section)."""
+    context, device = init_distributed(args.device)
+    try:
+        return _train(args, context, device)
+    finally:
+        shutdown_distributed(context)
+
+
+def _train(args: Args, context: DistContext, device: torch.device) -> dict[str, Any]:
+    torch.set_num_threads(args.threads)
+    preset = preset_with_overrides(args.preset, args.override)
+    cfg = preset.train
+    num_envs = args.num_envs or cfg.num_envs
+    steps_per_update = cfg.n_steps * num_envs * context.world_size
+    total_updates = math.ceil(args.total_steps / steps_per_update)
+    run_dir = Path(args.run_dir)
+
+    agent = build_agent(preset, seed=args.seed, device=device).train()
+    optimizer = torch.optim.Adam(agent.parameters(), lr=cfg.learning_rate)
+    generator = torch.Generator().manual_seed(derive_seed(args.seed, context.rank, ACTION_STREAM))
+    update = 0
+    if args.resume:
+        payload = load_checkpoint(args.resume)
+        check_preset(payload, preset, args.resume, SECTIONS)
+        _check_resumable(payload, args, num_envs, context.world_size, args.resume)
+        load_module_weights(agent.segmenter, payload, "segmenter", args.resume)
+        load_module_weights(agent.policy, payload, "policy", args.resume)
+        optimizer.load_state_dict(payload["optimizer"])
+        torch.set_rng_state(payload["rng"]["torch_cpu"][context.rank])
+        generator.set_state(payload["rng"]["action_sampling"][context.rank])
+        update = int(payload["update"])
+    elif args.init_from:
+        load_agent_part(agent.segmenter, args.init_from, preset, "segmenter")
+    broadcast_module(agent, context)
+    parameters = list(agent.parameters())
+
+    timer = SectionTimer(device)
+    env = ExplorationVectorEnv(preset, num_envs, split="train", device="cpu", building_pool=args.building_pool)
+    stepper = Stepper(agent, env, device, timer)
+    log = JsonlLog(run_dir / "train.jsonl") if context.is_main else None
+    val_env = None
+    if context.is_main and args.eval_envs > 0:
+        val_env = ExplorationVectorEnv(
+            preset, args.eval_envs, split="val", device="cpu", building_pool=args.building_pool
+        )
+    progress = ProgressBar(total_updates * steps_per_update, update * steps_per_update) if (
+        context.is_main and args.progress) else None
+
+    def checkpoint(path: Path) -> None:
+        payload = {
+            "kind": KIND,
+            "preset": preset_fingerprint(preset),
+            "model": agent.state_dict(),
+            "optimizer": optimizer.state_dict(),
+            "step": update * steps_per_update,
+            "update": update,
+            "rng": _rng_state(generator, context),
+            "args": {**dataclasses.asdict(args), "num_envs": num_envs},
+            "world_size": context.world_size,
+        }
+        if context.is_main:
+            save_checkpoint(path, payload)
+
+    cell_m2 = preset.map.cell_m**2
+    carry: Carry | None = None
+    section_totals: dict[str, float] = {}
+    started = time.perf_counter()
+    first_update = update
+    while update < total_updates:
+        update_started = time.perf_counter()
+        if carry is None or update % args.checkpoint_every == 0:
+            maps, crops = stepper.reset(derive_seed(args.seed, context.rank, RESET_STREAM, update))
+            zeros = torch.zeros(num_envs, device=device)
+            carry = Carry(maps.detached(), crops.detach(), zeros, zeros.clone())
+        maps, crops = carry.maps, carry.crops
+        log_probs, entropies, values, rewards, ended, seg_ce, terms = [], [], [], [], [], [], []
+        episodes: list[dict[str, float]] = []
+        for _ in range(cfg.n_steps):
+            with timer("policy"):
+                actions, log_prob, entropy, value = act(agent, crops, generator)
+            step = stepper.advance(actions, maps)
+            maps, crops = step.maps, step.crops
+            log_probs.append(log_prob)
+            entropies.append(entropy)
+            values.append(value)
+            rewards.append(step.terms.total)
+            ended.append(step.ended.to(device))
+            seg_ce.append(step.seg_ce)
+            terms.append(
+                torch.stack([step.terms.newly_free_cells, step.terms.false_free_pixels, step.terms.collisions])
+            )
+            carry.episode_return += step.terms.total
+            carry.episode_free_cells += step.terms.newly_free_cells
+            for robot in step.ended.nonzero().squeeze(1).tolist():
+                episodes.append({"return": float(carry.episode_return[robot]),
+                                 "explored_m2": float(carry.episode_free_cells[robot] * cell_m2)})
+                carry.episode_return[robot] = 0.0
+                carry.episode_free_cells[robot] = 0.0
+
+        with timer("loss"):
+            with torch.no_grad():
+                bootstrap = agent.act(crops)[1]
+            returns = n_step_returns(torch.stack(rewards), torch.stack(ended), bootstrap, cfg.gamma)
+            values_t = torch.stack(values)
+            advantages = returns - values_t.detach()
+            policy_loss = -(advantages * torch.stack(log_probs)).mean()
+            value_loss = mse_loss(values_t, returns)
+            entropy = torch.stack(entropies).mean()
+            seg_loss = torch.cat(seg_ce).mean()
+            loss = policy_loss + cfg.value_coef * value_loss - cfg.entropy_coef * entropy + cfg.seg_coef * seg_loss
+        with timer("backward"):
+            optimizer.zero_grad(set_to_none=True)
+            loss.backward()
+        with timer("optimizer"):
+            average_gradients(parameters, context)
+            grad_norm = torch.nn.utils.clip_grad_norm_(parameters, cfg.max_grad_norm)
+            optimizer.step()
+            average_float_buffers(agent, context)
+        carry.maps, carry.crops = maps.detached(), crops.detach()
+        update += 1
+
+        stats = torch.stack([loss.detach(), policy_loss.detach(), value_loss.detach(), entropy.detach(),
+                             seg_loss.detach(), grad_norm.detach().to(loss.device), returns.mean().detach(),
+                             torch.stack(rewards).mean(), *torch.stack(terms).float().mean(dim=(0, 2))])
+        stats = mean_over_ranks(stats, context).tolist()
+        all_episodes = [episode for rank_episodes in gather_objects(episodes, context) for episode in rank_episodes]
+        seconds = timer.pop()
+        for name, value in seconds.items():
+            section_totals[name] = section_totals.get(name, 0.0) + value
+        step_count = update * steps_per_update
+        if context.is_main and log is not None:
+            elapsed = time.perf_counter() - update_started
+            log.write({
+                "kind": "update", "update": update, "step": step_count, "steps_per_s": steps_per_update / elapsed,
+                "loss": stats[0], "policy_loss": stats[1], "value_loss": stats[2], "entropy": stats[3],
+                "seg_ce": stats[4], "grad_norm": stats[5], "return_target": stats[6], "reward": stats[7],
+                "new_free_cells": stats[8], "explored_m2_per_step": stats[8] * cell_m2,
+                "false_free_pixels": stats[9], "collisions": stats[10], "seconds": seconds,
+            })
+            if all_episodes:
+                log.write({
+                    "kind": "episodes", "update": update, "step": step_count, "count": len(all_episodes),
+                    "return": float(np.mean([e["return"] for e in all_episodes])),
+                    "explored_m2": float(np.mean([e["explored_m2"] for e in all_episodes])),
+                })
+            if progress is not None:
+                progress.update(step_count, f"reward {stats[7]:+.3f}  seg CE {stats[4]:.3f}")
+        finished = update == total_updates
+        if context.is_main and val_env is not None and log is not None and (
+                finished or (args.eval_every and update % args.eval_every == 0)):
+            with timer("validation"):
+                result = validate(agent, val_env, args.seed, args.eval_greedy, device)
+            log.write({"kind": "val", "update": update, "step": step_count, "greedy": args.eval_greedy, **result})
+        if update % args.checkpoint_every == 0 or finished:
+            checkpoint(run_dir / f"checkpoint_{update:07d}.pt")
+            if context.is_main:
+                save_checkpoint_link(run_dir, update)
+        if context.is_main and log is not None and (finished or update % args.plot_every == 0):
+            plot_log(log.path, run_dir / "reward.png")
+
+    elapsed = time.perf_counter() - started
+    if progress is not None:
+        progress.close()
+    if log is not None:
+        log.close()
+    trained_steps = (update - first_update) * steps_per_update
+    return {
+        "updates": update,
+        "steps": update * steps_per_update,
+        "steps_per_s": trained_steps / elapsed if elapsed > 0 else 0.0,
+        "seconds": elapsed,
+        "sections": section_totals,
+        "agent": agent,
+    }
+
+
+def save_checkpoint_link(run_dir: Path, update: int) -> None:
+    """Point ``latest.txt`` at the newest checkpoint (a text file, so it also works where symlinks do not)."""
+    (run_dir / "latest.txt").write_text(f"checkpoint_{update:07d}.pt\n")
+
+
+def parse_dataclass_args(config: type[ArgsT], argv: list[str] | None, prog: str, description: str) -> ArgsT:
+    """An instance of the dataclass ``config`` from the command line: one option per field, its doc as help."""
+    docs = field_docs(config)
+    parser = argparse.ArgumentParser(prog=prog, description=description)
+    for spec in dataclasses.fields(config):  # type: ignore[arg-type]
+        option = "--" + spec.name.replace("_", "-")
+        default = spec.default_factory() if spec.default_factory is not dataclasses.MISSING else spec.default
+        if isinstance(default, bool):
+            parser.add_argument(option, action=argparse.BooleanOptionalAction, default=default, help=docs[spec.name])
+        elif isinstance(default, list):
+            parser.add_argument(option, nargs="*", default=default, help=docs[spec.name])
+        else:
+            parser.add_argument(option, type=type(default), default=default, help=docs[spec.name])
+    return config(**vars(parser.parse_args(argv)))
+
+
+def main(argv: list[str] | None = None) -> None:
+    """explore-train entry point."""
+    args = parse_dataclass_args(Args, argv, "explore-train", __doc__.split("\n\n")[0])
+    try:
+        summary = train(args)
+    except CheckpointError as error:
+        sys.exit(f"explore-train: {error}")
+    print(f"trained {summary['steps']} env steps in {summary['updates']} updates, "
+          f"{summary['steps_per_s']:.0f} steps/s; run directory {args.run_dir}")
+
+
+if __name__ == "__main__":
+    main()

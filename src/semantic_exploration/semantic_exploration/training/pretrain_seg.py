@@ -1,0 +1,191 @@
+"""explore-pretrain-seg: supervised pre-training of the segmentation network on simulator frames.
+
+Robots wander the ``train`` buildings with uniformly random actions (short episodes, so the starts and
+buildings vary a lot); every step yields a batch of RGB frames with their super-class labels. Loss:
+cross-entropy weighted per class by median-frequency balancing (weights from the label counts of the first
+batches, so rare clutter is not drowned by walls and floor), Adam. Pixel accuracy and floor IoU are measured
+on a fixed set of frames from ``val`` buildings. The checkpoint has the training checkpoint's format with
+only the ``segmenter.*`` weights, for ``explore-train --init-from``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch import nn
+from torch.nn.functional import cross_entropy
+
+from semantic_exploration.actions import NUM_ACTIONS
+from semantic_exploration.perception import FLOOR_CLASS, build_segmenter, rgb_to_input
+from semantic_exploration.sim.env import ExplorationVectorEnv
+from semantic_exploration.training.a2c import parse_dataclass_args, preset_with_overrides
+from semantic_exploration.training.checkpoint import preset_fingerprint, save_checkpoint
+from semantic_exploration.training.metrics import JsonlLog, ProgressBar
+
+KIND = "pretrain_seg"
+"""``kind`` entry of the checkpoints written here."""
+
+
+@dataclass
+class PretrainArgs:
+    """One pre-training run."""
+
+    preset: str = "lite"
+    """Preset name ('lite' or 'paper'); its network section decides the segmenter."""
+    override: list[str] = field(default_factory=list)
+    """Preset overrides 'section.field=value' (e.g. camera.width=32)."""
+    steps: int = 3000
+    """Optimiser steps (one batch of num_envs frames each)."""
+    num_envs: int = 32
+    """Robots rendering in parallel: the batch size."""
+    episode_steps: int = 25
+    """Random-walk episode length: short, so new starts (and buildings) come often."""
+    building_pool: int = 16
+    """Train buildings to draw episodes from."""
+    learning_rate: float = 1e-3
+    """Adam learning rate."""
+    class_weighted: bool = True
+    """Weight the cross-entropy by median-frequency balancing."""
+    eval_every: int = 250
+    """Optimiser steps between validations."""
+    eval_batches: int = 4
+    """Batches of num_envs val frames in the fixed validation set."""
+    seed: int = 0
+    """Seed of the weights, the env and the random actions."""
+    device: str = "cpu"
+    """'cpu' or 'cuda'."""
+    out: str = "runs/pretrain_seg/segmenter.pt"
+    """Checkpoint to write (a log pretrain.jsonl goes next to it)."""
+    threads: int = 2
+    """torch intra-op threads."""
+    progress: bool = True
+    """Draw a progress bar with ETA on stderr."""
+
+
+def median_frequency_weights(labels: torch.Tensor, num_classes: int) -> torch.Tensor:
+    """Per-class weights median(freq) / freq_c of integer labels; classes never seen get weight 1."""
+    counts = torch.bincount(labels.reshape(-1).long(), minlength=num_classes).double()
+    present = counts > 0
+    frequency = counts / counts.sum()
+    weights = torch.ones(num_classes, dtype=torch.float64)
+    weights[present] = frequency[present].median() / frequency[present]
+    return weights.float()
+
+
+def segmentation_metrics(logits: torch.Tensor, labels: torch.Tensor) -> dict[str, float]:
+    """Pixel accuracy and floor IoU of logits [B, C, H, W] against labels [B, H, W]."""
+    predicted = logits.argmax(dim=1)
+    labels = labels.to(predicted.device).long()
+    floor_predicted, floor_true = predicted == FLOOR_CLASS, labels == FLOOR_CLASS
+    union = (floor_predicted | floor_true).sum().item()
+    return {
+        "pixel_accuracy": (predicted == labels).float().mean().item(),
+        "floor_iou": (floor_predicted & floor_true).sum().item() / union if union else 1.0,
+    }
+
+
+def train_step(
+    segmenter: nn.Module, optimizer: torch.optim.Optimizer, rgb: torch.Tensor, labels: torch.Tensor,
+    class_weights: torch.Tensor | None,
+) -> float:
+    """One Adam step of (weighted) cross-entropy on a batch of uint8 RGB [B, H, W, 3] and labels [B, H, W]."""
+    logits = segmenter(rgb_to_input(rgb))
+    loss = cross_entropy(logits, labels.long(), weight=class_weights)
+    optimizer.zero_grad(set_to_none=True)
+    loss.backward()
+    optimizer.step()
+    return loss.item()
+
+
+@torch.no_grad()
+def evaluate(segmenter: nn.Module, frames: list[tuple[torch.Tensor, torch.Tensor]], device: torch.device):
+    """Unweighted cross-entropy, pixel accuracy and floor IoU over ``frames`` [(rgb, labels)], eval mode."""
+    was_training = segmenter.training
+    segmenter.eval()
+    logits = torch.cat([segmenter(rgb_to_input(rgb.to(device))) for rgb, _ in frames])
+    labels = torch.cat([labels.to(device) for _, labels in frames]).long()
+    segmenter.train(was_training)
+    return {"ce": cross_entropy(logits, labels).item(), **segmentation_metrics(logits, labels)}
+
+
+class RandomWalkFrames:
+    """Batches of (rgb, labels) from an env whose robots take uniformly random actions."""
+
+    def __init__(self, env: ExplorationVectorEnv, seed: int) -> None:
+        self.env = env
+        self.rng = np.random.default_rng(seed)
+        self.obs, _ = env.reset(seed=seed)
+
+    def next(self) -> tuple[torch.Tensor, torch.Tensor]:
+        """The current frames, then one random step for every robot (autoreset keeps the stream going)."""
+        frames = (self.obs["rgb"], self.obs["labels"])
+        self.obs, *_ = self.env.step(self.rng.integers(0, NUM_ACTIONS, self.env.num_envs))
+        return frames
+
+
+def pretrain(args: PretrainArgs) -> dict[str, float]:
+    """Run the pre-training; returns the last validation metrics."""
+    torch.set_num_threads(args.threads)
+    device = torch.device(args.device)
+    preset = preset_with_overrides(args.preset, args.override)
+    segmenter = build_segmenter(preset.network, torch.Generator().manual_seed(args.seed)).to(device).train()
+    optimizer = torch.optim.Adam(segmenter.parameters(), lr=args.learning_rate)
+    make_env = lambda split, seed: ExplorationVectorEnv(  # noqa: E731
+        preset, args.num_envs, split=split, device="cpu", building_pool=args.building_pool,
+        episode_steps=args.episode_steps,
+    )
+    train_frames = RandomWalkFrames(make_env("train", args.seed), args.seed)
+    val_stream = RandomWalkFrames(make_env("val", args.seed + 1), args.seed + 1)
+    # Every other step of the val walk, so consecutive validation frames are not near-duplicates.
+    val_frames = [val_stream.next() for _ in range(2 * args.eval_batches)][::2]
+    class_weights = None
+    if args.class_weighted:
+        warmup_labels = torch.cat([val_stream.next()[1] for _ in range(4)])
+        class_weights = median_frequency_weights(warmup_labels, preset.network.num_classes).to(device)
+
+    out = Path(args.out)
+    log = JsonlLog(out.with_name("pretrain.jsonl"))
+    progress = ProgressBar(args.steps * args.num_envs) if args.progress else None
+    metrics = evaluate(segmenter, val_frames, device)
+    log.write({"kind": "val", "step": 0, **metrics})
+    for step in range(1, args.steps + 1):
+        rgb, labels = train_frames.next()
+        loss = train_step(segmenter, optimizer, rgb.to(device), labels.to(device), class_weights)
+        log.write({"kind": "train", "step": step, "frames": step * args.num_envs, "ce": loss})
+        if step % args.eval_every == 0 or step == args.steps:
+            metrics = evaluate(segmenter, val_frames, device)
+            log.write({"kind": "val", "step": step, **metrics})
+        if progress is not None:
+            accuracy, iou = metrics["pixel_accuracy"], metrics["floor_iou"]
+            progress.update(step * args.num_envs, f"CE {loss:.3f}  val acc {accuracy:.3f}  floor IoU {iou:.3f}")
+    if progress is not None:
+        progress.close()
+    log.close()
+    save_checkpoint(out, {
+        "kind": KIND,
+        "preset": preset_fingerprint(preset),
+        "model": {f"segmenter.{key}": value for key, value in segmenter.state_dict().items()},
+        "optimizer": optimizer.state_dict(),
+        "step": args.steps * args.num_envs,
+        "update": args.steps,
+        "rng": {"torch_cpu": torch.get_rng_state()},
+        "args": dataclasses.asdict(args),
+        "val": metrics,
+    })
+    return metrics
+
+
+def main(argv: list[str] | None = None) -> None:
+    """explore-pretrain-seg entry point."""
+    args = parse_dataclass_args(PretrainArgs, argv, "explore-pretrain-seg", __doc__.split("\n\n")[0])
+    metrics = pretrain(args)
+    print(f"val pixel accuracy {metrics['pixel_accuracy']:.3f}, floor IoU {metrics['floor_iou']:.3f}, "
+          f"CE {metrics['ce']:.3f}; wrote {args.out}")
+
+
+if __name__ == "__main__":
+    main()
