@@ -1,0 +1,108 @@
+"""A2C: n-step returns, gradients into the segmenter, finite losses, exact resume, clear checkpoint errors."""
+
+import math
+from pathlib import Path
+
+import pytest
+import torch
+
+from semantic_exploration.agent import build_agent
+from semantic_exploration.training.a2c import Args, n_step_returns, preset_with_overrides, train
+from semantic_exploration.training.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
+from semantic_exploration.training.metrics import read_jsonl
+
+TINY = [
+    "camera.width=32",
+    "camera.height=32",
+    "map.size_cells=161",
+    "map.crop_cells=33",
+    "train.num_envs=2",
+    "train.n_steps=4",
+    "train.episode_steps=8",
+]
+STEPS_PER_UPDATE = 2 * 4
+
+
+def tiny_args(run_dir: Path, updates: int, **changes: object) -> Args:
+    """A run of ``updates`` tiny updates, no progress bar, validation on 2 robots at the end only."""
+    fields: dict[str, object] = {
+        "override": list(TINY),
+        "total_steps": updates * STEPS_PER_UPDATE,
+        "building_pool": 1,
+        "run_dir": str(run_dir),
+        "checkpoint_every": 2,
+        "eval_every": 0,
+        "eval_envs": 2,
+        "threads": 1,
+        "progress": False,
+    }
+    fields.update(changes)
+    return Args(**fields)  # type: ignore[arg-type]
+
+
+def test_n_step_returns_by_hand() -> None:
+    rewards = torch.tensor([[1.0, 0.0], [2.0, 0.0], [3.0, 1.0]])
+    ended = torch.tensor([[False, False], [True, False], [False, False]])
+    bootstrap = torch.tensor([10.0, 4.0])
+    returns = n_step_returns(rewards, ended, bootstrap, gamma=0.5)
+    # Robot 0: R2 = 3 + 0.5 * 10 = 8; the episode ends after step 1, so R1 = 2; R0 = 1 + 0.5 * 2 = 2.
+    # Robot 1: R2 = 1 + 0.5 * 4 = 3; R1 = 0 + 0.5 * 3 = 1.5; R0 = 0.75.
+    assert torch.allclose(returns, torch.tensor([[2.0, 0.75], [2.0, 1.5], [8.0, 3.0]]))
+
+
+def test_policy_loss_alone_trains_the_segmenter(tmp_path: Path) -> None:
+    only_policy = ["train.seg_coef=0", "train.value_coef=0", "train.entropy_coef=0"]
+    # Same seed as the run: the weights the run starts from.
+    initial = build_agent(preset_with_overrides("lite", TINY), seed=0)
+    before = {name: value.clone() for name, value in initial.segmenter.named_parameters()}
+    agent = train(tiny_args(tmp_path / "run", 1, override=TINY + only_policy))["agent"]
+    # Adam moves a parameter only where its gradient is non-zero: any change proves the policy gradient got there.
+    changed = [name for name, value in agent.segmenter.named_parameters() if not torch.equal(value, before[name])]
+    assert "classifier.weight" in changed
+    assert any(name.startswith("backbone.") for name in changed)
+
+
+def test_one_update_logs_finite_losses_curves_and_a_checkpoint(tmp_path: Path) -> None:
+    train(tiny_args(tmp_path, 2))
+    records = read_jsonl(tmp_path / "train.jsonl")
+    updates = [r for r in records if r["kind"] == "update"]
+    assert [r["update"] for r in updates] == [1, 2]
+    for key in ("loss", "policy_loss", "value_loss", "entropy", "seg_ce", "reward", "steps_per_s", "explored_m2_per_step"):
+        assert math.isfinite(updates[-1][key]), key
+    assert updates[-1]["entropy"] > 0
+    # One tiny update is 4 steps, an episode 8: the second update ends every robot's episode.
+    episodes = [r for r in records if r["kind"] == "episodes"]
+    assert [(r["update"], r["count"]) for r in episodes] == [(2, 2)]
+    assert any(r["kind"] == "val" and math.isfinite(r["return"]) for r in records)
+    assert (tmp_path / "reward.png").stat().st_size > 0
+    payload = torch.load(tmp_path / "checkpoint_0000002.pt", weights_only=True)
+    assert payload["update"] == 2 and payload["step"] == 2 * STEPS_PER_UPDATE
+    assert any(k.startswith("segmenter.") for k in payload["model"]) and any(k.startswith("policy.") for k in payload["model"])
+
+
+def test_resume_reproduces_the_straight_run(tmp_path: Path) -> None:
+    straight = train(tiny_args(tmp_path / "straight", 4))["agent"].state_dict()
+    halfway = train(tiny_args(tmp_path / "half", 2))["agent"].state_dict()
+    resumed = train(tiny_args(tmp_path / "resumed", 4, resume=str(tmp_path / "half" / "checkpoint_0000002.pt")))
+    assert resumed["updates"] == 4
+    state = resumed["agent"].state_dict()
+    assert all(torch.equal(state[k], straight[k]) for k in straight)
+    assert not all(torch.equal(halfway[k], straight[k]) for k in straight)
+
+
+def test_bad_checkpoints_are_named(tmp_path: Path) -> None:
+    train(tiny_args(tmp_path / "run", 2))
+    good = tmp_path / "run" / "checkpoint_0000002.pt"
+    junk = tmp_path / "junk.pt"
+    junk.write_bytes(b"no checkpoint here")
+    with pytest.raises(CheckpointError, match="corrupt"):
+        train(tiny_args(tmp_path / "a", 4, resume=str(junk)))
+    with pytest.raises(CheckpointError, match=r"map\.crop_cells: checkpoint 33, configured 31"):
+        train(tiny_args(tmp_path / "b", 4, resume=str(good), override=TINY + ["map.crop_cells=31"]))
+    with pytest.raises(CheckpointError, match="num_envs: checkpoint 2, configured 3"):
+        train(tiny_args(tmp_path / "c", 4, resume=str(good), num_envs=3))
+    segmenter_only = load_checkpoint(good)
+    segmenter_only["kind"] = "pretrain_seg"
+    save_checkpoint(tmp_path / "seg.pt", segmenter_only)
+    with pytest.raises(CheckpointError, match="init-from"):
+        train(tiny_args(tmp_path / "d", 4, resume=str(tmp_path / "seg.pt")))
