@@ -67,7 +67,8 @@ def test_one_update_logs_finite_losses_curves_and_a_checkpoint(tmp_path: Path) -
     records = read_jsonl(tmp_path / "train.jsonl")
     updates = [r for r in records if r["kind"] == "update"]
     assert [r["update"] for r in updates] == [1, 2]
-    for key in ("loss", "policy_loss", "value_loss", "entropy", "seg_ce", "reward", "steps_per_s", "explored_m2_per_step"):
+    losses = ("loss", "policy_loss", "value_loss", "entropy", "seg_ce")
+    for key in (*losses, "reward", "steps_per_s", "explored_m2_per_step"):
         assert math.isfinite(updates[-1][key]), key
     assert updates[-1]["entropy"] > 0
     # One tiny update is 4 steps, an episode 8: the second update ends every robot's episode.
@@ -77,7 +78,8 @@ def test_one_update_logs_finite_losses_curves_and_a_checkpoint(tmp_path: Path) -
     assert (tmp_path / "reward.png").stat().st_size > 0
     payload = torch.load(tmp_path / "checkpoint_0000002.pt", weights_only=True)
     assert payload["update"] == 2 and payload["step"] == 2 * STEPS_PER_UPDATE
-    assert any(k.startswith("segmenter.") for k in payload["model"]) and any(k.startswith("policy.") for k in payload["model"])
+    prefixes = {key.split(".")[0] for key in payload["model"]}
+    assert prefixes == {"segmenter", "policy"}
 
 
 def test_resume_reproduces_the_straight_run(tmp_path: Path) -> None:
