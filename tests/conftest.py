@@ -2,6 +2,6 @@
 
 import os
 
-# Keep every DDS packet on loopback and away from other test sessions on the same machine.
+# Domain ids up to 101 stay clear of Linux ephemeral ports. Keep every DDS packet on loopback and away from other test sessions on the same machine.
 os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-os.environ.setdefault("ROS_DOMAIN_ID", str(1 + os.getpid() % 200))
+os.environ.setdefault("ROS_DOMAIN_ID", str(1 + os.getpid() % 100))

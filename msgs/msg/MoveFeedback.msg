@@ -9,3 +9,4 @@ uint32 step                   # steps taken in this episode after this move (0 =
 uint8 action                  # executed action, 0..5 = actions.Action; NO_ACTION on an episode's first frame
 bool collided                 # the move was refused (bump); the pose is unchanged
 bool episode_start            # this frame starts a new episode: maps must be reset
+bool episode_end              # the episode's last frame: it is mapped and scored, no action follows it
