@@ -47,30 +47,32 @@ def _block_means(maps: torch.Tensor, row: torch.Tensor, col: torch.Tensor, scale
     half = (scale - 1) // 2
     row0, col0 = torch.floor(row), torch.floor(col)
     row_frac, col_frac = (row - row0).to(maps.dtype), (col - col0).to(maps.dtype)
-    # The (s+1) x (s+1) patch that holds the s x s blocks of all four bilinear corners.
-    patch = torch.arange(-half, half + 2, device=maps.device)
-    patch_row = row0.long()[:, :, None] + patch  # [B, N, s+1]
-    patch_col = col0.long()[:, :, None] + patch
+    # The (s+1) x (s+1) patch that holds the s x s blocks of all four bilinear corners, laid out
+    # [B, patch row, patch col, N] so that every slice summed below is a contiguous [B, N] block.
+    patch = torch.arange(-half, half + 2, device=maps.device)[None, :, None]
+    patch_row = row0.long()[:, None, :] + patch  # [B, s+1, N]
+    patch_col = col0.long()[:, None, :] + patch
     row_ok = (patch_row >= 0) & (patch_row < size)
     col_ok = (patch_col >= 0) & (patch_col < size)
-    flat = patch_row.clamp(0, size - 1)[:, :, :, None] * size + patch_col.clamp(0, size - 1)[:, :, None, :]
+    flat = (patch_row.clamp(0, size - 1) * size)[:, :, None, :] + patch_col.clamp(0, size - 1)[:, None, :, :]
     values = maps.reshape(batch, -1).gather(1, flat.reshape(batch, -1)).view(flat.shape)
-    values = values * (row_ok[:, :, :, None] & col_ok[:, :, None, :])
+    if not (bool(row_ok.all()) and bool(col_ok.all())):  # only crops reaching past the map's border need it
+        values = values * (row_ok[:, :, None, :] & col_ok[:, None, :, :])
 
     # Sum in a fixed map-axis order (columns, then rows) so a block's mean is bit-identical for any heading.
-    def column_sums(start: int) -> torch.Tensor:
-        total = values[..., start]
+    def row_sums(first_col: int) -> torch.Tensor:
+        total = values[:, :, first_col]
         for offset in range(1, scale):
-            total = total + values[..., start + offset]
-        return total
+            total = total + values[:, :, first_col + offset]
+        return total  # [B, s+1, N]
 
-    def block_sum(row_start: int, column_total: torch.Tensor) -> torch.Tensor:
-        total = column_total[..., row_start]
+    def block_sum(first_row: int, sums: torch.Tensor) -> torch.Tensor:
+        total = sums[:, first_row]
         for offset in range(1, scale):
-            total = total + column_total[..., row_start + offset]
-        return total
+            total = total + sums[:, first_row + offset]
+        return total  # [B, N]
 
-    left_columns, right_columns = column_sums(0), column_sums(1)
+    left_columns, right_columns = row_sums(0), row_sums(1)
     area = float(scale * scale)
     low_left, low_right = block_sum(0, left_columns) / area, block_sum(0, right_columns) / area
     high_left, high_right = block_sum(1, left_columns) / area, block_sum(1, right_columns) / area

@@ -64,35 +64,35 @@ def reset_maps(state: MapState, mask: torch.Tensor) -> MapState:
 
 @dataclass(frozen=True)
 class _Cells:
-    """A batch of map cells, by (row, col) and as flat indices into the flattened [B * S * S] maps."""
+    """A batch of rectangular windows of map cells, as flat indices into the flattened [B * S * S] maps."""
 
     row: torch.Tensor
-    """[B, N] int64 (may lie outside the map)."""
+    """[B, rows, 1] int64 map row of each window row (may lie outside the map)."""
     col: torch.Tensor
-    """[B, N] int64."""
+    """[B, 1, cols] int64 map column of each window column."""
     flat: torch.Tensor
-    """[B, N] int64; cells outside the map are clamped onto its border and must be masked by ``in_map``."""
+    """[B, rows * cols] int64, row-major; cells outside the map are clamped onto its border (see ``in_map``)."""
     in_map: torch.Tensor
-    """[B, N] bool."""
+    """[B, rows * cols] bool."""
 
 
 def _window_cells(row0: torch.Tensor, col0: torch.Tensor, rows: int, cols: int, size: int) -> _Cells:
-    """The cells of a rows x cols window starting at map cell (row0, col0) [B], row-major."""
+    """The cells of a rows x cols window starting at map cell (row0, col0) [B]."""
     batch = row0.shape[0]
-    row = (row0[:, None, None] + torch.arange(rows, device=row0.device)[None, :, None]).expand(-1, -1, cols)
-    col = (col0[:, None, None] + torch.arange(cols, device=row0.device)[None, None, :]).expand(-1, rows, -1)
-    row, col = row.reshape(batch, -1), col.reshape(batch, -1)
-    in_map = (row >= 0) & (row < size) & (col >= 0) & (col < size)
-    robot = torch.arange(batch, device=row0.device)[:, None]
+    row = row0[:, None, None] + torch.arange(rows, device=row0.device)[None, :, None]
+    col = col0[:, None, None] + torch.arange(cols, device=row0.device)[None, None, :]
+    in_map = ((row >= 0) & (row < size)) & ((col >= 0) & (col < size))
+    robot = torch.arange(batch, device=row0.device)[:, None, None]
     flat = (robot * size + row.clamp(0, size - 1)) * size + col.clamp(0, size - 1)
-    return _Cells(row=row, col=col, flat=flat, in_map=in_map)
+    return _Cells(row=row, col=col, flat=flat.reshape(batch, -1), in_map=in_map.reshape(batch, -1))
 
 
 def _within(cells: _Cells, xy: torch.Tensor, radius_m: float, map_cfg: MapConfig) -> torch.Tensor:
-    """[B, N] whether the cell centres lie within ``radius_m`` of the odom positions ``xy`` [B, 2]."""
+    """[B, N] whether the cells' centres lie within ``radius_m`` of the odom positions ``xy`` [B, 2]."""
     x, y = cell_centre_xy(cells.row.double(), cells.col.double(), map_cfg)
     xy = xy.double()
-    return (x - xy[:, :1]).square() + (y - xy[:, 1:]).square() <= radius_m**2
+    inside = (x - xy[:, 0, None, None]).square() + (y - xy[:, 1, None, None]).square() <= radius_m**2
+    return inside.reshape(len(xy), -1)
 
 
 def _footprint_cells(xy: torch.Tensor, radius_m: float, map_cfg: MapConfig) -> tuple[_Cells, torch.Tensor]:

@@ -45,17 +45,32 @@ class ProjectedFrame:
     """[B] int64: map column of the window's first column."""
 
 
-def ground_to_camera(
-    forward: torch.Tensor, left: torch.Tensor, camera: CameraConfig
-) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-    """Camera optical-frame coordinates (x right, y down, z forward) of floor points given in the body frame."""
+def ground_to_camera_matrix(camera: CameraConfig) -> torch.Tensor:
+    """[3, 3] float64 map from body-frame floor points (forward, left, 1) to optical-frame (x right, y down, z)."""
     pitch = math.radians(camera.pitch_deg)
     height = camera.mount_height_m
     # The floor point is `height` below the optical centre; pitching down turns the optical axis towards it.
-    x_cam = -left
-    y_cam = height * math.cos(pitch) - forward * math.sin(pitch)
-    z_cam = forward * math.cos(pitch) + height * math.sin(pitch)
-    return x_cam, y_cam, z_cam
+    return torch.tensor(
+        [
+            [0.0, -1.0, 0.0],
+            [-math.sin(pitch), 0.0, height * math.cos(pitch)],
+            [math.cos(pitch), 0.0, height * math.sin(pitch)],
+        ],
+        dtype=torch.float64,
+    )
+
+
+def _normalised_intrinsics(camera: CameraConfig) -> torch.Tensor:
+    """K followed by grid_sample's align_corners=True normalisation (pixel centres 0 and W-1 at -1 and +1)."""
+    scale_u, scale_v = 2.0 / max(camera.width - 1, 1), 2.0 / max(camera.height - 1, 1)
+    return torch.tensor(
+        [
+            [scale_u * camera.fx, 0.0, scale_u * camera.cx - 1.0],
+            [0.0, scale_v * camera.fy, scale_v * camera.cy - 1.0],
+            [0.0, 0.0, 1.0],
+        ],
+        dtype=torch.float64,
+    )
 
 
 class FloorProjector:
@@ -72,43 +87,53 @@ class FloorProjector:
         self.half_window = math.ceil(map_cfg.projection_range_m / map_cfg.cell_m + 0.5)
         self.window_cells = 2 * self.half_window + 1
         self._offsets_m = torch.arange(-self.half_window, self.half_window + 1, dtype=torch.float32) * map_cfg.cell_m
+        self._body_to_image = _normalised_intrinsics(camera) @ ground_to_camera_matrix(camera)
+        # A pixel covers [centre - 0.5, centre + 0.5], so the outer half-pixel rim is still inside the image.
+        self._rim_u = 1.0 + 1.0 / max(camera.width - 1, 1)
+        self._rim_v = 1.0 + 1.0 / max(camera.height - 1, 1)
 
     def project(self, confidence: torch.Tensor, pose: torch.Tensor) -> ProjectedFrame:
         """Project ``confidence`` [B, H, W] (floor probability in [0, 1]) seen from odom ``pose`` [B, 3]."""
         _, height, width = confidence.shape
         if (height, width) != (self.camera.height, self.camera.width):
             raise ValueError(f"confidence is {height}x{width}, camera is {self.camera.height}x{self.camera.width}")
-        dtype, device = confidence.dtype, confidence.device
+        device = confidence.device
         pose = pose.to(device=device, dtype=torch.float64)
         x, y, yaw = pose.unbind(dim=1)
         centre_row, centre_col = nearest_cell(x, y, self.map_cfg)
-        # Offsets from the robot to the window's cell centres: the sub-cell part is per robot, the rest shared.
         centre_x, centre_y = cell_centre_xy(centre_row.double(), centre_col.double(), self.map_cfg)
-        # float64 for the per-robot scalars (poses may be far from the origin), float32 for the window.
-        offsets = self._offsets_m.to(device)
-        dx = (centre_x - x).float()[:, None, None] + offsets[None, None, :]
-        dy = (centre_y - y).float()[:, None, None] + offsets[None, :, None]
-        cos_yaw, sin_yaw = torch.cos(yaw).float()[:, None, None], torch.sin(yaw).float()[:, None, None]
-        forward = cos_yaw * dx + sin_yaw * dy
-        left = cos_yaw * dy - sin_yaw * dx
+        # Per robot, the homography from a window cell's offset (dx, dy, 1) from the window's centre cell to
+        # homogeneous normalised image coordinates: odom offset -> body frame -> camera -> grid_sample units.
+        cos_yaw, sin_yaw = torch.cos(yaw), torch.sin(yaw)
+        to_centre_x, to_centre_y = centre_x - x, centre_y - y
+        offset_to_body = torch.zeros((len(pose), 3, 3), dtype=torch.float64, device=device)
+        offset_to_body[:, 0, 0], offset_to_body[:, 0, 1] = cos_yaw, sin_yaw
+        offset_to_body[:, 1, 0], offset_to_body[:, 1, 1] = -sin_yaw, cos_yaw
+        offset_to_body[:, 0, 2] = cos_yaw * to_centre_x + sin_yaw * to_centre_y
+        offset_to_body[:, 1, 2] = cos_yaw * to_centre_y - sin_yaw * to_centre_x
+        offset_to_body[:, 2, 2] = 1.0
+        homography = (self._body_to_image.to(device) @ offset_to_body).float()
 
-        x_cam, y_cam, z_cam = ground_to_camera(forward, left, self.camera)
-        in_front = z_cam > _MIN_DEPTH_M
-        z_safe = torch.where(in_front, z_cam, torch.ones_like(z_cam))
-        u = self.camera.fx * x_cam / z_safe + self.camera.cx
-        v = self.camera.fy * y_cam / z_safe + self.camera.cy
-        in_range = dx.square() + dy.square() <= self.map_cfg.projection_range_m**2
-        # A pixel covers [centre - 0.5, centre + 0.5], so the outer half-pixel rim is still inside the image.
-        in_image = (u >= -0.5) & (u <= width - 0.5) & (v >= -0.5) & (v <= height - 0.5)
+        # Every quantity is affine in (dx, dy): one broadcast sum of a column term and a row term per cell.
+        offsets = self._offsets_m.to(device)
+
+        def on_window(coefficients: torch.Tensor) -> torch.Tensor:
+            column_term = coefficients[:, 0, None] * offsets + coefficients[:, 2, None]
+            return (coefficients[:, 1, None] * offsets)[:, :, None] + column_term[:, None, :]
+
+        grid_u, grid_v, depth = on_window(homography[:, 0]), on_window(homography[:, 1]), on_window(homography[:, 2])
+        in_front = depth > _MIN_DEPTH_M
+        depth = torch.where(in_front, depth, torch.ones_like(depth))
+        grid_u, grid_v = grid_u / depth, grid_v / depth
+        to_x, to_y = to_centre_x.float()[:, None] + offsets, to_centre_y.float()[:, None] + offsets
+        in_range = to_y.square()[:, :, None] + to_x.square()[:, None, :] <= self.map_cfg.projection_range_m**2
+        in_image = (grid_u.abs() <= self._rim_u) & (grid_v.abs() <= self._rim_v)
         observed = in_front & in_range & in_image
 
-        # align_corners=True puts pixel centres at -1 and +1; the rim samples the edge pixel (clamped).
-        grid_u = 2.0 * u.clamp(0.0, width - 1) / max(width - 1, 1) - 1.0
-        grid_v = 2.0 * v.clamp(0.0, height - 1) / max(height - 1, 1) - 1.0
-        grid = torch.stack((grid_u, grid_v), dim=-1).to(dtype)
-        sampled = grid_sample(confidence[:, None], grid, mode="bilinear", padding_mode="border", align_corners=True)[
-            :, 0
-        ]
+        # padding_mode="border" clamps the rim onto the edge pixels, which cover it.
+        grid = torch.stack((grid_u, grid_v), dim=-1).to(confidence.dtype)
+        sampled = grid_sample(confidence[:, None], grid, mode="bilinear", padding_mode="border", align_corners=True)
+        sampled = sampled[:, 0]
         return ProjectedFrame(
             confidence=torch.where(observed, sampled, torch.zeros_like(sampled)),
             observed=observed,
