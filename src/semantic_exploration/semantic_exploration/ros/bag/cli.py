@@ -50,7 +50,7 @@ def format_info(reader: BagReader) -> str:
         for topic in reader.topics()
     ]
     lines.append(_line("Topic information", ("\n" + " " * _LABEL_WIDTH).join(topic_lines)))
-    lines.append(_line("Services", "0"))
+    lines.append(_line("Service", "0"))
     lines.append(_line("Service information", ""))
     if reader.metadata_problem:
         lines.append(_line("Note", reader.metadata_problem))
@@ -66,19 +66,18 @@ def _info(args: argparse.Namespace) -> int:
 
 
 def _record(args: argparse.Namespace) -> int:
-    if not args.topics and not args.all:
-        raise SystemExit("record: name topics to record or use -a/--all")
     rclpy.init()
-    recorder = Recorder(args.output, args.topics, all_topics=args.all, chunk_size=args.chunk_size,
-                        compression=args.compression, discovery_period_s=args.discovery_period)
     try:
-        while rclpy.ok() and not recorder.stopped:
-            rclpy.spin_once(recorder, timeout_sec=0.1)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        recorder.get_logger().info("interrupted: closing the bag")
+        recorder = Recorder(args.output, args.topics, all_topics=args.all, chunk_size=args.chunk_size,
+                            compression=args.compression, discovery_period_s=args.discovery_period)
+        try:
+            while rclpy.ok() and not recorder.stopped:
+                rclpy.spin_once(recorder, timeout_sec=0.1)
+        except (KeyboardInterrupt, ExternalShutdownException):
+            recorder.get_logger().info("interrupted: closing the bag")
+        finally:
+            recorder.destroy_node()
     finally:
-        recorder.stop()
-        recorder.destroy_node()
         rclpy.try_shutdown()
     return 1 if recorder.writer.failure else 0
 
@@ -138,7 +137,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     try:
         return int(args.run(args))
-    except (BagError, FileExistsError, ValueError) as error:
+    except (BagError, OSError, ValueError) as error:
         print(f"explore-bag {args.command}: {error}", file=sys.stderr)
         return 1
 
