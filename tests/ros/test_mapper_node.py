@@ -73,5 +73,5 @@ def test_maps_match_the_library_and_bad_input_is_dropped(ros: Harness) -> None:
             grid = crop_to_grid_rows(convert.array_from_occupancy_grid(crops[scale][index]))
             np.testing.assert_array_equal(grid, torch.round(policy_input[0, scale_index] * 127).to(torch.int8).numpy())
     assert expected.bumped.any()  # the refused move was marked
-    assert len(paths[-1].poses) == len(frames)
+    assert ros.spin_until(lambda: bool(paths) and len(paths[-1].poses) == len(frames))
     assert maps[-1].header.frame_id == "odom" and maps[-1].info.resolution == np.float32(0.05)
