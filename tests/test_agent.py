@@ -1,0 +1,60 @@
+"""The composed agent: shapes, gradient flow from the policy into segmentation, determinism."""
+
+import math
+
+import torch
+
+from semantic_exploration.agent import NO_ACTION, MoveReport, attempted_poses, build_agent, select_actions
+from semantic_exploration.config import LITE, with_overrides
+
+PRESET = with_overrides(
+    LITE, {"camera.width": 32, "camera.height": 32, "map.size_cells": 161, "map.crop_cells": 33}
+)
+
+
+def first_step(batch: int) -> MoveReport:
+    return MoveReport(
+        last_action=torch.full((batch,), NO_ACTION),
+        collided=torch.zeros(batch, dtype=torch.bool),
+        episode_start=torch.ones(batch, dtype=torch.bool),
+    )
+
+
+def test_step_shapes() -> None:
+    agent = build_agent(PRESET)
+    rgb = torch.randint(0, 256, (3, 32, 32, 3), dtype=torch.uint8)
+    step = agent(rgb, torch.zeros(3, 3, dtype=torch.float64), first_step(3), agent.init_maps(3))
+    assert step.seg_logits.shape == (3, 4, 32, 32)
+    assert step.floor_confidence.shape == (3, 32, 32)
+    assert step.policy_input.shape == (3, 2, 33, 33)
+    assert step.action_logits.shape == (3, 6) and step.value.shape == (3,)
+    assert step.maps.aem.shape == (3, 161, 161)
+    assert (step.newly_free >= 0).all()
+
+
+def test_policy_gradient_reaches_the_segmenter() -> None:
+    agent = build_agent(PRESET).train()
+    rgb = torch.randint(0, 256, (2, 32, 32, 3), dtype=torch.uint8)
+    step = agent(rgb, torch.zeros(2, 3), first_step(2), agent.init_maps(2))
+    log_prob = torch.log_softmax(step.action_logits, dim=-1)[:, 0]
+    (-log_prob.sum() - step.value.sum()).backward()
+    grads = [p.grad for p in agent.segmenter.parameters() if p.grad is not None]
+    assert grads and sum(float(g.abs().sum()) for g in grads) > 0
+
+
+def test_same_seed_same_agent_and_actions() -> None:
+    rgb = torch.randint(0, 256, (2, 32, 32, 3), dtype=torch.uint8, generator=torch.Generator().manual_seed(0))
+    outputs = []
+    for _ in range(2):
+        agent = build_agent(PRESET, seed=11)
+        step = agent(rgb, torch.zeros(2, 3), first_step(2), agent.init_maps(2))
+        outputs.append((step.action_logits, select_actions(step.action_logits, torch.Generator().manual_seed(1))))
+    assert torch.equal(outputs[0][0], outputs[1][0]) and torch.equal(outputs[0][1], outputs[1][1])
+    other = build_agent(PRESET, seed=12)
+    assert not torch.equal(other(rgb, torch.zeros(2, 3), first_step(2), other.init_maps(2)).action_logits, outputs[0][0])
+
+
+def test_attempted_poses_follow_the_body_frame() -> None:
+    poses = torch.tensor([[1.0, 2.0, math.pi / 2], [0.0, 0.0, 0.0]], dtype=torch.float64)
+    target = attempted_poses(poses, torch.tensor([0, 2]), 0.4, math.pi / 2)  # forward, left
+    torch.testing.assert_close(target, torch.tensor([[1.0, 2.4, math.pi / 2], [0.0, 0.4, 0.0]], dtype=torch.float64))
