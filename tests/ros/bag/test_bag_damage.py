@@ -13,6 +13,7 @@ from pathlib import Path
 
 import pytest
 from mcap.reader import make_reader
+from mcap.writer import Writer
 
 from semantic_exploration.ros.bag.cli import main
 from semantic_exploration.ros.bag.reader import BagError, BagReader
@@ -143,3 +144,27 @@ def test_sigkill_during_recording_leaves_complete_chunks(tmp_path: Path) -> None
     assert [data for _, _, data, _ in messages] == [index.to_bytes(4, "little") * 100 for index in
                                                     range(len(messages))]
     assert reader.problems[0].last_good_time_ns == messages[-1].log_time_ns
+
+
+def test_truncated_unchunked_file_keeps_messages_before_the_cut(tmp_path: Path) -> None:
+    # rosbag2's "fastwrite" preset writes messages outside chunks; a cut file keeps all complete records.
+    bag = tmp_path / "fastwrite"
+    bag.mkdir()
+    mcap_path = bag / "fastwrite_0.mcap"
+    with open(mcap_path, "wb") as file:
+        writer = Writer(file, use_chunking=False)
+        writer.start(profile="ros2", library="test")
+        schema = writer.register_schema("std_msgs/msg/String", "ros2msg", b"string data")
+        channel = writer.register_channel("/blob", "cdr", schema, {"offered_qos_profiles": ""})
+        for index in range(MESSAGE_COUNT):
+            writer.add_message(channel, 1_000 + index, _payload(index), 1_000 + index)
+        writer.finish()
+    data = mcap_path.read_bytes()
+    mcap_path.write_bytes(data[:len(data) // 2])
+
+    reader = BagReader(bag)
+    messages = list(reader)
+    assert 0 < len(messages) < MESSAGE_COUNT
+    assert [payload for _, _, payload, _ in messages] == [_payload(index) for index in range(len(messages))]
+    assert reader.problems[0].last_good_time_ns == messages[-1].log_time_ns
+    assert "readable up to the message at" in reader.error

@@ -254,6 +254,24 @@ def test_qos_profiles_round_trip_and_adapt() -> None:
     assert adapt_offer_to_recorded_offers(remote).depth == 10
 
 
+@pytest.mark.parametrize("compression", ["lz4", "zstd"])
+def test_compressed_chunks_are_read_by_us_and_rosbags(tmp_path: Path, compression: str) -> None:
+    from rosbags.highlevel import AnyReader
+
+    type_name, make = SAMPLES["image_rgb8"]
+    message = make()
+    with BagWriter(tmp_path / compression, chunk_size=500, compression=compression) as writer:
+        writer.add_topic("/camera/image_raw", type_name, QOS_YAML, type_description_hash(type_name))
+        for index in range(5):
+            writer.write("/camera/image_raw", serialize_message(message), T0_NS + index)
+    reader = BagReader(tmp_path / compression)
+    assert reader.error is None and reader.message_count == 5
+    assert all(deserialize_message(data, Image) == message for _, _, data, _ in reader)
+    with AnyReader([tmp_path / compression]) as any_reader:
+        decoded = [any_reader.deserialize(raw, connection.msgtype) for connection, _, raw in any_reader.messages()]
+    assert len(decoded) == 5 and bytes(decoded[0].data) == bytes(message.data)
+
+
 def test_writer_refuses_existing_bag_and_unknown_topic(tmp_path: Path) -> None:
     with BagWriter(tmp_path / "bag") as writer, pytest.raises(KeyError):
         writer.write("/never_added", b"", 0)

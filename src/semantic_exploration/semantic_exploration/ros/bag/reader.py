@@ -70,13 +70,16 @@ class BagProblem:
     reason: str
     complete_chunks: int
     last_good_time_ns: int | None
+    """Log time of the last readable message (the end time of the last complete chunk in chunked files)."""
 
     def __str__(self) -> str:
         if self.last_good_time_ns is None:
-            readable = "no complete chunk before it"
-        else:
+            readable = "no message is readable before it"
+        elif self.complete_chunks:
             readable = (f"readable up to chunk {self.complete_chunks} "
                         f"(last message at {format_time(self.last_good_time_ns)})")
+        else:
+            readable = f"readable up to the message at {format_time(self.last_good_time_ns)}"
         return f"{self.file}: unreadable from byte {self.offset}: {self.reason}; {readable}"
 
 
@@ -162,6 +165,9 @@ class _FileScan:
                         self.last_good_time_ns = record.message_end_time
                         yield from inner
                     elif not isinstance(record, Header | DataEnd):
+                        if isinstance(record, Message):
+                            # Unchunked files (rosbag2's "fastwrite" preset) keep messages at the top level.
+                            self.last_good_time_ns = max(record.log_time, self.last_good_time_ns or 0)
                         yield record
                 offset += _RECORD_HEADER.size + length
 

@@ -9,6 +9,7 @@ from pathlib import Path
 from types import TracebackType
 from typing import Self
 
+from mcap.exceptions import UnsupportedCompressionError
 from mcap.writer import CompressionType, Writer
 
 from semantic_exploration import __version__
@@ -85,7 +86,12 @@ class BagWriter:
         self.mcap_path = self.path / f"{self.path.resolve().name}_0.mcap"
         self.custom_data = dict(custom_data or {})
         self._sink = _UnbufferedSink(self.mcap_path)
-        self._mcap = Writer(self._sink, chunk_size=chunk_size, compression=_COMPRESSIONS[compression])  # type: ignore[arg-type]
+        try:
+            self._mcap = Writer(self._sink, chunk_size=chunk_size,  # type: ignore[arg-type]
+                                compression=_COMPRESSIONS[compression])
+        except UnsupportedCompressionError as error:
+            self._sink.close()
+            raise ValueError(f"{compression} compression needs a package that is not installed: {error}") from error
         self._topics: dict[str, TopicMetadata] = {}
         self._channel_ids: dict[str, int] = {}
         self._schema_ids: dict[str, int] = {}
