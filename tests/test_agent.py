@@ -7,9 +7,7 @@ import torch
 from semantic_exploration.agent import NO_ACTION, MoveReport, attempted_poses, build_agent, select_actions
 from semantic_exploration.config import LITE, with_overrides
 
-PRESET = with_overrides(
-    LITE, {"camera.width": 32, "camera.height": 32, "map.size_cells": 161, "map.crop_cells": 33}
-)
+PRESET = with_overrides(LITE, {"camera.width": 32, "camera.height": 32, "map.size_cells": 161, "map.crop_cells": 33})
 
 
 def first_step(batch: int) -> MoveReport:
@@ -51,7 +49,9 @@ def test_same_seed_same_agent_and_actions() -> None:
         outputs.append((step.action_logits, select_actions(step.action_logits, torch.Generator().manual_seed(1))))
     assert torch.equal(outputs[0][0], outputs[1][0]) and torch.equal(outputs[0][1], outputs[1][1])
     other = build_agent(PRESET, seed=12)
-    assert not torch.equal(other(rgb, torch.zeros(2, 3), first_step(2), other.init_maps(2)).action_logits, outputs[0][0])
+    assert not torch.equal(
+        other(rgb, torch.zeros(2, 3), first_step(2), other.init_maps(2)).action_logits, outputs[0][0]
+    )
 
 
 def test_attempted_poses_follow_the_body_frame() -> None:

@@ -50,7 +50,13 @@ def run_graph(tmp_path: Path) -> tuple[list[int], np.ndarray, list[ExplorationSt
     maps = harness.collect(OccupancyGrid, "/map", qos.LATCHED_MAP)
     statuses = harness.collect(ExplorationStatus, "/exploration/status", qos.LOCKSTEP)
     launcher = subprocess.Popen(
-        [str(Path(sys.executable).parent / "explore-launch"), "--params", str(params_file(tmp_path)), "--timeout", "150"]
+        [
+            str(Path(sys.executable).parent / "explore-launch"),
+            "--params",
+            str(params_file(tmp_path)),
+            "--timeout",
+            "150",
+        ]
     )
     try:
         harness.spin_until(lambda: launcher.poll() is not None, timeout_s=180)
@@ -74,7 +80,9 @@ def test_graph_reproduces_the_in_process_episode(tmp_path: Path) -> None:
     agent = build_agent(preset, seed=SEED)
     env = ExplorationVectorEnv(preset, num_envs=1, split="test", building_pool=1)
     torch.set_num_threads(1)
-    episode = run_episodes(agent, env, seed=SEED, choose=policy_actions(), generator=torch.Generator().manual_seed(SEED))
+    episode = run_episodes(
+        agent, env, seed=SEED, choose=policy_actions(), generator=torch.Generator().manual_seed(SEED)
+    )
 
     assert actions == episode.actions[0].tolist()
     np.testing.assert_array_equal(graph_free, episode.bem[0])

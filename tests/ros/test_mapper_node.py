@@ -5,11 +5,11 @@ import math
 import numpy as np
 import torch
 from exploration_msgs.msg import MoveFeedback
-from mapper_node.node import MapperNode
 from nav_msgs.msg import OccupancyGrid, Odometry, Path
 from ros_harness import TINY, Harness
 from sensor_msgs.msg import Image
 
+from mapper_node.node import MapperNode
 from semantic_exploration.actions import Action
 from semantic_exploration.agent import NO_ACTION, MoveReport, build_agent
 from semantic_exploration.config import LITE, with_overrides
@@ -36,12 +36,14 @@ def test_maps_match_the_library_and_bad_input_is_dropped(ros: Harness) -> None:
         ros.wait_for_subscribers(pub)
 
     rng = np.random.default_rng(0)
-    frames = [  # (confidence, pose, action, collided, episode start)
-        (rng.random((32, 32), dtype=np.float32), np.array([0.0, 0.0, 0.0]), NO_ACTION, False, True),
-        (rng.random((32, 32), dtype=np.float32), np.array([0.4, 0.0, 0.0]), int(Action.FORWARD), False, False),
-        (rng.random((32, 32), dtype=np.float32), np.array([0.4, 0.0, math.pi / 2]), int(Action.TURN_LEFT), False, False),
-        (rng.random((32, 32), dtype=np.float32), np.array([0.4, 0.0, math.pi / 2]), int(Action.FORWARD), True, False),
-    ]  # fmt: skip
+    turned = math.pi / 2
+    moves = [  # (pose, action, collided, episode start)
+        ((0.0, 0.0, 0.0), NO_ACTION, False, True),
+        ((0.4, 0.0, 0.0), int(Action.FORWARD), False, False),
+        ((0.4, 0.0, turned), int(Action.TURN_LEFT), False, False),
+        ((0.4, 0.0, turned), int(Action.FORWARD), True, False),
+    ]
+    frames = [(rng.random((32, 32), dtype=np.float32), np.array(pose), *rest) for pose, *rest in moves]
     agent = build_agent(PRESET)
     expected = agent.init_maps(1)
     for index, (confidence, pose, action, collided, start) in enumerate(frames):
@@ -64,7 +66,8 @@ def test_maps_match_the_library_and_bad_input_is_dropped(ros: Harness) -> None:
                 expected, torch.from_numpy(confidence)[None], torch.from_numpy(pose)[None], move
             )
         np.testing.assert_array_equal(
-            convert.array_from_occupancy_grid(maps[index]), encode_bem(expected.bem[0].numpy(), expected.bumped[0].numpy())
+            convert.array_from_occupancy_grid(maps[index]),
+            encode_bem(expected.bem[0].numpy(), expected.bumped[0].numpy()),
         )
         np.testing.assert_array_equal(
             convert.array_from_occupancy_grid(aems[index]), encode_aem(expected.aem[0].numpy(), 40.0)

@@ -4,15 +4,14 @@ import numpy as np
 import torch
 from geometry_msgs.msg import Twist
 from nav_msgs.msg import OccupancyGrid
-from policy_node.node import PolicyNode
+from ros_harness import TINY, Harness
 
+from policy_node.node import PolicyNode
 from semantic_exploration.actions import action_from_twist
 from semantic_exploration.agent import build_agent
 from semantic_exploration.config import LITE, with_overrides
 from semantic_exploration.mapping.occupancy import crop_to_grid_rows
 from semantic_exploration.ros import convert, qos
-
-from ros_harness import TINY, Harness
 
 
 def test_action_matches_the_library_and_bad_crops_are_dropped(ros: Harness) -> None:

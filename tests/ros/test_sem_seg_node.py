@@ -2,14 +2,13 @@
 
 import numpy as np
 import torch
-from sem_seg_node.node import SemSegNode
+from ros_harness import TINY, Harness
 from sensor_msgs.msg import Image
 
+from sem_seg_node.node import SemSegNode
 from semantic_exploration.agent import build_agent
 from semantic_exploration.config import LITE, with_overrides
 from semantic_exploration.ros import convert, qos
-
-from ros_harness import TINY, Harness
 
 
 def test_confidence_matches_the_library_and_bad_images_are_dropped(ros: Harness) -> None:

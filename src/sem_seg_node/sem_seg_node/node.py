@@ -12,7 +12,13 @@ from sensor_msgs.msg import Image
 from semantic_exploration.agent import build_agent
 from semantic_exploration.ros import convert, qos, topics
 from semantic_exploration.ros.node_main import spin
-from semantic_exploration.ros.parameters import declare, declare_checkpoint, declare_device, declare_preset, declare_seed
+from semantic_exploration.ros.parameters import (
+    declare,
+    declare_checkpoint,
+    declare_device,
+    declare_preset,
+    declare_seed,
+)
 
 
 class SemSegNode(Node):

@@ -65,7 +65,9 @@ class AgentStep:
 def attempted_poses(poses: torch.Tensor, actions: torch.Tensor, step_m: float, turn_rad: float) -> torch.Tensor:
     """Where each robot would be after ``actions`` from ``poses`` [B, 3] (ignoring NO_ACTION)."""
     unit = torch.as_tensor(ACTION_UNIT_DELTAS, dtype=poses.dtype, device=poses.device)
-    delta = unit[actions.clamp(min=0)] * torch.tensor([step_m, step_m, turn_rad], dtype=poses.dtype, device=poses.device)
+    delta = unit[actions.clamp(min=0)] * torch.tensor(
+        [step_m, step_m, turn_rad], dtype=poses.dtype, device=poses.device
+    )
     cos, sin = torch.cos(poses[:, 2]), torch.sin(poses[:, 2])
     return torch.stack(
         [
@@ -126,7 +128,9 @@ class ExplorationAgent(nn.Module):
         return AgentStep(seg_logits, confidence, maps, newly_free, crops, logits, value)
 
 
-def select_actions(logits: torch.Tensor, generator: torch.Generator | None = None, greedy: bool = False) -> torch.Tensor:
+def select_actions(
+    logits: torch.Tensor, generator: torch.Generator | None = None, greedy: bool = False
+) -> torch.Tensor:
     """Sample (or take the most likely) action per robot; the generator makes it reproducible."""
     if greedy:
         return logits.argmax(dim=-1)

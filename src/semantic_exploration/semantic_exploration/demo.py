@@ -16,7 +16,8 @@ import cv2
 import numpy as np
 import rclpy
 from exploration_msgs.msg import ExplorationStatus
-from nav_msgs.msg import OccupancyGrid, Path as PathMsg
+from nav_msgs.msg import OccupancyGrid
+from nav_msgs.msg import Path as PathMsg
 from rclpy.node import Node
 
 from semantic_exploration.evaluation.map_image import map_picture

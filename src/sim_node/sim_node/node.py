@@ -7,10 +7,9 @@ Lock-step by default: the next frame is published right after the action it foll
 
 from __future__ import annotations
 
-from typing import Any
-
 import sys
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import rclpy
@@ -25,8 +24,8 @@ from sensor_msgs.msg import CameraInfo, Image
 from semantic_exploration.actions import action_from_twist
 from semantic_exploration.mapping.occupancy import decode_bem
 from semantic_exploration.ros import convert, qos, topics
-from semantic_exploration.ros.parameters import declare, declare_preset, declare_seed
 from semantic_exploration.ros.ground_truth import ground_truth_grid
+from semantic_exploration.ros.parameters import declare, declare_preset, declare_seed
 from semantic_exploration.sim.building import Building
 from semantic_exploration.sim.env import ExplorationVectorEnv
 from semantic_exploration.sim.score import score_odom_map
@@ -62,9 +61,7 @@ class SimNode(Node):
         self.startup_delay_s = float(
             declare(self, "startup_delay_s", 1.0, "Wait this long after a /cmd_vel publisher appears.")
         )
-        self.env = ExplorationVectorEnv(
-            self.preset, num_envs=1, split=split, start_kind=start_kind, building_pool=pool
-        )
+        self.env = ExplorationVectorEnv(self.preset, num_envs=1, split=split, start_kind=start_kind, building_pool=pool)
         self.image_pub = self.create_publisher(Image, topics.IMAGE, qos.LOCKSTEP)
         self.info_pub = self.create_publisher(CameraInfo, topics.CAMERA_INFO, qos.LOCKSTEP)
         self.depth_pub = self.create_publisher(Image, topics.DEPTH, qos.LOCKSTEP)

@@ -87,8 +87,14 @@ def main(argv: list[str] | None = None) -> None:
     started = time.perf_counter()
     try:
         results = evaluate(
-            args.preset, args.checkpoint, args.starts, args.batch, args.buildings, args.seed,
-            tuple(args.methods), args.greedy,
+            args.preset,
+            args.checkpoint,
+            args.starts,
+            args.batch,
+            args.buildings,
+            args.seed,
+            tuple(args.methods),
+            args.greedy,
         )
     except CheckpointError as error:
         sys.exit(f"explore-evaluate: {error}")

@@ -6,6 +6,7 @@ episode budget. ``--record DIR`` also records every topic to a rosbag2 MCAP bag.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import selectors
 import shutil
@@ -70,10 +71,8 @@ def stop(children: list[Child], timeout_s: float = 5.0) -> None:
             child.process.send_signal(sig)
         deadline = time.monotonic() + wait_s
         for child in alive:
-            try:
+            with contextlib.suppress(subprocess.TimeoutExpired):
                 child.process.wait(max(0.0, deadline - time.monotonic()))
-            except subprocess.TimeoutExpired:
-                pass
 
 
 def run(args: argparse.Namespace) -> int:
