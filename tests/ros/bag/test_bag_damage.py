@@ -11,6 +11,7 @@ import textwrap
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 from mcap.reader import make_reader
 from mcap.writer import Writer
@@ -168,3 +169,27 @@ def test_truncated_unchunked_file_keeps_messages_before_the_cut(tmp_path: Path) 
     assert [payload for _, _, payload, _ in messages] == [_payload(index) for index in range(len(messages))]
     assert reader.problems[0].last_good_time_ns == messages[-1].log_time_ns
     assert "readable up to the message at" in reader.error
+
+
+@pytest.mark.parametrize("compression", ["none", "zstd", "lz4"])
+def test_random_damage_never_raises(tmp_path: Path, compression: str) -> None:
+    bag = tmp_path / "fuzzed"
+    with BagWriter(bag, chunk_size=1_500, compression=compression) as writer:
+        writer.add_topic("/blob", "std_msgs/msg/String")
+        for index in range(60):
+            writer.write("/blob", _payload(index)[: 20 + index * 5], index)
+    mcap_path = next(bag.glob("*.mcap"))
+    intact = mcap_path.read_bytes()
+    rng = np.random.default_rng(7)
+    for _ in range(40):
+        damaged = bytearray(intact)
+        for position in rng.integers(0, len(damaged), size=rng.integers(1, 4)):
+            damaged[position] = int(rng.integers(0, 256))
+        if rng.random() < 0.3:
+            damaged = damaged[: int(rng.integers(0, len(damaged)))]
+        mcap_path.write_bytes(bytes(damaged))
+        try:
+            reader = BagReader(bag)
+        except BagError:
+            continue  # nothing readable at all (e.g. the magic bytes were hit): a clear error, not a crash
+        assert sum(1 for _ in reader) == reader.message_count

@@ -10,7 +10,6 @@ from __future__ import annotations
 import logging
 import os
 import struct
-import zlib
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from datetime import UTC, datetime
@@ -19,7 +18,6 @@ from typing import NamedTuple
 
 import yaml
 from mcap.data_stream import ReadDataStream
-from mcap.exceptions import McapError
 from mcap.opcode import Opcode
 from mcap.records import Channel, Chunk, DataEnd, Footer, Header, McapRecord, Message, Metadata, Schema
 from mcap.stream_reader import breakup_chunk
@@ -44,9 +42,9 @@ _PARSED_RECORDS: dict[int, type[McapRecord]] = {
 _KNOWN_OPCODES = {int(opcode) for opcode in Opcode}
 # Opcodes from 0x80 on are for user records, which readers must skip; the rest is reserved, i.e. damage.
 _FIRST_USER_OPCODE = 0x80
-# Everything that a damaged record can raise while being decoded.
-_DECODE_ERRORS = (McapError, struct.error, ValueError, UnicodeDecodeError, zlib.error, EOFError, MemoryError,
-                  KeyError, IndexError, OverflowError, RuntimeError)
+# Decoding damaged bytes can fail in any layer (struct, mcap, the lz4 and zstd codecs each with their own error
+# types, allocation of a bogus size): any failure while decoding one record means that record is damaged.
+_DECODE_ERRORS = (Exception,)
 _LOG = logging.getLogger(__name__)
 
 
