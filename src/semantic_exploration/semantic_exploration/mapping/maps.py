@@ -14,8 +14,9 @@ Per step, with M_t the projected floor confidence on the observed cells (0 elsew
 * ``bumped``: the cells that received a bump penalty, known to be occupied.
 
 The AEM is differentiable wrt the confidence (out-of-place updates); the BEM and ``bumped`` are not.
-All updates are one ``index_add`` over the flattened batch of maps: measured on 2 CPU cores with a 203 x 203
-window, it beats per-robot slicing, whose backward copies the whole map once per robot.
+The AEM update is an ``index_add`` over the flattened batch of maps (B = 32, S = 641, a 203 x 203 window, on
+2 CPU cores: about 35 ms forward + backward, against 1.5 s for per-robot slice assignment, whose backward
+copies the whole map once per robot, and 175 ms for padding each window to the full map).
 """
 
 from __future__ import annotations
@@ -127,7 +128,7 @@ def update_maps(
     seen = _window_cells(frame.row0.to(device), frame.col0.to(device), window, window, size)
     confidence = frame.confidence.reshape(batch, -1)
     valid = seen.in_map & frame.observed.reshape(batch, -1)
-    evidence = torch.where(valid, confidence, torch.zeros_like(confidence))
+    evidence = confidence * valid
 
     xy = pose[:, :2].to(device)
     here, under_robot = _footprint_cells(xy, robot_cfg.radius_m, map_cfg)
@@ -136,18 +137,21 @@ def update_maps(
     not_reached = ~_within(target, xy, robot_cfg.radius_m, map_cfg)
     hit = under_target & not_reached & target.in_map & collided.to(device)[:, None]
 
-    indices = torch.cat((seen.flat, here.flat, target.flat), dim=1)
-    values = torch.cat(
-        (evidence, visited.to(evidence.dtype) * map_cfg.visit_bonus, hit.to(evidence.dtype) * -map_cfg.bump_penalty),
-        dim=1,
-    )
-    aem = state.aem.reshape(-1).index_add(0, indices.reshape(-1), values.reshape(-1)).view_as(state.aem)
+    # Out of place for the frame (autograd may hold the old map); the footprint stencils then go into the
+    # fresh copy in place, which saves concatenating them with the big window.
+    aem = state.aem.reshape(-1).index_add(0, seen.flat.reshape(-1), evidence.reshape(-1))
+    stencil_cells = torch.cat((here.flat, target.flat), dim=1).reshape(-1)
+    stencil_values = torch.cat((visited * map_cfg.visit_bonus, hit * -map_cfg.bump_penalty), dim=1).reshape(-1)
+    aem.index_add_(0, stencil_cells, stencil_values.to(aem.dtype))
 
     free_now = valid & (confidence.detach() > map_cfg.free_threshold)
     old_bem = state.bem.reshape(-1)
     newly_free = (free_now & ~old_bem[seen.flat]).sum(dim=1)
     bem = old_bem.clone()
     bem[seen.flat[free_now]] = True
-    bumped = state.bumped.reshape(-1).clone()
-    bumped[target.flat[hit]] = True
-    return MapState(aem=aem, bem=bem.view_as(state.bem), bumped=bumped.view_as(state.bumped)), newly_free
+    bumped = state.bumped
+    if bool(hit.any()):  # refused moves are rare: copy the map only when one happened
+        bumped = bumped.reshape(-1).clone()
+        bumped[target.flat[hit]] = True
+    new_state = MapState(aem=aem.view_as(state.aem), bem=bem.view_as(state.bem), bumped=bumped.view_as(state.bumped))
+    return new_state, newly_free

@@ -121,21 +121,22 @@ class FloorProjector:
             column_term = coefficients[:, 0, None] * offsets + coefficients[:, 2, None]
             return (coefficients[:, 1, None] * offsets)[:, :, None] + column_term[:, None, :]
 
-        grid_u, grid_v, depth = on_window(homography[:, 0]), on_window(homography[:, 1]), on_window(homography[:, 2])
+        depth = on_window(homography[:, 2])
         in_front = depth > _MIN_DEPTH_M
-        depth = torch.where(in_front, depth, torch.ones_like(depth))
-        grid_u, grid_v = grid_u / depth, grid_v / depth
+        depth = torch.where(in_front, depth, 1.0)
+        grid = torch.empty((*depth.shape, 2), dtype=confidence.dtype, device=device)
+        grid_u, grid_v = grid[..., 0], grid[..., 1]
+        torch.div(on_window(homography[:, 0]), depth, out=grid_u)
+        torch.div(on_window(homography[:, 1]), depth, out=grid_v)
         to_x, to_y = to_centre_x.float()[:, None] + offsets, to_centre_y.float()[:, None] + offsets
         in_range = to_y.square()[:, :, None] + to_x.square()[:, None, :] <= self.map_cfg.projection_range_m**2
         in_image = (grid_u.abs() <= self._rim_u) & (grid_v.abs() <= self._rim_v)
         observed = in_front & in_range & in_image
 
         # padding_mode="border" clamps the rim onto the edge pixels, which cover it.
-        grid = torch.stack((grid_u, grid_v), dim=-1).to(confidence.dtype)
         sampled = grid_sample(confidence[:, None], grid, mode="bilinear", padding_mode="border", align_corners=True)
-        sampled = sampled[:, 0]
         return ProjectedFrame(
-            confidence=torch.where(observed, sampled, torch.zeros_like(sampled)),
+            confidence=torch.where(observed, sampled[:, 0], 0.0),
             observed=observed,
             row0=centre_row - self.half_window,
             col0=centre_col - self.half_window,
