@@ -5,6 +5,7 @@ from __future__ import annotations
 import subprocess
 import sys
 import textwrap
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -32,6 +33,7 @@ from semantic_exploration.ros.bag.qos import (
 from semantic_exploration.ros.bag.reader import BagReader
 from semantic_exploration.ros.bag.schema import (
     DELIMITER_LINE,
+    clear_definition_caches,
     import_message_type,
     message_definition,
     type_description_hash,
@@ -41,6 +43,7 @@ from semantic_exploration.ros.bag.writer import BagWriter
 STAMP = Time(sec=1_700_000_000, nanosec=123_456_789)
 T0_NS = 1_700_000_000_000_000_000
 SRC = Path(__file__).resolve().parents[3] / "src" / "semantic_exploration"
+PROJECT_MSGS = Path(__file__).resolve().parents[3] / "msgs" / "msg"
 
 
 def _image(encoding: str, channels: int, dtype: type) -> Image:
@@ -303,3 +306,45 @@ def test_full_disk_keeps_written_chunks(tmp_path: Path) -> None:
     assert reader.truncated and 10 <= reader.message_count < 100
     recorded = parse_metadata((tmp_path / "bag" / "metadata.yaml").read_text())
     assert recorded.message_count == reader.message_count
+
+
+@pytest.fixture
+def exploration_msgs_share(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Iterator[Path]:
+    """The project's .msg files installed in a throw-away prefix on AMENT_PREFIX_PATH (no Python module needed)."""
+    sources = sorted(PROJECT_MSGS.glob("*.msg"))
+    if not sources:
+        pytest.skip(f"no project message definitions in {PROJECT_MSGS}")
+    share = tmp_path / "prefix" / "share" / "exploration_msgs" / "msg"
+    share.mkdir(parents=True)
+    for source in sources:
+        (share / source.name).write_text(source.read_text())
+    monkeypatch.setenv("AMENT_PREFIX_PATH", str(tmp_path / "prefix"))
+    clear_definition_caches()
+    yield share
+    clear_definition_caches()
+
+
+@pytest.mark.parametrize("name", ["ExplorationStatus", "MoveFeedback"])
+def test_project_message_schemas_decode_in_independent_readers(exploration_msgs_share: Path, tmp_path: Path,
+                                                                name: str) -> None:
+    from mcap_ros2._dynamic import serialize_dynamic
+    from mcap_ros2.decoder import DecoderFactory
+    from rosbags.highlevel import AnyReader
+
+    type_name = f"exploration_msgs/msg/{name}"
+    if not (exploration_msgs_share / f"{name}.msg").exists():
+        pytest.skip(f"{name}.msg is not among the project's messages")
+    definition = message_definition(type_name)
+    assert "MSG: std_msgs/Header" in definition.text and "MSG: builtin_interfaces/Time" in definition.text
+    fields = {"header": {"stamp": {"sec": 12, "nanosec": 34}, "frame_id": "odom"}, "episode": 3}
+    # mcap_ros2 serializes from our schema text alone; rosbags and mcap_ros2 then decode from it independently.
+    serialized = serialize_dynamic(type_name, definition.text)[type_name](fields)
+    with BagWriter(tmp_path / "project") as writer:
+        writer.add_topic("/project", type_name, QOS_YAML)
+        writer.write("/project", serialized, T0_NS)
+    with AnyReader([tmp_path / "project"]) as reader:
+        (decoded,) = [reader.deserialize(raw, connection.msgtype) for connection, _, raw in reader.messages()]
+    assert (decoded.episode, decoded.header.stamp.nanosec, decoded.header.frame_id) == (3, 34, "odom")
+    with open(next((tmp_path / "project").glob("*.mcap")), "rb") as file:
+        (item,) = make_reader(file, decoder_factories=[DecoderFactory()]).iter_decoded_messages()
+    assert (item.decoded_message.episode, item.decoded_message.header.stamp.sec) == (3, 12)

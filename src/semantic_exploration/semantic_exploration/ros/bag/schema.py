@@ -171,6 +171,12 @@ def type_description_hash(type_name: str) -> str:
     return ""
 
 
+def clear_definition_caches() -> None:
+    """Forget cached share directories, definitions and hashes (after interface packages change at runtime)."""
+    for cached in (package_share_directory, _load_definition_file, message_definition, type_description_hash):
+        cached.cache_clear()
+
+
 def import_message_type(type_name: str) -> Any:
     """The Python class of ``pkg/msg/Type`` (via rosidl_runtime_py when installed, else ``pkg.msg.Type``)."""
     try:
