@@ -9,9 +9,10 @@ import cv2
 import numpy as np
 import pytest
 import torch
+from torch.nn.functional import max_pool2d
 
 from semantic_exploration.config import LITE, CameraConfig, MapConfig
-from semantic_exploration.mapping.projection import FloorProjector
+from semantic_exploration.mapping.projection import FloorProjector, ground_to_camera_matrix
 
 MAP = LITE.map
 POSE = (0.37, -0.21, 0.3)
@@ -201,3 +202,39 @@ def test_batched_equals_one_by_one() -> None:
         torch.testing.assert_close(batched.confidence[b : b + 1], single.confidence)
         assert torch.equal(batched.observed[b : b + 1], single.observed)
         assert int(batched.row0[b]) == int(single.row0[0]) and int(batched.col0[b]) == int(single.col0[0])
+
+
+def test_simulated_floor_lands_where_the_depth_puts_it() -> None:
+    from semantic_exploration.sim.env import ExplorationVectorEnv
+
+    cam = LITE.camera  # the simulator renders level cameras only
+    env = ExplorationVectorEnv(LITE, num_envs=2, split="test", building_pool=1)
+    obs, _ = env.reset(seed=3)
+    assert float(obs["odom"].abs().max()) == 0.0  # the odom frame is the start pose
+    floor = obs["labels"] == 0
+    frame = FloorProjector(cam, MAP).project(floor.float(), obs["odom"])
+
+    # Each floor pixel's ground point by the projection's camera model (ray / floor-plane intersection) ...
+    intrinsics = torch.from_numpy(cam.intrinsics())
+    v, u = torch.meshgrid(torch.arange(cam.height), torch.arange(cam.width), indexing="ij")
+    pixels = torch.stack((u, v, torch.ones_like(u)), dim=-1).double()
+    ground = pixels @ torch.linalg.inv(intrinsics @ ground_to_camera_matrix(cam)).T
+    modelled = (ground[..., :2] / ground[..., 2:]).expand(len(floor), -1, -1, -1)
+    # ... and by the simulator's z-depth (camera point -> body frame = odom frame at the start pose).
+    rays = pixels @ torch.linalg.inv(intrinsics).T
+    body = (obs["depth"].double()[..., None] * rays) @ torch.from_numpy(camera_axes_in_body(cam))
+    true = body[..., :2]
+    near = floor & (true.norm(dim=-1) < MAP.projection_range_m - MAP.cell_m)
+    assert near.sum() > 20
+    assert float(body[..., 2][near].add(cam.mount_height_m).abs().max()) < 1e-3  # the floor is at z = 0
+
+    def cell(points: torch.Tensor) -> torch.Tensor:
+        return torch.floor(points / MAP.cell_m + 0.5).long()
+
+    assert int((cell(modelled[near]) - cell(true[near])).abs().max()) <= 1
+    # The projected map lights (within one cell) the true ground point of almost every floor pixel.
+    lit = max_pool2d(frame.confidence[:, None], 3, stride=1, padding=1)[:, 0] > 0.5
+    robot, pixel_v, pixel_u = torch.nonzero(near, as_tuple=True)
+    true_cells = cell(true)[robot, pixel_v, pixel_u] + (MAP.size_cells - 1) // 2  # (col, row) = (x, y)
+    lit_near = lit[robot, true_cells[:, 1] - frame.row0[robot], true_cells[:, 0] - frame.col0[robot]]
+    assert float(lit_near.float().mean()) > 0.99

@@ -128,8 +128,8 @@ class FloorProjector:
         grid_u, grid_v = grid[..., 0], grid[..., 1]
         torch.div(on_window(homography[:, 0]), depth, out=grid_u)
         torch.div(on_window(homography[:, 1]), depth, out=grid_v)
-        to_x, to_y = to_centre_x.float()[:, None] + offsets, to_centre_y.float()[:, None] + offsets
-        in_range = to_y.square()[:, :, None] + to_x.square()[:, None, :] <= self.map_cfg.projection_range_m**2
+        cell_dx, cell_dy = to_centre_x.float()[:, None] + offsets, to_centre_y.float()[:, None] + offsets
+        in_range = cell_dy.square()[:, :, None] + cell_dx.square()[:, None, :] <= self.map_cfg.projection_range_m**2
         in_image = (grid_u.abs() <= self._rim_u) & (grid_v.abs() <= self._rim_v)
         observed = in_front & in_range & in_image
 
