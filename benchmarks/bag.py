@@ -46,12 +46,23 @@ def machine() -> dict[str, Any]:
     """What the numbers were measured on."""
     cpu_model = ""
     with contextlib.suppress(OSError):
-        cpu_model = next((line.split(":", 1)[1].strip() for line in Path("/proc/cpuinfo").read_text().splitlines()
-                          if line.startswith("model name")), "")
-    return {"platform": platform.platform(), "python": platform.python_version(), "cpu": cpu_model,
-            "cpu_count": os.cpu_count(), "rmw": os.environ.get("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp (default)"),
-            # The machine is shared: the load at the start explains tails that a quiet machine would not show.
-            "load_average_1min": os.getloadavg()[0]}
+        cpu_model = next(
+            (
+                line.split(":", 1)[1].strip()
+                for line in Path("/proc/cpuinfo").read_text().splitlines()
+                if line.startswith("model name")
+            ),
+            "",
+        )
+    return {
+        "platform": platform.platform(),
+        "python": platform.python_version(),
+        "cpu": cpu_model,
+        "cpu_count": os.cpu_count(),
+        "rmw": os.environ.get("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp (default)"),
+        # The machine is shared: the load at the start explains tails that a quiet machine would not show.
+        "load_average_1min": os.getloadavg()[0],
+    }
 
 
 def image(index: int, rng: np.random.Generator) -> Image:
@@ -60,8 +71,9 @@ def image(index: int, rng: np.random.Generator) -> Image:
     stamp_ns = 1_700_000_000_000_000_000 + index * 33_333_333
     header = Header(frame_id="camera_optical_frame")
     header.stamp.sec, header.stamp.nanosec = divmod(stamp_ns, 1_000_000_000)
-    return Image(header=header, height=IMAGE_SIZE, width=IMAGE_SIZE, encoding="rgb8", step=IMAGE_SIZE * 3,
-                 data=pixels.tobytes())
+    return Image(
+        header=header, height=IMAGE_SIZE, width=IMAGE_SIZE, encoding="rgb8", step=IMAGE_SIZE * 3, data=pixels.tobytes()
+    )
 
 
 def _write_ours(directory: Path, frames: list[bytes], count: int) -> float:
@@ -178,8 +190,11 @@ class _TimedPublisher:
 
 
 def _stats(values_ms: np.ndarray, prefix: str) -> dict[str, float]:
-    return {f"{prefix}median_ms": float(np.median(values_ms)), f"{prefix}p99_ms": float(np.percentile(values_ms, 99)),
-            f"{prefix}max_ms": float(values_ms.max())}
+    return {
+        f"{prefix}median_ms": float(np.median(values_ms)),
+        f"{prefix}p99_ms": float(np.percentile(values_ms, 99)),
+        f"{prefix}max_ms": float(values_ms.max()),
+    }
 
 
 def replay_timing(bag: Path, rate: float = 1.0) -> dict[str, Any]:
@@ -196,13 +211,16 @@ def replay_timing(bag: Path, rate: float = 1.0) -> dict[str, Any]:
     published: list[int] = []
     try:
         listener = Node("bench_listener", context=context)
-        listener.create_subscription(Image, "/camera/image_raw", lambda _: arrivals.append(time.monotonic_ns()),
-                                     QoSProfile(depth=100), raw=True)
+        listener.create_subscription(
+            Image, "/camera/image_raw", lambda _: arrivals.append(time.monotonic_ns()), QoSProfile(depth=100), raw=True
+        )
         player = Player(bag, rate=rate, context=context)
         spinner = _Spinner(context, [listener])
         player.wait_for_subscribers(1, timeout_s=10.0)
-        player.publishers_by_topic = {topic: _TimedPublisher(publisher, published)  # type: ignore[misc]
-                                      for topic, publisher in player.publishers_by_topic.items()}
+        player.publishers_by_topic = {
+            topic: _TimedPublisher(publisher, published)  # type: ignore[misc]
+            for topic, publisher in player.publishers_by_topic.items()
+        }
         play_start_ns = time.monotonic_ns()
         player.play()
         _wait(lambda: len(arrivals) >= len(log_times), 5.0)
@@ -212,13 +230,19 @@ def replay_timing(bag: Path, rate: float = 1.0) -> dict[str, Any]:
     finally:
         rclpy.shutdown(context=context)
     schedule_ns = (log_times - log_times[0]) / rate + play_start_ns
-    received = np.array(arrivals[:len(log_times)], dtype=np.float64)
-    lateness_ms = (received - schedule_ns[:len(received)]) / 1e6
+    received = np.array(arrivals[: len(log_times)], dtype=np.float64)
+    lateness_ms = (received - schedule_ns[: len(received)]) / 1e6
     # Relative timing: spacing errors once the constant part of the delivery latency is taken out.
     jitter_ms = np.abs(lateness_ms - np.median(lateness_ms))
-    publish_lateness_ms = (np.array(published, dtype=np.float64) - schedule_ns[:len(published)]) / 1e6
-    return {"rate": rate, "messages": len(log_times), "received": len(arrivals), **_stats(jitter_ms, "error_"),
-            **_stats(lateness_ms, "latency_"), **_stats(publish_lateness_ms, "publish_")}
+    publish_lateness_ms = (np.array(published, dtype=np.float64) - schedule_ns[: len(published)]) / 1e6
+    return {
+        "rate": rate,
+        "messages": len(log_times),
+        "received": len(arrivals),
+        **_stats(jitter_ms, "error_"),
+        **_stats(lateness_ms, "latency_"),
+        **_stats(publish_lateness_ms, "publish_"),
+    }
 
 
 def main() -> None:

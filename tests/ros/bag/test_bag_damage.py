@@ -50,8 +50,9 @@ def _copy_truncated(intact: Path, destination: Path, size: int) -> Path:
 
 
 @pytest.mark.parametrize("fraction", [0.02, 0.2, 0.5, 0.77, 0.95, 0.999])
-def test_truncated_bag_reads_complete_chunks_and_names_the_offset(intact_bag: Path, tmp_path: Path,
-                                                                 fraction: float) -> None:
+def test_truncated_bag_reads_complete_chunks_and_names_the_offset(
+    intact_bag: Path, tmp_path: Path, fraction: float
+) -> None:
     mcap_path = next(intact_bag.glob("*.mcap"))
     with open(mcap_path, "rb") as file:
         summary = make_reader(file).get_summary()
@@ -98,8 +99,9 @@ def test_corrupted_chunk_stops_before_it(intact_bag: Path, tmp_path: Path) -> No
     assert problem.complete_chunks == 2
 
 
-def test_info_and_play_of_damaged_bags_give_clear_errors(intact_bag: Path, tmp_path: Path,
-                                                         capsys: pytest.CaptureFixture[str]) -> None:
+def test_info_and_play_of_damaged_bags_give_clear_errors(
+    intact_bag: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     size = next(intact_bag.glob("*.mcap")).stat().st_size
     bag = _copy_truncated(intact_bag, tmp_path / "cut", size // 2)
     assert main(["info", str(bag)]) == 0
@@ -131,8 +133,9 @@ def test_sigkill_during_recording_leaves_complete_chunks(tmp_path: Path) -> None
                 print("recording", flush=True)
             time.sleep(0.0005)
     """)
-    process = subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE, text=True,
-                               env={**os.environ, "PYTHONPATH": str(SRC)})
+    process = subprocess.Popen(
+        [sys.executable, "-c", script], stdout=subprocess.PIPE, text=True, env={**os.environ, "PYTHONPATH": str(SRC)}
+    )
     assert process.stdout is not None and process.stdout.readline().strip() == "recording"
     time.sleep(0.3)
     os.kill(process.pid, signal.SIGKILL)
@@ -142,8 +145,7 @@ def test_sigkill_during_recording_leaves_complete_chunks(tmp_path: Path) -> None
     reader = BagReader(tmp_path / "killed")
     messages = list(reader)
     assert len(messages) >= 50 and reader.truncated and reader.problems[0].complete_chunks >= 5
-    assert [data for _, _, data, _ in messages] == [index.to_bytes(4, "little") * 100 for index in
-                                                    range(len(messages))]
+    assert [data for _, _, data, _ in messages] == [index.to_bytes(4, "little") * 100 for index in range(len(messages))]
     assert reader.problems[0].last_good_time_ns == messages[-1].log_time_ns
 
 
@@ -161,7 +163,7 @@ def test_truncated_unchunked_file_keeps_messages_before_the_cut(tmp_path: Path) 
             writer.add_message(channel, 1_000 + index, _payload(index), 1_000 + index)
         writer.finish()
     data = mcap_path.read_bytes()
-    mcap_path.write_bytes(data[:len(data) // 2])
+    mcap_path.write_bytes(data[: len(data) // 2])
 
     reader = BagReader(bag)
     messages = list(reader)

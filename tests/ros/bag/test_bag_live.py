@@ -46,15 +46,20 @@ def _counts(bag: Path) -> dict[str, int]:
     return {entry["topic_metadata"]["name"]: entry["message_count"] for entry in info["topics_with_message_count"]}
 
 
-def test_record_then_play_reproduces_bytes_and_latching(spinner, wait_for: Callable[..., bool],
-                                                        tmp_path: Path) -> None:
+def test_record_then_play_reproduces_bytes_and_latching(spinner, wait_for: Callable[..., bool], tmp_path: Path) -> None:
     talker = spinner.node("talker")
     chatter = talker.create_publisher(String, "/bag_live/chatter", 10)
     latched = talker.create_publisher(String, "/bag_live/latched", LATCHED_QOS)
     latched.publish(String(data="map before recording"))  # only a transient local subscription gets this
 
-    recorder = spinner.add(Recorder(tmp_path / "bag", ["/bag_live/chatter", "/bag_live/latched"],
-                                    discovery_period_s=0.1, context=spinner.context))
+    recorder = spinner.add(
+        Recorder(
+            tmp_path / "bag",
+            ["/bag_live/chatter", "/bag_live/latched"],
+            discovery_period_s=0.1,
+            context=spinner.context,
+        )
+    )
     assert wait_for(lambda: chatter.get_subscription_count() >= 1 and latched.get_subscription_count() >= 1)
     for index in range(MESSAGES):
         chatter.publish(String(data=f"hello {index}"))
@@ -66,7 +71,8 @@ def test_record_then_play_reproduces_bytes_and_latching(spinner, wait_for: Calla
     recorded = [(topic, data) for topic, _, data, _ in BagReader(tmp_path / "bag")]
     chatter_recorded = [data for topic, data in recorded if topic == "/bag_live/chatter"]
     assert [deserialize_message(data, String).data for data in chatter_recorded] == [
-        f"hello {index}" for index in range(MESSAGES)]
+        f"hello {index}" for index in range(MESSAGES)
+    ]
     spinner.remove(talker)
 
     listener = spinner.node("listener")
@@ -84,8 +90,9 @@ def test_record_then_play_reproduces_bytes_and_latching(spinner, wait_for: Calla
 
     late_listener = spinner.node("late_listener")
     late = Received()
-    late_listener.create_subscription(String, "/bag_live/latched", late.callback("/bag_live/latched"),
-                                      LATCHED_QOS, raw=True)
+    late_listener.create_subscription(
+        String, "/bag_live/latched", late.callback("/bag_live/latched"), LATCHED_QOS, raw=True
+    )
     assert wait_for(lambda: late.messages, timeout_s=5.0)
     assert deserialize_message(late.data("/bag_live/latched")[-1], String).data == "map update"
 
@@ -101,11 +108,16 @@ def test_replay_timing_and_clock(spinner, wait_for: Callable[..., bool], tmp_pat
 
     listener = spinner.node("timing_listener")
     received = Received()
-    listener.create_subscription(String, "/bag_timing/tick", received.callback("/bag_timing/tick"),
-                                 QoSProfile(depth=100), raw=True)
+    listener.create_subscription(
+        String, "/bag_timing/tick", received.callback("/bag_timing/tick"), QoSProfile(depth=100), raw=True
+    )
     clock_times: list[int] = []
-    listener.create_subscription(Clock, "/clock", lambda message: clock_times.append(
-        message.clock.sec * 1_000_000_000 + message.clock.nanosec), QoSProfile(depth=100))
+    listener.create_subscription(
+        Clock,
+        "/clock",
+        lambda message: clock_times.append(message.clock.sec * 1_000_000_000 + message.clock.nanosec),
+        QoSProfile(depth=100),
+    )
     rate = 2.0
     player = spinner.add(Player(tmp_path / "timed", rate=rate, clock_hz=100.0, context=spinner.context))
     assert player.wait_for_subscribers(1)
@@ -113,7 +125,8 @@ def test_replay_timing_and_clock(spinner, wait_for: Callable[..., bool], tmp_pat
     assert wait_for(lambda: len(received.messages) == len(times_ns))
 
     assert [deserialize_message(data, String).data for data in received.data("/bag_timing/tick")] == [
-        str(index) for index in range(len(times_ns))]
+        str(index) for index in range(len(times_ns))
+    ]
     arrivals = np.array([arrival for _, _, arrival in received.messages])
     expected = (times_ns - times_ns[0]) / rate
     errors_ms = np.abs((arrivals - arrivals[0]) - expected) / 1e6
@@ -124,20 +137,28 @@ def test_replay_timing_and_clock(spinner, wait_for: Callable[..., bool], tmp_pat
     assert times_ns[0] <= clock_times[0] and clock_times[-1] <= times_ns[-1]
 
     offset_s = (times_ns[10] - times_ns[0]) / 1e9
-    offset_player = spinner.add(Player(tmp_path / "timed", rate=50.0, start_offset_s=offset_s,
-                                       node_name="offset_player", context=spinner.context))
+    offset_player = spinner.add(
+        Player(
+            tmp_path / "timed", rate=50.0, start_offset_s=offset_s, node_name="offset_player", context=spinner.context
+        )
+    )
     assert offset_player.play() == len(times_ns) - 10
 
 
 def _start_cli(args: list[str]) -> subprocess.Popen[str]:
-    return subprocess.Popen([sys.executable, "-m", "semantic_exploration.ros.bag.cli", *args],
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-                            env={**os.environ, "PYTHONPATH": str(SRC)})
+    return subprocess.Popen(
+        [sys.executable, "-m", "semantic_exploration.ros.bag.cli", *args],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+        env={**os.environ, "PYTHONPATH": str(SRC)},
+    )
 
 
 @pytest.mark.parametrize("stop_signal", [signal.SIGINT, signal.SIGKILL])
-def test_cli_recorder_discovers_late_topics_and_survives_signals(spinner, wait_for: Callable[..., bool],
-                                                                  tmp_path: Path, stop_signal: int) -> None:
+def test_cli_recorder_discovers_late_topics_and_survives_signals(
+    spinner, wait_for: Callable[..., bool], tmp_path: Path, stop_signal: int
+) -> None:
     bag = tmp_path / "cli"
     process = _start_cli(["record", "-o", str(bag), "-a"])
     try:

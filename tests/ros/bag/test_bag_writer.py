@@ -50,8 +50,15 @@ def _image(encoding: str, channels: int, dtype: type) -> Image:
     rng = np.random.default_rng(0)
     pixels = (rng.random((5, 7, channels)) * 255).astype(dtype)
     data = pixels.tobytes()
-    return Image(header=Header(stamp=STAMP, frame_id="camera_optical_frame"), height=5, width=7, encoding=encoding,
-                 is_bigendian=0, step=len(data) // 5, data=data)
+    return Image(
+        header=Header(stamp=STAMP, frame_id="camera_optical_frame"),
+        height=5,
+        width=7,
+        encoding=encoding,
+        is_bigendian=0,
+        step=len(data) // 5,
+        data=data,
+    )
 
 
 def _odometry() -> Odometry:
@@ -78,8 +85,14 @@ def _path() -> PathMsg:
 
 
 def _camera_info() -> CameraInfo:
-    return CameraInfo(header=Header(stamp=STAMP, frame_id="camera_optical_frame"), height=5, width=7,
-                      distortion_model="plumb_bob", d=[0.0] * 5, k=[3.0, 0, 3, 0, 3.0, 2, 0, 0, 1])
+    return CameraInfo(
+        header=Header(stamp=STAMP, frame_id="camera_optical_frame"),
+        height=5,
+        width=7,
+        distortion_model="plumb_bob",
+        d=[0.0] * 5,
+        k=[3.0, 0, 3, 0, 3.0, 2, 0, 0, 1],
+    )
 
 
 def _exploration(type_name: str, **fields: Any) -> Any:
@@ -102,10 +115,14 @@ SAMPLES = {
     "header": ("std_msgs/msg/Header", lambda: Header(stamp=STAMP, frame_id="map")),
     "pose_stamped": ("geometry_msgs/msg/PoseStamped", lambda: PoseStamped(header=Header(stamp=STAMP))),
     "clock": ("rosgraph_msgs/msg/Clock", lambda: Clock(clock=STAMP)),
-    "exploration_status": ("exploration_msgs/msg/ExplorationStatus",
-                           lambda: _exploration("exploration_msgs/msg/ExplorationStatus", episode=2, step=7)),
-    "move_feedback": ("exploration_msgs/msg/MoveFeedback",
-                      lambda: _exploration("exploration_msgs/msg/MoveFeedback", episode=2, collided=True)),
+    "exploration_status": (
+        "exploration_msgs/msg/ExplorationStatus",
+        lambda: _exploration("exploration_msgs/msg/ExplorationStatus", episode=2, step=7),
+    ),
+    "move_feedback": (
+        "exploration_msgs/msg/MoveFeedback",
+        lambda: _exploration("exploration_msgs/msg/MoveFeedback", episode=2, collided=True),
+    ),
 }
 QOS_YAML = dump_qos_profiles([QoSProfile(depth=5)])
 WRITTEN: dict[Path, list[bytes]] = {}
@@ -137,14 +154,18 @@ def test_round_trip_through_our_reader(sample_bag: tuple[str, Any, Path]) -> Non
     assert reader.error is None and reader.complete
     messages = list(reader)
     assert [(topic, kind, time) for topic, kind, _, time in messages] == [
-        ("/sample", type_name, T0_NS + index * 1_000_000) for index in range(3)]
+        ("/sample", type_name, T0_NS + index * 1_000_000) for index in range(3)
+    ]
     message_type = import_message_type(type_name)
     # Compare with the bytes written: CDR alignment padding is not zeroed, so serializing again may differ.
     assert [data for _, _, data, _ in messages] == WRITTEN[path]
     assert all(deserialize_message(data, message_type) == message for _, _, data, _ in messages)
     (topic,) = reader.topics()
     assert (topic.message_count, topic.offered_qos_profiles, topic.type_description_hash) == (
-        3, QOS_YAML, type_description_hash(type_name))
+        3,
+        QOS_YAML,
+        type_description_hash(type_name),
+    )
     assert topic.definition == message_definition(type_name)
 
 
@@ -193,12 +214,20 @@ def test_file_layout_matches_rosbag2(tmp_path: Path) -> None:
     assert info["starting_time"] == {"nanoseconds_since_epoch": T0_NS}
     assert info["message_count"] == 3 and info["relative_file_paths"] == ["episode_0.mcap"]
     assert (info["compression_format"], info["compression_mode"], info["custom_data"]) == ("", "", None)
-    assert info["files"] == [{"path": "episode_0.mcap", "starting_time": {"nanoseconds_since_epoch": T0_NS},
-                              "duration": {"nanoseconds": 2_000_000}, "message_count": 3}]
+    assert info["files"] == [
+        {
+            "path": "episode_0.mcap",
+            "starting_time": {"nanoseconds_since_epoch": T0_NS},
+            "duration": {"nanoseconds": 2_000_000},
+            "message_count": 3,
+        }
+    ]
     (topic,) = info["topics_with_message_count"]
     assert topic["message_count"] == 3
     assert topic["topic_metadata"] == {
-        "name": "/sample", "type": "nav_msgs/msg/Odometry", "serialization_format": "cdr",
+        "name": "/sample",
+        "type": "nav_msgs/msg/Odometry",
+        "serialization_format": "cdr",
         "offered_qos_profiles": yaml.safe_load(QOS_YAML),
         "type_description_hash": "RIHS01_3cc97dc7fb7502f8714462c526d369e35b603cfc34d946e3f2eda2766dfec6e0",
     }
@@ -212,8 +241,10 @@ def test_file_layout_matches_rosbag2(tmp_path: Path) -> None:
         assert (schema.name, schema.encoding) == ("nav_msgs/msg/Odometry", "ros2msg")
         (channel,) = summary.channels.values()
         assert channel.message_encoding == "cdr"
-        assert channel.metadata == {"offered_qos_profiles": QOS_YAML,
-                                    "topic_type_hash": type_description_hash(type_name)}
+        assert channel.metadata == {
+            "offered_qos_profiles": QOS_YAML,
+            "topic_type_hash": type_description_hash(type_name),
+        }
         assert summary.statistics.chunk_count >= 2
         messages = [message for _, _, message in reader.iter_messages()]
         assert [message.sequence for message in messages] == [1, 2, 3]
@@ -227,14 +258,21 @@ def test_schema_text_is_rosbag2s_concatenation() -> None:
     share = Path(sys.prefix) / "share"
     root_text = (share / "nav_msgs" / "msg" / "Odometry.msg").read_text()
     assert definition.encoding == "ros2msg" and definition.text.startswith(root_text)
-    parts = definition.text[len(root_text):].split("\n" + DELIMITER_LINE)
+    parts = definition.text[len(root_text) :].split("\n" + DELIMITER_LINE)
     assert parts[0] == ""
     names = [part.split("\n", 1)[0] for part in parts[1:]]
     # Depth first, dependencies of each definition in sorted order, each one once.
-    assert names == ["MSG: geometry_msgs/PoseWithCovariance", "MSG: geometry_msgs/Pose", "MSG: geometry_msgs/Point",
-                     "MSG: geometry_msgs/Quaternion", "MSG: geometry_msgs/TwistWithCovariance",
-                     "MSG: geometry_msgs/Twist", "MSG: geometry_msgs/Vector3", "MSG: std_msgs/Header",
-                     "MSG: builtin_interfaces/Time"]
+    assert names == [
+        "MSG: geometry_msgs/PoseWithCovariance",
+        "MSG: geometry_msgs/Pose",
+        "MSG: geometry_msgs/Point",
+        "MSG: geometry_msgs/Quaternion",
+        "MSG: geometry_msgs/TwistWithCovariance",
+        "MSG: geometry_msgs/Twist",
+        "MSG: geometry_msgs/Vector3",
+        "MSG: std_msgs/Header",
+        "MSG: builtin_interfaces/Time",
+    ]
     header_part = next(part for part in parts if part.startswith("MSG: std_msgs/Header\n"))
     assert header_part.split("\n", 1)[1] == (share / "std_msgs" / "msg" / "Header.msg").read_text()
     assert message_definition("builtin_interfaces/msg/Time").text.count(DELIMITER_LINE) == 0
@@ -298,8 +336,13 @@ def test_full_disk_keeps_written_chunks(tmp_path: Path) -> None:
             print("stopped at", index, error.errno)
         writer.close()
     """)
-    result = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=30,
-                            env={"PYTHONPATH": str(SRC), "PATH": "/usr/bin:/bin"})
+    result = subprocess.run(
+        [sys.executable, "-c", script],
+        capture_output=True,
+        text=True,
+        timeout=30,
+        env={"PYTHONPATH": str(SRC), "PATH": "/usr/bin:/bin"},
+    )
     assert result.returncode == 0, result.stderr
     assert "stopped at" in result.stdout and "failed" in result.stderr
     reader = BagReader(tmp_path / "bag")
@@ -325,8 +368,9 @@ def exploration_msgs_share(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> I
 
 
 @pytest.mark.parametrize("name", ["ExplorationStatus", "MoveFeedback"])
-def test_project_message_schemas_decode_in_independent_readers(exploration_msgs_share: Path, tmp_path: Path,
-                                                                name: str) -> None:
+def test_project_message_schemas_decode_in_independent_readers(
+    exploration_msgs_share: Path, tmp_path: Path, name: str
+) -> None:
     from mcap_ros2._dynamic import serialize_dynamic
     from mcap_ros2.decoder import DecoderFactory
     from rosbags.highlevel import AnyReader

@@ -68,8 +68,14 @@ def _info(args: argparse.Namespace) -> int:
 def _record(args: argparse.Namespace) -> int:
     rclpy.init()
     try:
-        recorder = Recorder(args.output, args.topics, all_topics=args.all, chunk_size=args.chunk_size,
-                            compression=args.compression, discovery_period_s=args.discovery_period)
+        recorder = Recorder(
+            args.output,
+            args.topics,
+            all_topics=args.all,
+            chunk_size=args.chunk_size,
+            compression=args.compression,
+            discovery_period_s=args.discovery_period,
+        )
         try:
             while rclpy.ok() and not recorder.stopped:
                 rclpy.spin_once(recorder, timeout_sec=0.1)
@@ -85,8 +91,14 @@ def _record(args: argparse.Namespace) -> int:
 def _play(args: argparse.Namespace) -> int:
     rclpy.init()
     try:
-        player = Player(args.bag, rate=args.rate, loop=args.loop, topics=args.topics,
-                        start_offset_s=args.start_offset, clock_hz=args.clock)
+        player = Player(
+            args.bag,
+            rate=args.rate,
+            loop=args.loop,
+            topics=args.topics,
+            start_offset_s=args.start_offset,
+            clock_hz=args.clock,
+        )
         if args.delay > 0:
             time.sleep(args.delay)
         try:
@@ -109,8 +121,12 @@ def _parser() -> argparse.ArgumentParser:
     record.add_argument("topics", nargs="*", help="topics to record")
     record.add_argument("-a", "--all", action="store_true", help="record every (non-hidden) topic")
     record.add_argument("--chunk-size", type=int, default=DEFAULT_CHUNK_SIZE, help="MCAP chunk size in bytes")
-    record.add_argument("--compression", choices=("none", "lz4", "zstd"), default="none",
-                        help="chunk compression (default none, as rosbag2)")
+    record.add_argument(
+        "--compression",
+        choices=("none", "lz4", "zstd"),
+        default="none",
+        help="chunk compression (default none, as rosbag2)",
+    )
     record.add_argument("--discovery-period", type=float, default=0.5, help="seconds between topic discoveries")
     record.set_defaults(run=_record)
 
@@ -120,10 +136,22 @@ def _parser() -> argparse.ArgumentParser:
     play.add_argument("-l", "--loop", action="store_true", help="repeat until Ctrl-C")
     play.add_argument("--topics", nargs="+", help="only these topics")
     play.add_argument("--start-offset", type=float, default=0.0, help="seconds into the bag to start at")
-    play.add_argument("--clock", type=float, nargs="?", const=40.0, default=None, metavar="HZ",
-                      help="publish the bag time on /clock (default 40 Hz)")
-    play.add_argument("-d", "--delay", type=float, default=0.0,
-                      help="seconds to wait after creating the publishers, so subscribers can match")
+    play.add_argument(
+        "--clock",
+        type=float,
+        nargs="?",
+        const=40.0,
+        default=None,
+        metavar="HZ",
+        help="publish the bag time on /clock (default 40 Hz)",
+    )
+    play.add_argument(
+        "-d",
+        "--delay",
+        type=float,
+        default=0.0,
+        help="seconds to wait after creating the publishers, so subscribers can match",
+    )
     play.set_defaults(run=_play)
 
     info = commands.add_parser("info", help="summarise a bag like `ros2 bag info`")

@@ -74,7 +74,8 @@ class BagMetadata:
                         "type": topic.type,
                         "serialization_format": topic.serialization_format,
                         "offered_qos_profiles": (yaml.safe_load(topic.offered_qos_profiles) or [])
-                        if topic.offered_qos_profiles else [],
+                        if topic.offered_qos_profiles
+                        else [],
                         "type_description_hash": topic.type_description_hash,
                     },
                     "message_count": count,
@@ -131,16 +132,18 @@ def parse_metadata(text: str) -> BagMetadata:
         topics = []
         for entry in info.get("topics_with_message_count") or []:
             topic = entry["topic_metadata"]
-            topics.append((
-                TopicMetadata(
-                    name=str(topic["name"]),
-                    type=str(topic["type"]),
-                    serialization_format=str(topic.get("serialization_format", "cdr")),
-                    offered_qos_profiles=_qos_string(topic.get("offered_qos_profiles")),
-                    type_description_hash=str(topic.get("type_description_hash") or ""),
-                ),
-                int(entry.get("message_count", 0)),
-            ))
+            topics.append(
+                (
+                    TopicMetadata(
+                        name=str(topic["name"]),
+                        type=str(topic["type"]),
+                        serialization_format=str(topic.get("serialization_format", "cdr")),
+                        offered_qos_profiles=_qos_string(topic.get("offered_qos_profiles")),
+                        type_description_hash=str(topic.get("type_description_hash") or ""),
+                    ),
+                    int(entry.get("message_count", 0)),
+                )
+            )
         files = [
             FileInformation(
                 path=str(entry["path"]),

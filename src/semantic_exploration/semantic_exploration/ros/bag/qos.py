@@ -116,8 +116,9 @@ def adapt_request_to_offers(offers: Sequence[QoSProfile], depth: int = DEFAULT_H
     Reliable only if every publisher is reliable, transient local only if every publisher is; history does not
     affect compatibility, so ``depth`` is free to absorb bursts.
     """
-    profile = QoSProfile(depth=depth, reliability=QoSReliabilityPolicy.RELIABLE,
-                         durability=QoSDurabilityPolicy.VOLATILE)
+    profile = QoSProfile(
+        depth=depth, reliability=QoSReliabilityPolicy.RELIABLE, durability=QoSDurabilityPolicy.VOLATILE
+    )
     if not offers:
         return profile
     reliable = sum(offer.reliability == QoSReliabilityPolicy.RELIABLE for offer in offers)
@@ -129,8 +130,10 @@ def adapt_request_to_offers(offers: Sequence[QoSProfile], depth: int = DEFAULT_H
     if transient_local == len(offers):
         profile.durability = QoSDurabilityPolicy.TRANSIENT_LOCAL
     elif transient_local:
-        _LOG.warning("some but not all publishers are transient local: subscribing volatile, latched messages "
-                     "published before recording started will not be recorded")
+        _LOG.warning(
+            "some but not all publishers are transient local: subscribing volatile, latched messages "
+            "published before recording started will not be recorded"
+        )
     return profile
 
 
@@ -146,7 +149,11 @@ def adapt_offer_to_recorded_offers(profiles: Sequence[QoSProfile]) -> QoSProfile
     first = profiles[0]
     for other in profiles[1:]:
         if (other.reliability, other.durability, other.deadline, other.liveliness, other.liveliness_lease_duration) != (
-            first.reliability, first.durability, first.deadline, first.liveliness, first.liveliness_lease_duration
+            first.reliability,
+            first.durability,
+            first.deadline,
+            first.liveliness,
+            first.liveliness_lease_duration,
         ):
             _LOG.warning("recorded publishers offered different QoS profiles: republishing with the default profile")
             return default

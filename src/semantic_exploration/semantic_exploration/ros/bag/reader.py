@@ -36,8 +36,14 @@ from semantic_exploration.ros.bag.schema import MessageDefinition
 MCAP_MAGIC = b"\x89MCAP0\r\n"
 _RECORD_HEADER = struct.Struct("<BQ")
 _PARSED_RECORDS: dict[int, type[McapRecord]] = {
-    Opcode.HEADER: Header, Opcode.SCHEMA: Schema, Opcode.CHANNEL: Channel, Opcode.MESSAGE: Message,
-    Opcode.CHUNK: Chunk, Opcode.METADATA: Metadata, Opcode.DATA_END: DataEnd, Opcode.FOOTER: Footer,
+    Opcode.HEADER: Header,
+    Opcode.SCHEMA: Schema,
+    Opcode.CHANNEL: Channel,
+    Opcode.MESSAGE: Message,
+    Opcode.CHUNK: Chunk,
+    Opcode.METADATA: Metadata,
+    Opcode.DATA_END: DataEnd,
+    Opcode.FOOTER: Footer,
 }
 _KNOWN_OPCODES = {int(opcode) for opcode in Opcode}
 # Opcodes from 0x80 on are for user records, which readers must skip; the rest is reserved, i.e. damage.
@@ -74,8 +80,9 @@ class BagProblem:
         if self.last_good_time_ns is None:
             readable = "no message is readable before it"
         elif self.complete_chunks:
-            readable = (f"readable up to chunk {self.complete_chunks} "
-                        f"(last message at {format_time(self.last_good_time_ns)})")
+            readable = (
+                f"readable up to chunk {self.complete_chunks} (last message at {format_time(self.last_good_time_ns)})"
+            )
         else:
             readable = f"readable up to the message at {format_time(self.last_good_time_ns)}"
         return f"{self.file}: unreadable from byte {self.offset}: {self.reason}; {readable}"
@@ -189,7 +196,7 @@ class _BytesReader:
         self._position = 0
 
     def read(self, length: int) -> bytes:
-        chunk = self._view[self._position:self._position + length]
+        chunk = self._view[self._position : self._position + length]
         if len(chunk) < length:
             raise EOFError(f"record body ends {length - len(chunk)} bytes early")
         self._position += length
@@ -361,8 +368,16 @@ class BagReader:
         """metadata.yaml contents describing exactly what is readable."""
         start = self.start_time_ns or 0
         topics = [
-            (TopicMetadata(topic.name, topic.type, topic.serialization_format, topic.offered_qos_profiles,
-                           topic.type_description_hash), topic.message_count)
+            (
+                TopicMetadata(
+                    topic.name,
+                    topic.type,
+                    topic.serialization_format,
+                    topic.offered_qos_profiles,
+                    topic.type_description_hash,
+                ),
+                topic.message_count,
+            )
             for topic in self._topics.values()
         ]
         custom_data = self.recorded_metadata.custom_data if self.recorded_metadata is not None else {}

@@ -116,9 +116,11 @@ class Recorder(Node):
             return
         qos = adapt_request_to_offers(offers, depth=self._subscription_depth)
         self._recording[topic] = self.create_subscription(
-            message_type, topic, partial(self._on_message, topic), qos, raw=True)
+            message_type, topic, partial(self._on_message, topic), qos, raw=True
+        )
         self.get_logger().info(
-            f"subscribed to {topic} ({type_name}, {qos.reliability.name.lower()}, {qos.durability.name.lower()})")
+            f"subscribed to {topic} ({type_name}, {qos.reliability.name.lower()}, {qos.durability.name.lower()})"
+        )
 
     def _on_message(self, topic: str, serialized: bytes) -> None:
         if self._stopped:
@@ -139,7 +141,8 @@ class Recorder(Node):
     def _stop_after_write_error(self) -> None:
         self.get_logger().error(
             f"writing {self.writer.mcap_path} failed ({self.writer.failure}); recording stopped, the bag keeps "
-            "every chunk written before the error")
+            "every chunk written before the error"
+        )
         self.stop()
 
     def stop(self) -> None:

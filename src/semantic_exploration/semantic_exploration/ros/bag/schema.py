@@ -25,8 +25,22 @@ DELIMITER_LINE = "=" * 80 + "\n"
 _MSG_FIELD_TYPE = re.compile(r"(?:^|\n)\s*([a-zA-Z0-9_/]+)(?:\[[^\]]*\])?\s+")
 _IDL_INCLUDE = re.compile(r"(?:^|\n)#include\s+(?:\"|<)([a-zA-Z0-9_/]+)\.idl(?:\"|>)")
 _PRIMITIVE_TYPES = frozenset(
-    {"bool", "byte", "char", "float32", "float64", "int8", "uint8", "int16", "uint16", "int32", "uint32", "int64",
-     "uint64", "string"}
+    {
+        "bool",
+        "byte",
+        "char",
+        "float32",
+        "float64",
+        "int8",
+        "uint8",
+        "int16",
+        "uint16",
+        "int32",
+        "uint32",
+        "int64",
+        "uint64",
+        "string",
+    }
 )
 _ROS_NAME = r"[a-zA-Z][a-zA-Z0-9_]*"
 _TYPE_WITHOUT_NAMESPACE = re.compile(rf"^({_ROS_NAME})/({_ROS_NAME})$")

@@ -75,8 +75,13 @@ class BagWriter:
     what reached the disk: ``close()`` then skips the summary and describes the readable part in metadata.yaml.
     """
 
-    def __init__(self, path: str | os.PathLike[str], chunk_size: int = DEFAULT_CHUNK_SIZE, compression: str = "none",
-                 custom_data: dict[str, str] | None = None) -> None:
+    def __init__(
+        self,
+        path: str | os.PathLike[str],
+        chunk_size: int = DEFAULT_CHUNK_SIZE,
+        compression: str = "none",
+        custom_data: dict[str, str] | None = None,
+    ) -> None:
         if compression not in _COMPRESSIONS:
             raise ValueError(f"compression must be one of {sorted(_COMPRESSIONS)}, not {compression!r}")
         self.path = Path(path)
@@ -87,8 +92,11 @@ class BagWriter:
         self.custom_data = dict(custom_data or {})
         self._sink = _UnbufferedSink(self.mcap_path)
         try:
-            self._mcap = Writer(self._sink, chunk_size=chunk_size,  # type: ignore[arg-type]
-                                compression=_COMPRESSIONS[compression])
+            self._mcap = Writer(
+                self._sink,
+                chunk_size=chunk_size,  # type: ignore[arg-type]
+                compression=_COMPRESSIONS[compression],
+            )
         except UnsupportedCompressionError as error:
             self._sink.close()
             raise ValueError(f"{compression} compression needs a package that is not installed: {error}") from error
@@ -135,12 +143,23 @@ class BagWriter:
             operation()
         except OSError as error:
             self._failure = error
-            _LOG.error("writing %s failed (%s); the bag keeps the %d messages in chunks already on disk",
-                       self.mcap_path, error, self.message_count)
+            _LOG.error(
+                "writing %s failed (%s); the bag keeps the %d messages in chunks already on disk",
+                self.mcap_path,
+                error,
+                self.message_count,
+            )
             raise
 
-    def add_topic(self, name: str, type: str, offered_qos_profiles: str = "", type_hash: str = "",
-                  serialization_format: str = "cdr", definition: MessageDefinition | None = None) -> None:
+    def add_topic(
+        self,
+        name: str,
+        type: str,
+        offered_qos_profiles: str = "",
+        type_hash: str = "",
+        serialization_format: str = "cdr",
+        definition: MessageDefinition | None = None,
+    ) -> None:
         """Register ``name`` with type ``pkg/msg/Type``, its offered QoS (YAML string) and ``RIHS01_...`` hash.
 
         The schema text is read from the installed interface files unless ``definition`` is given; a type without
@@ -160,15 +179,19 @@ class BagWriter:
 
             def register_schema() -> None:
                 self._schema_ids[type_name] = self._mcap.register_schema(
-                    name=type_name, encoding=schema.encoding, data=schema.text.encode("utf-8"))
+                    name=type_name, encoding=schema.encoding, data=schema.text.encode("utf-8")
+                )
 
             self._guard(register_schema)
         metadata = {"offered_qos_profiles": offered_qos_profiles, "topic_type_hash": type_hash}
 
         def register_channel() -> None:
             self._channel_ids[name] = self._mcap.register_channel(
-                topic=name, message_encoding=serialization_format, schema_id=self._schema_ids[type_name],
-                metadata=metadata)
+                topic=name,
+                message_encoding=serialization_format,
+                schema_id=self._schema_ids[type_name],
+                metadata=metadata,
+            )
 
         self._guard(register_channel)
         self._topics[name] = TopicMetadata(name, type_name, serialization_format, offered_qos_profiles, type_hash)
@@ -180,9 +203,15 @@ class BagWriter:
         if channel_id is None:
             raise KeyError(f"topic {topic} was not added to {self.path}")
         sequence = self._counts[topic] + 1
-        self._guard(lambda: self._mcap.add_message(
-            channel_id=channel_id, log_time=log_time_ns, data=serialized,
-            publish_time=log_time_ns if publish_time_ns is None else publish_time_ns, sequence=sequence))
+        self._guard(
+            lambda: self._mcap.add_message(
+                channel_id=channel_id,
+                log_time=log_time_ns,
+                data=serialized,
+                publish_time=log_time_ns if publish_time_ns is None else publish_time_ns,
+                sequence=sequence,
+            )
+        )
         self._counts[topic] = sequence
         if self._first_time_ns is None or log_time_ns < self._first_time_ns:
             self._first_time_ns = log_time_ns
@@ -217,8 +246,9 @@ class BagWriter:
                 self._mcap.finish()
             except OSError as error:
                 self._failure = error
-                _LOG.error("finishing %s failed (%s); it stays readable up to its last complete chunk",
-                           self.mcap_path, error)
+                _LOG.error(
+                    "finishing %s failed (%s); it stays readable up to its last complete chunk", self.mcap_path, error
+                )
         self._sink.close()
         self._closed = True
         if self._failure is not None:
@@ -232,6 +262,7 @@ class BagWriter:
     def __enter__(self) -> Self:
         return self
 
-    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
-                 traceback: TracebackType | None) -> None:
+    def __exit__(
+        self, exc_type: type[BaseException] | None, exc: BaseException | None, traceback: TracebackType | None
+    ) -> None:
         self.close()

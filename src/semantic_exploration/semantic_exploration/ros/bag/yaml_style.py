@@ -43,7 +43,7 @@ def _lines(value: Any, indent: int) -> list[str]:
             if _is_collection(item):
                 nested = _lines(item, indent + 2)
                 # The first line of a nested block goes on the dash line, as in "- name: /odom".
-                lines.append(f"{pad}- {nested[0][indent + 2:]}")
+                lines.append(f"{pad}- {nested[0][indent + 2 :]}")
                 lines.extend(nested[1:])
             else:
                 lines.append(f"{pad}- {_empty_or_scalar(item)}")
