@@ -549,6 +549,46 @@ def _corridor_clutter(plan: _FloorPlan, corridor: _Region) -> None:
                    int(rng.choice(BOARD_MATERIALS)))
 
 
+def rectangular_room(
+    width_m: float,
+    depth_m: float,
+    ceiling_m: float = 2.8,
+    boxes: tuple[tuple[float, float, float, float, float, FineClass], ...] = (),
+    seed: int = 0,
+) -> Building:
+    """A hand-made building: one empty room of ``width_m`` x ``depth_m`` inside one-cell walls.
+
+    The room's floor spans world [CELL_M, CELL_M + width_m) x [CELL_M, CELL_M + depth_m); ``boxes``
+    are (x0, y0, x1, y1, height, fine class) world rectangles (snapped to cells) standing in it.
+    """
+    cols = round(width_m / CELL_M) + 2
+    rows = round(depth_m / CELL_M) + 2
+    height = np.full((rows, cols), ceiling_m, np.float32)
+    fine = np.full((rows, cols), FineClass.WALL, np.uint8)
+    height[1:-1, 1:-1] = 0.0
+    fine[1:-1, 1:-1] = FineClass.FLOOR
+    for x0, y0, x1, y1, box_height, box_class in boxes:
+        r0, r1 = round(y0 / CELL_M), round(y1 / CELL_M)
+        c0, c1 = round(x0 / CELL_M), round(x1 / CELL_M)
+        height[r0:r1, c0:c1] = box_height
+        fine[r0:r1, c0:c1] = box_class
+    free = fine == FineClass.FLOOR
+    material = np.where(free, FLOOR_MATERIALS[0], WALL_MATERIALS[0]).astype(np.uint8)
+    return Building(
+        seed=seed,
+        cell_m=CELL_M,
+        ceiling_m=ceiling_m,
+        height_m=height,
+        fine_class=fine,
+        material=material,
+        inset_class=np.zeros((rows, cols), np.uint8),
+        inset_material=np.zeros((rows, cols), np.uint8),
+        region_kind=np.where(free, REGION_ROOM, REGION_OUTSIDE).astype(np.uint8),
+        region_id=np.where(free, 0, -1).astype(np.int16),
+        ceiling_material=CEILING_MATERIALS[0],
+    )
+
+
 @functools.lru_cache(maxsize=64)
 def building_of_split(split: str, index: int) -> Building:
     """The ``index``-th building of ``split``, cached."""

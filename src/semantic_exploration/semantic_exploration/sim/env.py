@@ -80,8 +80,8 @@ class ExplorationVectorEnv:
             env_sequences = sequence.spawn(self.num_envs + 1)
             self._rngs = [np.random.default_rng(s) for s in env_sequences[: self.num_envs]]
             self._render_generator.manual_seed(int(env_sequences[-1].generate_state(1, np.uint64)[0] >> 1))
-        everyone = np.arange(self.num_envs)
-        self._start_episodes(everyone)
+        self.episode[:] = -1
+        self._start_episodes(np.arange(self.num_envs))
         collided = np.zeros(self.num_envs, bool)
         obs = self._observe(self.true_pose, self.building_index, self.odometry.poses, collided, np.ones_like(collided))
         return obs, self._info()
