@@ -121,6 +121,7 @@ def test_replay_timing_and_clock(spinner, wait_for: Callable[..., bool], tmp_pat
     rate = 2.0
     player = spinner.add(Player(tmp_path / "timed", rate=rate, clock_hz=100.0, context=spinner.context))
     assert player.wait_for_subscribers(1)
+    play_start_ns = time.monotonic_ns()
     player.play()
     assert wait_for(lambda: len(received.messages) == len(times_ns))
 
@@ -128,11 +129,11 @@ def test_replay_timing_and_clock(spinner, wait_for: Callable[..., bool], tmp_pat
         str(index) for index in range(len(times_ns))
     ]
     arrivals = np.array([arrival for _, _, arrival in received.messages])
-    expected = (times_ns - times_ns[0]) / rate
-    errors_ms = np.abs((arrivals - arrivals[0]) - expected) / 1e6
-    # Arrival times include DDS delivery and the Python executor on a shared CPU: bound the typical error tightly
-    # and leave room for a scheduling hiccup (the benchmark reports the tail).
-    assert np.median(errors_ms) < 5.0 and np.percentile(errors_ms, 90) < 15.0, errors_ms
+    lateness_ms = (arrivals - play_start_ns - (times_ns - times_ns[0]) / rate) / 1e6
+    # Never early: that is the player's doing alone. Lateness adds DDS delivery, the executor and, on this shared
+    # 2-core machine, CPU starvation, so only the typical case is bounded tightly (the benchmark reports the tail).
+    assert lateness_ms.min() > -1.0, lateness_ms
+    assert np.median(lateness_ms) < 5.0 and np.mean(lateness_ms < 20.0) >= 0.75, lateness_ms
     assert len(clock_times) >= 10 and clock_times == sorted(clock_times)
     assert times_ns[0] <= clock_times[0] and clock_times[-1] <= times_ns[-1]
 

@@ -90,13 +90,19 @@ class Player(Node):
         seconds, nanoseconds = divmod(bag_time_ns, _NS_PER_S)
         self._clock_publisher.publish(Clock(clock=Time(sec=seconds, nanosec=nanoseconds)))
 
-    def _wait_until(self, wall_target_ns: int, wall_start_ns: int, bag_start_ns: int, next_clock_ns: int) -> int:
-        """Sleep until ``wall_target_ns`` (monotonic), publishing /clock ticks on the way; returns the next tick."""
+    def _wait_until(
+        self, wall_target_ns: int, bag_target_ns: int, wall_start_ns: int, bag_start_ns: int, next_clock_ns: int
+    ) -> int:
+        """Sleep until ``wall_target_ns`` (monotonic), publishing /clock ticks on the way; returns the next tick.
+
+        A tick never shows a time past ``bag_target_ns``, the message about to be published: when playback runs
+        late, /clock waits for the data instead of running ahead of it.
+        """
         period_ns = int(_NS_PER_S / self.clock_hz) if self.clock_hz else 0
         while not self._stop_requested.is_set():
             now = time.monotonic_ns()
             if period_ns and next_clock_ns <= now:
-                self._publish_clock(bag_start_ns + int((now - wall_start_ns) * self.rate))
+                self._publish_clock(min(bag_start_ns + int((now - wall_start_ns) * self.rate), bag_target_ns))
                 next_clock_ns += period_ns * max(1, (now - next_clock_ns) // period_ns + 1)
                 continue
             if now >= wall_target_ns:
@@ -117,7 +123,9 @@ class Player(Node):
             next_clock_ns = wall_start_ns
             for message in self.reader.messages(topics, start_time_ns=bag_start_ns):
                 wall_target_ns = wall_start_ns + int((message.log_time_ns - bag_start_ns) / self.rate)
-                next_clock_ns = self._wait_until(wall_target_ns, wall_start_ns, bag_start_ns, next_clock_ns)
+                next_clock_ns = self._wait_until(
+                    wall_target_ns, message.log_time_ns, wall_start_ns, bag_start_ns, next_clock_ns
+                )
                 if self._stop_requested.is_set():
                     break
                 self.publishers_by_topic[message.topic].publish(message.data)
