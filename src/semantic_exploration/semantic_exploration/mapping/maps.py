@@ -14,9 +14,11 @@ Per step, with M_t the projected floor confidence on the observed cells (0 elsew
 * ``bumped``: the cells that received a bump penalty, known to be occupied.
 
 The AEM is differentiable wrt the confidence (out-of-place updates); the BEM and ``bumped`` are not.
-The AEM update is an ``index_add`` over the flattened batch of maps (B = 32, S = 641, a 203 x 203 window, on
-2 CPU cores: about 35 ms forward + backward, against 1.5 s for per-robot slice assignment, whose backward
-copies the whole map once per robot, and 175 ms for padding each window to the full map).
+The AEM update is one ``index_add`` over the flattened batch of maps. Measured at B = 32, S = 641 with a
+203 x 203 window on one CPU core: 35 ms forward, 28 ms of which is the copy of the maps that an out-of-place
+update needs anyway; per-robot slice assignment is as fast forward, but its backward copies the whole batch
+of maps once per robot (about 3 s), and padding each window to the full map costs 90 ms forward. At B = 1,
+S = 1025 every variant takes about 0.5 ms each way.
 """
 
 from __future__ import annotations

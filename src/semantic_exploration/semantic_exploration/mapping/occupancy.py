@@ -35,10 +35,12 @@ ArrayLike = TypeVar("ArrayLike", np.ndarray, torch.Tensor)
 
 
 def _to_tensor(values: np.ndarray | torch.Tensor) -> torch.Tensor:
+    """A tensor view of ``values`` (numpy arrays are shared, not copied, where already contiguous)."""
     return values if isinstance(values, torch.Tensor) else torch.from_numpy(np.ascontiguousarray(values))
 
 
 def _like(result: torch.Tensor, template: np.ndarray | torch.Tensor) -> np.ndarray | torch.Tensor:
+    """``result`` as the same kind (numpy or torch) as ``template``."""
     return result if isinstance(template, torch.Tensor) else result.numpy()
 
 
