@@ -3,8 +3,9 @@
 from __future__ import annotations
 
 import torch
-from semantic_exploration.networks import BasicBlock, ResNet, count_flops, group_norm, resnet18, resnet50
 from torch import nn
+
+from semantic_exploration.networks import BasicBlock, ResNet, count_flops, group_norm, resnet18, resnet50
 
 # torchvision's counts include the 1000-way fc head: 512 * 1000 + 1000 and 2048 * 1000 + 1000 parameters.
 TORCHVISION_RESNET18_PARAMETERS = 11_689_512

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import pytest
 import torch
+
 from semantic_exploration.config import LITE, PAPER, Preset
 from semantic_exploration.perception import (
     FLOOR_CLASS,

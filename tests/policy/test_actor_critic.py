@@ -6,6 +6,7 @@ import dataclasses
 
 import pytest
 import torch
+
 from semantic_exploration.actions import NUM_ACTIONS
 from semantic_exploration.config import LITE, PAPER, Preset
 from semantic_exploration.policy import build_policy
