@@ -22,6 +22,7 @@ from semantic_exploration.evaluation.rollout import policy_actions, run_episodes
 from semantic_exploration.mapping.occupancy import decode_bem
 from semantic_exploration.ros import convert, qos
 from semantic_exploration.sim.env import ExplorationVectorEnv
+from semantic_exploration.training.checkpoint import preset_fingerprint, save_checkpoint
 
 OVERRIDES = {
     "camera.width": 32, "camera.height": 32, "map.size_cells": 321, "map.crop_cells": 33,
@@ -32,8 +33,19 @@ SEED = 7
 pytestmark = pytest.mark.ros
 
 
+def floor_biased_checkpoint(tmp_path: Path) -> Path:
+    """Weights that call most pixels floor, so the BEM is far from empty (an untrained net never says > 0.8)."""
+    agent = build_agent(with_overrides(LITE, OVERRIDES), seed=SEED)
+    with torch.no_grad():
+        agent.segmenter.classifier.bias[0] += 3.0
+    path = tmp_path / "biased.pt"
+    save_checkpoint(path, {"preset": preset_fingerprint(agent.preset), "model": agent.state_dict()})
+    return path
+
+
 def params_file(tmp_path: Path) -> Path:
     lines = ["/**:", "  ros__parameters:", "    preset: lite", f"    seed: {SEED}"]
+    lines += [f"    checkpoint: {floor_biased_checkpoint(tmp_path)}"]
     lines += [f"    {key}: {value}" for key, value in OVERRIDES.items()]
     lines += ["sim_node:", "  ros__parameters:", "    split: test", "    building_pool: 1", "    episodes: 1"]
     lines += ["    startup_delay_s: 1.0"]
@@ -77,7 +89,7 @@ def test_graph_reproduces_the_in_process_episode(tmp_path: Path) -> None:
     actions, graph_free, statuses = run_graph(tmp_path)
 
     preset = with_overrides(LITE, OVERRIDES)
-    agent = build_agent(preset, seed=SEED)
+    agent = build_agent(preset, seed=SEED, checkpoint=str(tmp_path / "biased.pt"))
     env = ExplorationVectorEnv(preset, num_envs=1, split="test", building_pool=1)
     torch.set_num_threads(1)
     episode = run_episodes(
@@ -89,4 +101,6 @@ def test_graph_reproduces_the_in_process_episode(tmp_path: Path) -> None:
     final = statuses[-1]
     assert final.step == OVERRIDES["train.episode_steps"]
     assert final.score_m2 == pytest.approx(float(episode.score_m2[0]), abs=1e-3)
-    assert final.explored_free_area_m2 > 0
+    assert episode.bem[0].sum() > 100  # the comparison above is not between two empty maps
+    assert [s.step for s in statuses] == list(range(OVERRIDES["train.episode_steps"] + 1))
+    assert final.explored_free_area_m2 + final.falsely_free_area_m2 > 0

@@ -14,6 +14,7 @@ import torch
 
 from semantic_exploration.actions import NUM_ACTIONS
 from semantic_exploration.agent import NO_ACTION, ExplorationAgent, MoveReport, select_actions
+from semantic_exploration.mapping.occupancy import decode_bem, encode_bem
 from semantic_exploration.sim.env import ExplorationVectorEnv
 from semantic_exploration.sim.score import score_odom_map
 
@@ -47,7 +48,7 @@ class EpisodeResult:
     poses: np.ndarray
     """[B, T + 1, 3] reported (odom) poses of every frame."""
     bem: np.ndarray
-    """[B, S, S] bool: the final binary map."""
+    """[B, S, S] bool: the final map's free cells (BEM less the bumped cells, as /map encodes it)."""
     correct_m2: np.ndarray
     """[B] free map area that is truly free."""
     false_m2: np.ndarray
@@ -92,7 +93,8 @@ def run_episodes(
         collisions += obs["collided"].cpu().numpy().astype(np.int64)
     _, confidence = agent.perceive(obs["rgb"].to(device))
     maps, _, _ = agent.map_step(maps, confidence, obs["odom"].to(device), _on(move_report(obs, last_actions), device))
-    bem = maps.bem.cpu().numpy()
+    # Score what the map says over ROS: a cell a move bumped into is occupied even if it once looked free.
+    bem, _ = decode_bem(encode_bem(maps.bem.cpu().numpy(), maps.bumped.cpu().numpy()))
     scores = [
         score_odom_map(bem[i], agent.preset.map.cell_m, np.asarray(info["start_pose"][i]), env.buildings[int(b)])
         for i, b in enumerate(info["building_index"])

@@ -35,8 +35,11 @@ ArrayLike = TypeVar("ArrayLike", np.ndarray, torch.Tensor)
 
 
 def _to_tensor(values: np.ndarray | torch.Tensor) -> torch.Tensor:
-    """A tensor view of ``values`` (numpy arrays are shared, not copied, where already contiguous)."""
-    return values if isinstance(values, torch.Tensor) else torch.from_numpy(np.ascontiguousarray(values))
+    """A tensor view of ``values`` (numpy arrays are shared where contiguous and writable, else copied)."""
+    if isinstance(values, torch.Tensor):
+        return values
+    array = np.ascontiguousarray(values)
+    return torch.from_numpy(array if array.flags.writeable else array.copy())
 
 
 def _like(result: torch.Tensor, template: np.ndarray | torch.Tensor) -> np.ndarray | torch.Tensor:
