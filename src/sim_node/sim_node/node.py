@@ -70,7 +70,7 @@ class SimNode(Node):
         self.feedback_pub = self.create_publisher(MoveFeedback, topics.MOVE_FEEDBACK, qos.LOCKSTEP)
         self.status_pub = self.create_publisher(ExplorationStatus, topics.STATUS, qos.LOCKSTEP)
         self.gt_pub = self.create_publisher(OccupancyGrid, topics.GROUND_TRUTH_MAP, qos.LATCHED_MAP)
-        self.create_subscription(Twist, topics.CMD_VEL, self.on_cmd_vel, qos.LOCKSTEP)
+        self.cmd_sub = self.create_subscription(Twist, topics.CMD_VEL, self.on_cmd_vel, qos.LOCKSTEP)
         self.create_subscription(OccupancyGrid, topics.MAP, self.on_map, qos.LATCHED_MAP)
 
         self.frame_index = 0
@@ -95,7 +95,7 @@ class SimNode(Node):
         """Publish the first frame once the graph is there (lock-step frames must not be lost)."""
         if self.started:
             return
-        if self.count_publishers(topics.CMD_VEL) == 0 or self.count_subscribers(topics.IMAGE) == 0:
+        if self.cmd_sub.get_publisher_count() == 0 or self.image_pub.get_subscription_count() == 0:
             self.ready_since_ns = None
             return
         now = self.get_clock().now().nanoseconds

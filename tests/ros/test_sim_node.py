@@ -1,0 +1,79 @@
+"""sim_node's callbacks: frames out, one action per Twist in, maps scored, episodes ended and begun."""
+
+import numpy as np
+from exploration_msgs.msg import ExplorationStatus, MoveFeedback
+from geometry_msgs.msg import Twist
+from nav_msgs.msg import OccupancyGrid, Odometry
+from ros_harness import TINY, Harness
+from sensor_msgs.msg import CameraInfo, Image
+from sim_node.node import SimNode
+
+from semantic_exploration.actions import Action, twist_of_action
+from semantic_exploration.ros import convert, qos
+from semantic_exploration.sim.score import score_odom_map
+
+NS = "/robot1"
+
+
+def twist(linear_x: float, linear_y: float, angular_z: float) -> Twist:
+    msg = Twist()
+    msg.linear.x, msg.linear.y, msg.angular.z = linear_x, linear_y, angular_z
+    return msg
+
+
+def test_lockstep_episode(ros: Harness) -> None:
+    args = [*TINY, "-p", "train.episode_steps:=2", "-p", "startup_delay_s:=0.0", "-p", "seed:=4", "-r", f"__ns:={NS}"]
+    sim = ros.add(SimNode(cli_args=["--ros-args", *args]))
+    images = ros.collect(Image, f"{NS}/camera/image_raw", qos.LOCKSTEP)
+    depths = ros.collect(Image, f"{NS}/camera/depth", qos.LOCKSTEP)
+    labels = ros.collect(Image, f"{NS}/camera/semantic", qos.LOCKSTEP)
+    infos = ros.collect(CameraInfo, f"{NS}/camera/camera_info", qos.LOCKSTEP)
+    odoms = ros.collect(Odometry, f"{NS}/odom", qos.LOCKSTEP)
+    feedback = ros.collect(MoveFeedback, f"{NS}/base/move_feedback", qos.LOCKSTEP)
+    statuses = ros.collect(ExplorationStatus, f"{NS}/exploration/status", qos.LOCKSTEP)
+    truth = ros.collect(OccupancyGrid, f"{NS}/ground_truth/map", qos.LATCHED_MAP)
+    cmd_pub = ros.probe.create_publisher(Twist, f"{NS}/cmd_vel", qos.LOCKSTEP)
+    map_pub = ros.probe.create_publisher(OccupancyGrid, f"{NS}/map", qos.LATCHED_MAP)
+
+    assert ros.spin_until(lambda: len(images) == 1 and len(feedback) == 1 and truth), "no first frame"
+    assert convert.array_from_image(images[0], "rgb8", (32, 32)).shape == (32, 32, 3)
+    assert convert.array_from_image(depths[0], "32FC1", (32, 32)).min() > 0
+    assert convert.array_from_image(labels[0], "mono8", (32, 32)).max() <= 3
+    assert np.allclose(np.array(infos[0].k).reshape(3, 3), sim.preset.camera.intrinsics())
+    np.testing.assert_allclose(convert.pose_from_odometry(odoms[0]), [0.0, 0.0, 0.0], atol=1e-12)
+    first = feedback[0]
+    assert first.episode_start and first.action == MoveFeedback.NO_ACTION and not first.episode_end
+    stamps = {convert.stamp_ns(m.header.stamp) for m in (images[0], odoms[0], first, depths[0])}
+    assert len(stamps) == 1  # one frame, one stamp on every topic
+
+    cmd_pub.publish(twist(0.2, 0.0, 0.0))  # no known action: dropped, no frame follows
+    ros.spin_for(0.3)
+    assert len(images) == 1
+
+    cmd_pub.publish(twist(*twist_of_action(Action.TURN_LEFT)))
+    assert ros.spin_until(lambda: len(feedback) == 2)
+    assert feedback[1].action == Action.TURN_LEFT and feedback[1].step == 1 and not feedback[1].episode_start
+    np.testing.assert_allclose(convert.pose_from_odometry(odoms[1])[2], np.pi / 2, atol=1e-9)
+
+    # A map for frame 1: scored against ground truth and reported with that frame's stamp.
+    size = sim.preset.map.size_cells
+    grid = np.full((size, size), -1, np.int8)
+    grid[size // 2 - 5 : size // 2 + 5, size // 2 - 5 : size // 2 + 5] = 0
+    map_pub.publish(convert.occupancy_grid_msg(grid, 0.05, (0.0, 0.0, 0.0), feedback[1].header))
+    assert ros.spin_until(lambda: len(statuses) == 1)
+    expected = score_odom_map(grid == 0, 0.05, np.asarray(sim.info["start_pose"][0]), sim.env.building_of(0))
+    assert statuses[0].step == 1 and statuses[0].score_m2 == np.float32(expected.score_m2)
+    assert statuses[0].explored_free_area_m2 > 0
+
+    # The second action ends the 2-step episode: its frame is final, and the next episode begins only
+    # once that frame's map has been scored.
+    cmd_pub.publish(twist(*twist_of_action(Action.FORWARD)))
+    assert ros.spin_until(lambda: len(feedback) == 3)
+    assert feedback[2].episode_end and feedback[2].step == 2
+    ros.spin_for(0.2)
+    assert len(feedback) == 3
+    map_pub.publish(convert.occupancy_grid_msg(grid, 0.05, (0.0, 0.0, 0.0), feedback[2].header))
+    assert ros.spin_until(lambda: len(feedback) == 4)
+    assert feedback[3].episode_start and feedback[3].episode == 1 and feedback[3].step == 0
+    assert ros.spin_until(lambda: len(statuses) == 2)
+    assert statuses[-1].step == 2 and statuses[-1].episode == 0
