@@ -6,11 +6,11 @@ from geometry_msgs.msg import Twist
 from nav_msgs.msg import OccupancyGrid, Odometry
 from ros_harness import TINY, Harness
 from sensor_msgs.msg import CameraInfo, Image
-from sim_node.node import SimNode
 
 from semantic_exploration.actions import Action, twist_of_action
 from semantic_exploration.ros import convert, qos
 from semantic_exploration.sim.score import score_odom_map
+from sim_node.node import SimNode
 
 NS = "/robot1"
 

@@ -89,7 +89,7 @@ class Renderer:
         self._pack(buildings)
         atlas, offsets = texture_atlas()
         self.atlas = torch.from_numpy(atlas).to(self.device)
-        self.mip_offsets = torch.from_numpy(offsets.reshape(-1)).to(self.device)
+        self.mip_offsets = torch.from_numpy(offsets.reshape(-1).astype(np.int32)).to(self.device)
         self.surface_brightness = torch.tensor(_SURFACE_BRIGHTNESS, dtype=torch.float32, device=self.device)
         lo = np.zeros(NUM_FINE_CLASSES, np.float32)
         hi = np.zeros(NUM_FINE_CLASSES, np.float32)
@@ -102,6 +102,9 @@ class Renderer:
         self.column_slope = (u - camera.cx) / f
         v = torch.arange(camera.height, dtype=torch.float32, device=self.device)
         self.row_slope = (v - camera.cy) / f
+        # Rows at or below the horizon that see no cell look at the floor; the horizon row's slope is
+        # nudged positive so its depth comes out as max depth.
+        self.inv_row_slope = 1.0 / torch.where(self.row_slope.abs() < 1e-9, 1e-9, self.row_slope)
         self.neg_rows = -v
         frame = camera.width * camera.height * 3
         noise_rng = np.random.default_rng(7)
@@ -136,10 +139,14 @@ class Renderer:
         self.attributes = torch.from_numpy(attributes.reshape(-1)).to(dev)
         self.ceiling = torch.tensor([b.ceiling_m for b in buildings], dtype=torch.float32, device=dev)
         self.ceiling_material = torch.tensor([b.ceiling_material for b in buildings], dtype=torch.int64, device=dev)
-        # Mild per-building lighting: overall gain and the phases of a slow brightness wave over the floor.
-        light = np.array([np.random.default_rng(b.seed).uniform([0.85, 0, 0], [1.1, 2 * math.pi, 2 * math.pi])
-                          for b in buildings], dtype=np.float32)
-        self.light = torch.from_numpy(light).to(dev)
+        # Mild lighting variation: per building a gain and a slow brightness wave over the floor plan,
+        # stored per cell so shading a pixel costs one gather.
+        light = np.ones((count, self.rows, self.cols), np.float32)
+        y, x = (np.mgrid[0 : self.rows, 0 : self.cols] + 0.5) * self.cell_m
+        for i, b in enumerate(buildings):
+            gain, phase_x, phase_y = np.random.default_rng(b.seed).uniform([0.85, 0, 0], [1.1, 2 * np.pi, 2 * np.pi])
+            light[i] = gain * (1.0 + 0.08 * np.sin(0.45 * x + phase_x) * np.sin(0.37 * y + phase_y))
+        self.light = torch.from_numpy(light.reshape(-1)).to(dev)
 
     @torch.no_grad()
     def render(
@@ -164,19 +171,44 @@ class Renderer:
         px = poses[:, 0].repeat_interleave(width)
         py = poses[:, 1].repeat_interleave(width)
         hit_s, hit_cell, hit_face, found = self._march(ray_building, px, py, dir_x, dir_y)
-        rgb, labels, depth, material, surface = self._shade(
-            ray_building, px, py, dir_x, dir_y, hit_s, hit_cell, hit_face, found, batch, generator
-        )
-
-        def image(t: torch.Tensor) -> torch.Tensor:
-            return t.reshape(batch, width, height, *t.shape[2:]).transpose(1, 2).contiguous()
-
-        return RenderOutput(image(rgb), image(labels), image(depth), image(material), image(surface))
+        num_rays = batch * width
+        exposure = torch.ones(num_rays, device=dev)
+        if generator is not None:
+            frame_gain = torch.empty(batch, device=dev).uniform_(0.9, 1.1, generator=generator)
+            exposure = frame_gain.repeat_interleave(width)
+        start_cell = ray_building * (self.rows * self.cols) + (
+            torch.floor(py / self.cell_m) * self.cols + torch.floor(px / self.cell_m)
+        ).long()
+        # Per-ray constants as [B, 1, W] so they broadcast over the image rows.
+        rays = torch.stack([px, py, dir_x, dir_y, self.ceiling[ray_building], exposure]).view(6, batch, 1, width)
+        ray_materials = torch.stack([self.ceiling_material[ray_building], (self.attributes[start_cell] & 0xFF).long()])
+        ray_materials = ray_materials.view(2, batch, 1, width)
+        rgb = torch.empty((batch, height, width, 3), dtype=torch.uint8, device=dev)
+        labels = torch.empty((batch, height, width), dtype=torch.uint8, device=dev)
+        depth = torch.empty((batch, height, width), dtype=torch.float32, device=dev)
+        material = torch.empty_like(labels)
+        surface = torch.empty_like(labels)
+        noise = None
+        if generator is not None:
+            window = torch.randint(0, _NOISE_WINDOWS, (batch,), device=dev, generator=generator)
+            noise = self.noise_bank.unfold(0, width * height * 3, _NOISE_STRIDE)[window].view(batch, height, width, 3)
+        # Shade a few frames at a time: bounded temporaries, same result.
+        step = max(1, (1 << 21) // (height * width))
+        for lo in range(0, batch, step):
+            sl = slice(lo, min(lo + step, batch))
+            hits = (hit_s[sl], hit_cell[sl], hit_face[sl], found[sl])
+            colour, labels[sl], depth[sl], material[sl], surface[sl] = self._shade(
+                rays[:, sl], ray_materials[:, sl], *hits
+            )
+            if noise is not None:
+                colour += noise[sl]
+            rgb[sl] = colour.clamp_(0.0, 255.0)
+        return RenderOutput(rgb, labels, depth, material, surface)
 
     def _march(
         self, ray_building: torch.Tensor, px: torch.Tensor, py: torch.Tensor, dir_x: torch.Tensor, dir_y: torch.Tensor
     ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
-        """Per ray and pixel row [N, H]: entry z-depth of the hit cell, its flat index, x-face flag, found."""
+        """Per pixel [B, H, W]: entry z-depth of the hit cell, its flat index, x-face flag, found."""
         c = self.cell_m
         cam = self.camera
         rows_plus = cam.height + 1
@@ -195,9 +227,13 @@ class Renderer:
             torch.stack([first_x, step_x, cell_x, sign_x, py, dir_y, first_y, step_y, ceiling], 1),
             torch.stack([first_y, step_y, cell_y, sign_y, px, dir_x, first_x, step_x, ceiling], 1),
         )
-        # Integer offsets of each ray's building in the packed cells and of its row in ``best``.
+        # Integer offsets of each ray's building in the packed cells and of its column in ``best``,
+        # which is laid out [B, H + 1, W] so that the per-pixel stage works in image layout.
         ray_base = ray_building * (self.rows * self.cols)
-        offsets_long = torch.stack([ray_base, torch.arange(num_rays, device=dev) * rows_plus], 1)
+        ray_index = torch.arange(num_rays, device=dev)
+        width = cam.width
+        ray_slot = (ray_index // width) * (rows_plus * width) + ray_index % width
+        offsets_long = torch.stack([ray_base, ray_slot], 1)
         # Crossing counters; -1 on the x family stands for the start cell (entered at depth 0).
         counters = [torch.full((num_rays,), -1.0, device=dev), torch.zeros(num_rays, device=dev)]
         # Per ray and image row (plus one overflow column): the smallest hit key of any covering cell.
@@ -229,7 +265,10 @@ class Renderer:
                 params = tuple(p[keep] for p in params)
             start = end
         # A row is covered by the first cell whose visible top is at or above it: min over rows below.
-        key = best.view(num_rays, rows_plus)[:, : cam.height].cummin(dim=1).values
+        key = best.view(-1, rows_plus, width)[:, : cam.height]
+        # Row by row over contiguous [B, W] planes: much faster than a strided cummin along dim 1.
+        for row in range(1, cam.height):
+            torch.minimum(key[:, row], key[:, row - 1], out=key[:, row])
         found = key != _NO_HIT
         hit_s = (key >> _KEY_DEPTH_SHIFT).float() * _KEY_DEPTH_UNIT_M
         hit_x_face = ((key >> _KEY_FACE_SHIFT) & 1).bool()
@@ -268,13 +307,13 @@ class Renderer:
         own = own_cell + own_sign * (index + 1.0)
         row, col = (across_cell, own) if axis == 0 else (own, across_cell)
         cell = base + (row.clamp(0, self.rows - 1) * self.cols + col.clamp(0, self.cols - 1)).long()
-        top = self.height[cell]
+        top = self.height.index_select(0, cell.view(-1)).view(cell.shape)
         above_camera = top - cam.mount_height_m
         # Cells at least as tall as the camera show their near top edge, lower ones their far top edge.
         edge_depth = torch.where(above_camera >= 0, entry, exit_).clamp_min(1e-6)
         top_row = torch.where(valid, cam.cy - cam.fx * above_camera / edge_depth, math.inf)
         level = torch.ceil(top_row).clamp(0, cam.height)
-        slot = ray_row + level.long()
+        slot = ray_row + level.long() * cam.width
         key = ((entry * (1.0 / _KEY_DEPTH_UNIT_M)).round().long() << _KEY_DEPTH_SHIFT) | cell
         if axis == 0:
             key = key | (1 << _KEY_FACE_SHIFT)
@@ -283,69 +322,58 @@ class Renderer:
 
     def _shade(
         self,
-        ray_building: torch.Tensor,
-        px: torch.Tensor,
-        py: torch.Tensor,
-        dir_x: torch.Tensor,
-        dir_y: torch.Tensor,
+        rays: torch.Tensor,
+        ray_materials: torch.Tensor,
         hit_s: torch.Tensor,
         hit_cell: torch.Tensor,
         hit_x_face: torch.Tensor,
         found: torch.Tensor,
-        batch: int,
-        generator: torch.Generator | None,
     ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
-        """Depth, labels, material, surface and RGB per ray and pixel row [N, H]."""
+        """Noise-free colour (float [B, H, W, 3]), labels, depth, material and surface per pixel.
+
+        ``rays`` [6, B, 1, W] holds (x, y, direction x, direction y, ceiling height, exposure) per ray
+        and ``ray_materials`` [2, B, 1, W] the ceiling material and the floor material under the camera.
+        """
         cam = self.camera
-        dev = self.device
         hc = cam.mount_height_m
-        slope = self.row_slope[None, :]
-        top = self.height[hit_cell]
-        attributes = self.attributes[hit_cell]
-        entry_z = hc - hit_s * slope
-        face = found & (entry_z <= top)
-        safe_slope = torch.where(slope.abs() < 1e-9, 1e-9, slope)
-        ceiling = self.ceiling[ray_building][:, None]
-        top_depth = (hc - top) / safe_slope
-        ceiling_depth = torch.where(slope < 0, (hc - ceiling) / safe_slope, math.inf)
-        depth = torch.where(face, hit_s, torch.where(found, top_depth, ceiling_depth)).clamp_max(cam.max_depth_m)
+        px, py, dir_x, dir_y, ceiling, exposure = rays
+        slope, inv_slope = self.row_slope[None, :, None], self.inv_row_slope[None, :, None]
+        flat_cell = hit_cell.view(-1)
+        top = self.height.index_select(0, flat_cell).view(hit_cell.shape)
+        attributes = self.attributes.index_select(0, flat_cell).view(hit_cell.shape)
+        face = found & (hc - hit_s * slope <= top)
         sees_ceiling = ~found & (slope < 0)
+        # Height of the horizontal surface a non-face pixel sees: a top, the ceiling or the far floor.
+        plane = torch.where(found, top, torch.where(slope < 0, ceiling, 0.0))
+        depth = torch.where(face, hit_s, (hc - plane) * inv_slope).clamp_max(cam.max_depth_m)
         hit_z = hc - depth * slope
-        fine = (attributes >> 24) & 0xFF
         inset = (attributes >> 8) & 0xFF
-        in_band = face & (hit_z >= self.inset_lo[inset]) & (hit_z < self.inset_hi[inset])
-        labels = torch.where(in_band, inset, fine)
+        band_lo = self.inset_lo.index_select(0, inset.view(-1)).view(inset.shape)
+        band_hi = self.inset_hi.index_select(0, inset.view(-1)).view(inset.shape)
+        in_band = face & (hit_z >= band_lo) & (hit_z < band_hi)
+        labels = torch.where(in_band, inset, attributes >> 24)
         labels = torch.where(found, labels, torch.where(sees_ceiling, int(FineClass.CEILING), int(FineClass.FLOOR)))
         material = torch.where(in_band, (attributes >> 16) & 0xFF, attributes & 0xFF)
-        material = torch.where(sees_ceiling, self.ceiling_material[ray_building][:, None], material)
+        material = torch.where(found, material, torch.where(sees_ceiling, ray_materials[0], ray_materials[1]))
         surface = torch.where(face, torch.where(hit_x_face, SURFACE_X_FACE, SURFACE_Y_FACE), SURFACE_TOP)
         surface = torch.where(sees_ceiling, SURFACE_CEILING, surface)
-        hit_x = px[:, None] + depth * dir_x[:, None]
-        hit_y = py[:, None] + depth * dir_y[:, None]
+        hit_x = px + depth * dir_x
+        hit_y = py + depth * dir_y
         # Texture coordinates: (x, y) on horizontal surfaces, (along-face, height) on vertical faces.
-        tex_u = torch.where(face & ~hit_x_face, hit_x, torch.where(face, hit_y, hit_x))
+        tex_u = torch.where(face & hit_x_face, hit_y, hit_x)
         tex_v = torch.where(face, hit_z, hit_y)
         # Mip level from the pixel footprint; horizontal surfaces are seen at a grazing angle.
-        footprint = depth / cam.fx * torch.where(face, 1.0, depth / (hc - hit_z).abs().clamp_min(0.05))
-        level = torch.log2(footprint / TEXEL_M).floor().clamp(0, NUM_MIP_LEVELS - 1).long()
-        size = TEXTURE_SIZE >> level
-        texel_u = torch.floor(tex_u * (1.0 / TEXEL_M) / (1 << level)).long() & (size - 1)
-        texel_v = torch.floor(tex_v * (1.0 / TEXEL_M) / (1 << level)).long() & (size - 1)
-        texel = self.mip_offsets[material * NUM_MIP_LEVELS + level] + texel_v * size + texel_u
-        albedo = self.atlas[texel]
-        light = self.light[ray_building]
-        brightness = self.surface_brightness[surface] * light[:, 0:1]
-        wave = torch.sin(hit_x * 0.45 + light[:, 1:2]) * torch.sin(hit_y * 0.37 + light[:, 2:3])
-        brightness = brightness * (1.0 + 0.08 * wave) / (1.0 + 0.035 * depth)
-        width = cam.width
-        if generator is not None:
-            exposure = torch.empty(batch, device=dev).uniform_(0.9, 1.1, generator=generator)
-            brightness = brightness * exposure.repeat_interleave(width)[:, None]
+        grazing = torch.where(face, 1.0, depth / (hc - hit_z).abs().clamp_min(0.05))
+        level = torch.log2(depth * grazing * (1.0 / (cam.fx * TEXEL_M))).floor_().clamp_(0, NUM_MIP_LEVELS - 1)
+        scale = torch.exp2(-level) * (1.0 / TEXEL_M)
+        level = level.int()
+        mask = (TEXTURE_SIZE >> level) - 1
+        texel_u = (tex_u * scale).floor_().int() & mask
+        texel_v = (tex_v * scale).floor_().int() & mask
+        texel = self.mip_offsets[material * NUM_MIP_LEVELS + level] + texel_v * (mask + 1) + texel_u
+        albedo = self.atlas.index_select(0, texel.view(-1)).view(*texel.shape, 3)
+        face_light = self.surface_brightness.index_select(0, surface.view(-1)).view(surface.shape)
+        cell_light = self.light.index_select(0, flat_cell).view(hit_cell.shape)
+        brightness = face_light * cell_light * exposure / (1.0 + 0.035 * depth)
         colour = albedo * brightness[..., None]
-        if generator is not None:
-            window = torch.randint(0, _NOISE_WINDOWS, (batch,), device=dev, generator=generator)
-            frame = width * cam.height * 3
-            noise = self.noise_bank.unfold(0, frame, _NOISE_STRIDE)[window]
-            colour = colour + noise.reshape(colour.shape)
-        rgb = colour.clamp_(0.0, 255.0).to(torch.uint8)
-        return rgb, labels.to(torch.uint8), depth, material.to(torch.uint8), surface.to(torch.uint8)
+        return colour, labels.to(torch.uint8), depth, material.to(torch.uint8), surface.to(torch.uint8)
