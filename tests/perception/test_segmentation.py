@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import pytest
 import torch
 
@@ -24,11 +26,13 @@ def test_logits_have_input_size_and_four_classes(preset: Preset, size: int) -> N
     assert torch.isfinite(logits).all()
 
 
-def test_paper_backbone_is_resnet50_at_output_stride_8() -> None:
-    net = build_segmenter(PAPER.network)
+@pytest.mark.parametrize(("output_stride", "features"), [(16, 17), (8, 33)])
+def test_paper_backbone_is_resnet50_at_the_configured_output_stride(output_stride: int, features: int) -> None:
+    network = dataclasses.replace(PAPER.network, seg_output_stride=output_stride)
+    net = build_segmenter(network)
     assert net.backbone.out_channels == 2048
-    assert net.backbone.output_stride == 8
-    assert net.backbone.output_size(PAPER.camera.width) == 33
+    assert net.backbone.output_stride == output_stride
+    assert net.backbone.output_size(PAPER.camera.width) == features
 
 
 def test_aspp_has_one_dilated_branch_per_rate_plus_1x1_and_pooling() -> None:
