@@ -72,7 +72,15 @@ class RenderOutput:
 class Renderer:
     """Renders RGB, fine labels and depth of robots in any of ``buildings``, batched."""
 
-    def __init__(self, buildings: list[Building], camera: CameraConfig, device: str | torch.device = "cpu") -> None:
+    def __init__(
+        self,
+        buildings: list[Building],
+        camera: CameraConfig,
+        device: str | torch.device = "cpu",
+        compile_kernels: bool = False,
+    ) -> None:
+        """``compile_kernels`` fuses the per-cell and per-pixel stages with ``torch.compile`` (about half a
+        minute of compilation on first use, then roughly 1.5x faster on CPU)."""
         if camera.pitch_deg != 0.0:
             raise ValueError("the renderer draws level cameras only (pitch_deg == 0)")
         if not buildings:
@@ -87,6 +95,9 @@ class Renderer:
         if len(buildings) * self.rows * self.cols > _KEY_CELL_MASK:
             raise ValueError("too many or too large buildings for one renderer")
         self._pack(buildings)
+        if compile_kernels:
+            self._events = torch.compile(self._events, dynamic=True)
+            self._shade = torch.compile(self._shade, dynamic=True)
         atlas, offsets = texture_atlas()
         self.atlas = torch.from_numpy(atlas).to(self.device)
         self.mip_offsets = torch.from_numpy(offsets.reshape(-1).astype(np.int32)).to(self.device)

@@ -1,0 +1,130 @@
+"""Benchmark of the simulator's renderer: frames/s of RGB + labels + depth and peak memory.
+
+Runs 128x128 and 257x257 views at batch 1 and 64 on robots at random start poses of test buildings and
+writes ``benchmarks/results/render.json``. Memory is the growth of the process's max resident set size
+(``resource.getrusage(...).ru_maxrss``, a high-water mark, so configurations run from small to large)
+and, on CUDA, ``torch.cuda.max_memory_allocated``. ``--quick`` times fewer repetitions.
+
+    python benchmarks/render.py [--quick] [--device cpu] [--threads 2]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import resource
+import statistics
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from semantic_exploration.config import CameraConfig
+from semantic_exploration.sim.building import generate_building, split_seed
+from semantic_exploration.sim.render import Renderer
+
+RESULTS = Path(__file__).resolve().parent / "results" / "render.json"
+
+
+def cpu_model() -> str:
+    """The CPU model name from /proc/cpuinfo (or the platform's processor string)."""
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or "unknown"
+
+
+def start_poses(buildings: list, count: int, rng: np.random.Generator) -> tuple[torch.Tensor, torch.Tensor]:
+    """Random start poses (any kind, yaw uniform) spread over the buildings."""
+    index, poses = [], []
+    for i in range(count):
+        b = i % len(buildings)
+        cells = buildings[b].start_cells("any", 0.18)
+        x, y = buildings[b].cell_centre(cells[rng.integers(len(cells))])
+        index.append(b)
+        poses.append([x, y, rng.uniform(-np.pi, np.pi)])
+    return torch.tensor(index), torch.tensor(poses, dtype=torch.float32)
+
+
+def time_config(
+    renderer: Renderer, buildings: list, batch: int, repeats: int, rng: np.random.Generator, device: torch.device
+) -> dict:
+    """Median and best frames/s over ``repeats`` renders of fresh random poses."""
+    generator = torch.Generator(device=device).manual_seed(0)
+    rss_before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    if device.type == "cuda":
+        torch.cuda.reset_peak_memory_stats(device)
+    times = []
+    for i in range(repeats + 1):
+        index, poses = start_poses(buildings, batch, rng)
+        if device.type == "cuda":
+            torch.cuda.synchronize(device)
+        start = time.perf_counter()
+        out = renderer.render(index, poses, generator)
+        if device.type == "cuda":
+            torch.cuda.synchronize(device)
+        if i > 0:  # the first render warms up allocators and thread pools
+            times.append(time.perf_counter() - start)
+        del out
+    result = {
+        "batch": batch,
+        "repeats": repeats,
+        "fps_median": batch / statistics.median(times),
+        "fps_best": batch / min(times),
+        "ms_per_batch_median": 1e3 * statistics.median(times),
+        "max_rss_growth_mib": (resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - rss_before) / 1024.0,
+    }
+    if device.type == "cuda":
+        result["cuda_max_allocated_mib"] = torch.cuda.max_memory_allocated(device) / 2**20
+    return result
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="fewer repetitions")
+    parser.add_argument("--device", default="cpu")
+    parser.add_argument("--threads", type=int, default=2, help="torch CPU threads")
+    parser.add_argument("--compile", action="store_true", help="torch.compile the renderer's kernels")
+    parser.add_argument("--out", type=Path, default=RESULTS)
+    args = parser.parse_args()
+    torch.set_num_threads(args.threads)
+    device = torch.device(args.device)
+    rng = np.random.default_rng(0)
+    buildings = [generate_building(split_seed("test", i)) for i in range(4)]
+    configs = []
+    for size in (128, 257):
+        renderer = Renderer(buildings, CameraConfig(width=size, height=size), device, compile_kernels=args.compile)
+        for batch in (1, 64):
+            repeats = (5 if batch > 1 else 20) if args.quick else (20 if batch > 1 else 100)
+            result = {"width": size, "height": size, **time_config(renderer, buildings, batch, repeats, rng, device)}
+            configs.append(result)
+            print(f"{size}x{size} batch {batch:3d}: {result['fps_median']:8.1f} frames/s (median), "
+                  f"{result['fps_best']:8.1f} best, RSS +{result['max_rss_growth_mib']:.0f} MiB")
+    report = {
+        "benchmark": "sim.render: RGB + labels + depth, level camera, hfov 90, max depth 20 m",
+        "machine": {
+            "cpu": cpu_model(),
+            "cores": os.cpu_count(),
+            "torch": torch.__version__,
+            "threads": torch.get_num_threads(),
+            "device": str(device),
+            "compiled": args.compile,
+            "load_average_at_end": os.getloadavg(),
+        },
+        "memory_note": "max_rss_growth_mib: growth of getrusage ru_maxrss (process high-water mark) during a config",
+        "quick": args.quick,
+        "results": configs,
+    }
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(json.dumps(report, indent=2))
+    print(f"wrote {args.out}")
+
+
+if __name__ == "__main__":
+    main()
