@@ -1,0 +1,125 @@
+"""End-to-end A2C training throughput (env steps/s) and where the time goes, for `lite` and candidate variants.
+
+Each configuration trains for a few updates through the real ``training.a2c.train`` loop with validation
+off; its section timers (``time.perf_counter`` around each stage, device-synchronised on CUDA) split
+every update into:
+
+* ``render``: ``env.step``/``env.reset``: collision check, odometry and the ray-marched RGB/labels;
+* ``segmentation``: segmenter forward;
+* ``projection_maps``: floor projection, AEM/BEM update, egocentric crops, policy-input quantisation;
+* ``policy``: actor-critic forward and action sampling;
+* ``loss``: rewards, cross-entropy, n-step returns and the loss;
+* ``backward``: one backward through the whole rollout (all stages above at once);
+* ``optimizer``: gradient all-reduce (multi-process only), clipping and the Adam step;
+* ``other``: the rest of the update (logging, bookkeeping).
+
+The first update (allocations, first reset) is excluded from the steady-state numbers. For the ``lite``
+run, a torch.profiler pass over one more update attributes the backward to autograd nodes. The variants
+are preset overrides the report recommends or rejects; config.py is not changed here.
+Writes benchmarks/results/train.json.  Usage: python benchmarks/train.py [--quick] [--threads N]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import torch
+from torch.profiler import ProfilerActivity, profile
+
+sys.path.insert(0, str(Path(__file__).parent))
+from machine import machine_info  # noqa: E402
+
+from semantic_exploration.training.a2c import Args, train  # noqa: E402
+from semantic_exploration.training.metrics import read_jsonl  # noqa: E402
+
+RESULTS = Path(__file__).parent / "results" / "train.json"
+GOAL_STEPS_PER_S = 500.0
+VARIANTS: dict[str, list[str]] = {
+    "lite": [],
+    "lite, projection range 2.5 m": ["map.projection_range_m=2.5"],
+    "lite, 10 cm cells": ["map.cell_m=0.1", "map.size_cells=321"],
+    "lite, 10 cm cells, range 2.5 m": ["map.cell_m=0.1", "map.size_cells=321", "map.projection_range_m=2.5"],
+}
+"""Configurations measured: name -> preset overrides."""
+
+
+def measure(name: str, overrides: list[str], updates: int, threads: int, num_envs: int) -> dict[str, object]:
+    """Steady-state steps/s and seconds per env step of each section, for ``updates`` updates (+1 warm-up)."""
+    steps_per_update = 20 * num_envs
+    with tempfile.TemporaryDirectory() as run_dir:
+        args = Args(override=overrides, total_steps=(updates + 1) * steps_per_update, num_envs=num_envs,
+                    building_pool=2, run_dir=run_dir, eval_envs=0, threads=threads, progress=False)
+        started = time.perf_counter()
+        train(args)
+        wall = time.perf_counter() - started
+        records = [r for r in read_jsonl(Path(run_dir) / "train.jsonl") if r["kind"] == "update"][1:]
+    steps = steps_per_update * len(records)
+    seconds = sum(steps_per_update / r["steps_per_s"] for r in records)
+    sections: dict[str, float] = {}
+    for record in records:
+        for section, value in record["seconds"].items():
+            sections[section] = sections.get(section, 0.0) + value
+    sections["other"] = max(seconds - sum(sections.values()), 0.0)
+    return {
+        "name": name,
+        "overrides": overrides,
+        "num_envs": num_envs,
+        "threads": threads,
+        "measured_updates": len(records),
+        "steps_per_s": steps / seconds,
+        "steps_per_s_median_update": statistics.median(r["steps_per_s"] for r in records),
+        "ms_per_env_step": {k: round(1000 * v / steps, 3) for k, v in sorted(sections.items(), key=lambda kv: -kv[1])},
+        "fraction": {k: round(v / seconds, 3) for k, v in sorted(sections.items(), key=lambda kv: -kv[1])},
+        "wall_s_including_setup": wall,
+    }
+
+
+def backward_profile(threads: int, num_envs: int) -> dict[str, float]:
+    """Seconds of the top autograd nodes in the backward of one lite update (after one warm-up update)."""
+    with tempfile.TemporaryDirectory() as run_dir, profile(activities=[ProfilerActivity.CPU]) as prof:
+        train(Args(total_steps=2 * 20 * num_envs, num_envs=num_envs, building_pool=2, run_dir=run_dir,
+                   eval_envs=0, threads=threads, progress=False))
+    nodes = [e for e in prof.key_averages() if e.key.startswith("autograd::engine::evaluate_function:")]
+    nodes.sort(key=lambda e: -e.cpu_time_total)
+    return {e.key.split(": ", 1)[1]: round(e.cpu_time_total / 1e6, 3) for e in nodes[:10]}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--quick", action="store_true", help="lite only, 2 measured updates, no profile")
+    parser.add_argument("--threads", type=int, nargs="+", default=[1, 2], help="torch threads to measure lite with")
+    parser.add_argument("--num-envs", type=int, default=32, help="robots per update")
+    parser.add_argument("--updates", type=int, default=3, help="measured updates per configuration")
+    args = parser.parse_args()
+    updates = 2 if args.quick else args.updates
+    runs = [measure("lite", [], updates, threads, args.num_envs) for threads in args.threads]
+    best_threads = max(runs, key=lambda r: r["steps_per_s"])["threads"]
+    if not args.quick:
+        runs += [measure(name, overrides, updates, best_threads, args.num_envs)
+                 for name, overrides in VARIANTS.items() if overrides]
+    result: dict[str, object] = {
+        "benchmark": "train",
+        "machine": machine_info(),
+        "goal_steps_per_s": GOAL_STEPS_PER_S,
+        "quick": args.quick,
+        "runs": runs,
+    }
+    if not args.quick:
+        result["lite_backward_top_nodes_s"] = backward_profile(best_threads, args.num_envs)
+    RESULTS.parent.mkdir(parents=True, exist_ok=True)
+    RESULTS.write_text(json.dumps(result, indent=2) + "\n")
+    for run in runs:
+        print(f"{run['name']:<34} threads {run['threads']}: {run['steps_per_s']:7.1f} steps/s  "
+              f"ms/env-step {run['ms_per_env_step']}")
+    print(f"wrote {RESULTS}")
+
+
+if __name__ == "__main__":
+    torch.set_num_threads(1)
+    main()
