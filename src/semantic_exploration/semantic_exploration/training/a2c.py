@@ -8,7 +8,8 @@ One file, read top to bottom (in the spirit of cleanrl's ``ppo_atari.py``):
    The reward of action a_t is computed from that next frame: BEM cells it turned free, pixels its
    segmentation calls floor that are not, and whether a_t collided. The graph is kept over the whole
    rollout, so the policy gradient reaches the segmenter through the floor confidence written into the
-   AEM (and through the AEM over later steps); the maps are detached between rollouts.
+   AEM (and through the AEM over later steps); the maps are detached between rollouts, so the first
+   action of a rollout acts on detached crops (its gradient trains the policy, not the segmenter).
 3. Episode ends: the env truncates every ``episode_steps`` and resets in the same step, returning the last
    frame as ``info['final_obs']``. That frame yields the reward of the last action; the episode is then
    treated as finished (**bootstrap value 0**: the horizon is fixed and part of the task), and the new
@@ -254,7 +255,9 @@ class Stepper:
         return Advance(terms, torch.cat(seg_ce), maps, crops, ended)
 
 
-def act(agent: ExplorationAgent, crops: torch.Tensor, generator: torch.Generator, greedy: bool = False):
+def act(
+    agent: ExplorationAgent, crops: torch.Tensor, generator: torch.Generator, greedy: bool = False
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
     """(actions [N] CPU long, log-probabilities [N], entropies [N], values [N]) of the policy on ``crops``."""
     logits, values = agent.act(crops)
     actions = select_actions(logits.detach().cpu(), generator, greedy).to(torch.long)
@@ -300,7 +303,9 @@ def _check_resumable(payload: dict[str, Any], args: Args, num_envs: int, world_s
 
 
 @torch.no_grad()
-def validate(agent: ExplorationAgent, env: ExplorationVectorEnv, seed: int, greedy: bool, device: torch.device):
+def validate(
+    agent: ExplorationAgent, env: ExplorationVectorEnv, seed: int, greedy: bool, device: torch.device
+) -> dict[str, float]:
     """One episode per robot of ``env`` from ``reset(seed)``, eval mode: mean return and explored area."""
     was_training = agent.training
     agent.eval()
@@ -388,13 +393,14 @@ def _train(args: Args, context: DistContext, device: torch.device) -> dict[str, 
     parameters = list(agent.parameters())
 
     timer = SectionTimer(device)
-    env = ExplorationVectorEnv(preset, num_envs, split="train", device="cpu", building_pool=args.building_pool)
+    # The simulator renders on the training device: on CUDA the frames never cross the bus.
+    env = ExplorationVectorEnv(preset, num_envs, split="train", device=device, building_pool=args.building_pool)
     stepper = Stepper(agent, env, device, timer)
     log = JsonlLog(run_dir / "train.jsonl") if context.is_main else None
     val_env = None
     if context.is_main and args.eval_envs > 0:
         val_env = ExplorationVectorEnv(
-            preset, args.eval_envs, split="val", device="cpu", building_pool=args.building_pool
+            preset, args.eval_envs, split="val", device=device, building_pool=args.building_pool
         )
     progress = ProgressBar(total_updates * steps_per_update, update * steps_per_update) if (
         context.is_main and args.progress) else None
@@ -422,9 +428,11 @@ def _train(args: Args, context: DistContext, device: torch.device) -> dict[str, 
     while update < total_updates:
         update_started = time.perf_counter()
         if carry is None or update % args.checkpoint_every == 0:
-            maps, crops = stepper.reset(derive_seed(args.seed, context.rank, RESET_STREAM, update))
+            # The first frames only seed the maps and the first crops; no loss term reaches them.
+            with torch.no_grad():
+                maps, crops = stepper.reset(derive_seed(args.seed, context.rank, RESET_STREAM, update))
             zeros = torch.zeros(num_envs, device=device)
-            carry = Carry(maps.detached(), crops.detach(), zeros, zeros.clone())
+            carry = Carry(maps, crops, zeros, zeros.clone())
         maps, crops = carry.maps, carry.crops
         log_probs, entropies, values, rewards, ended, seg_ce, terms = [], [], [], [], [], [], []
         episodes: list[dict[str, float]] = []

@@ -102,7 +102,9 @@ def train_step(
 
 
 @torch.no_grad()
-def evaluate(segmenter: nn.Module, frames: list[tuple[torch.Tensor, torch.Tensor]], device: torch.device):
+def evaluate(
+    segmenter: nn.Module, frames: list[tuple[torch.Tensor, torch.Tensor]], device: torch.device
+) -> dict[str, float]:
     """Unweighted cross-entropy, pixel accuracy and floor IoU over ``frames`` [(rgb, labels)], eval mode."""
     was_training = segmenter.training
     segmenter.eval()
@@ -134,17 +136,20 @@ def pretrain(args: PretrainArgs) -> dict[str, float]:
     preset = preset_with_overrides(args.preset, args.override)
     segmenter = build_segmenter(preset.network, torch.Generator().manual_seed(args.seed)).to(device).train()
     optimizer = torch.optim.Adam(segmenter.parameters(), lr=args.learning_rate)
-    make_env = lambda split, seed: ExplorationVectorEnv(  # noqa: E731
-        preset, args.num_envs, split=split, device="cpu", building_pool=args.building_pool,
-        episode_steps=args.episode_steps,
-    )
-    train_frames = RandomWalkFrames(make_env("train", args.seed), args.seed)
-    val_stream = RandomWalkFrames(make_env("val", args.seed + 1), args.seed + 1)
+
+    def random_walk(split: str, seed: int) -> RandomWalkFrames:
+        env = ExplorationVectorEnv(preset, args.num_envs, split=split, device=device,
+                                   building_pool=args.building_pool, episode_steps=args.episode_steps)
+        return RandomWalkFrames(env, seed)
+
+    train_frames = random_walk("train", args.seed)
+    val_stream = random_walk("val", args.seed + 1)
     # Every other step of the val walk, so consecutive validation frames are not near-duplicates.
     val_frames = [val_stream.next() for _ in range(2 * args.eval_batches)][::2]
     class_weights = None
     if args.class_weighted:
-        warmup_labels = torch.cat([val_stream.next()[1] for _ in range(4)])
+        # Estimated on training frames (these batches are not trained on; the walk just moves on).
+        warmup_labels = torch.cat([train_frames.next()[1] for _ in range(4)])
         class_weights = median_frequency_weights(warmup_labels, preset.network.num_classes).to(device)
 
     out = Path(args.out)
