@@ -97,9 +97,10 @@ class MapperNode(Node):
     def add(self, topic: str, header: object, value: object) -> None:
         stamp = convert.stamp_ns(header.stamp)  # type: ignore[attr-defined]
         if stamp == self.sync.last_complete:
-            # a re-sent frame: the policy may not have had our answer, so say it again, unchanged
-            for publisher, msg in self.last_outputs:
-                publisher.publish(msg)  # type: ignore[attr-defined]
+            # A re-sent frame: the policy may not have had our answer, so say it again (once), unchanged.
+            if topic == topics.FLOOR_CONFIDENCE:
+                for publisher, msg in self.last_outputs:
+                    publisher.publish(msg)  # type: ignore[attr-defined]
             return
         frame, warning = self.sync.add(topic, stamp, value)
         if warning:

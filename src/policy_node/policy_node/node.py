@@ -42,6 +42,7 @@ class PolicyNode(Node):
         scales = self.preset.map.crop_scales
         self.sync = ExactStampSync(tuple(topics.crop_topic(s) for s in scales))
         self.cmd_pub = self.create_publisher(Twist, topics.CMD_VEL, qos.LOCKSTEP)
+        self.last_twist: Twist | None = None
         for scale in scales:
             topic = topics.crop_topic(scale)
             self.create_subscription(OccupancyGrid, topic, lambda msg, t=topic: self.on_crop(t, msg), qos.LOCKSTEP)
@@ -53,7 +54,13 @@ class PolicyNode(Node):
         except convert.BadMessage as error:
             self.get_logger().warning(f"{topic}: {error}; dropped")
             return
-        frame, warning = self.sync.add(topic, convert.stamp_ns(msg.header.stamp), crop_to_grid_rows(grid))
+        stamp = convert.stamp_ns(msg.header.stamp)
+        if stamp == self.sync.last_complete and self.last_twist is not None:
+            # The sim re-sent a frame it got no answer to: our command was lost, so send it again.
+            if topic == self.sync.topics[0]:
+                self.cmd_pub.publish(self.last_twist)
+            return
+        frame, warning = self.sync.add(topic, stamp, crop_to_grid_rows(grid))
         if warning:
             self.get_logger().warning(warning)
         if frame is None:
@@ -66,6 +73,7 @@ class PolicyNode(Node):
         twist = Twist()
         twist.linear.x, twist.linear.y, twist.angular.z = linear_x, linear_y, angular_z
         self.cmd_pub.publish(twist)
+        self.last_twist = twist
 
 
 def main(args: list[str] | None = None) -> None:

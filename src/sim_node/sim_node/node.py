@@ -61,6 +61,9 @@ class SimNode(Node):
         self.startup_delay_s = float(
             declare(self, "startup_delay_s", 1.0, "Wait this long after a /cmd_vel publisher appears.")
         )
+        self.resend_after_s = float(
+            declare(self, "resend_after_s", 5.0, "Publish the current frame again if nothing answers it this long.")
+        )
         self.env = ExplorationVectorEnv(self.preset, num_envs=1, split=split, start_kind=start_kind, building_pool=pool)
         self.image_pub = self.create_publisher(Image, topics.IMAGE, qos.LOCKSTEP)
         self.info_pub = self.create_publisher(CameraInfo, topics.CAMERA_INFO, qos.LOCKSTEP)
@@ -86,7 +89,10 @@ class SimNode(Node):
         self.obs, self.info = self.env.reset(seed=self.seed)
         self.started = False
         self.ready_since_ns: int | None = None
+        self.last_frame: list[tuple[Any, Any]] = []
+        self.last_frame_ns = 0
         self.create_timer(0.05, self.try_start)
+        self.create_timer(0.5, self.resend_if_stalled)
         if self.rate_hz > 0:
             self.create_timer(1.0 / self.rate_hz, self.on_rate_tick)
 
@@ -104,6 +110,18 @@ class SimNode(Node):
             self.started = True
             self.get_logger().info("graph is up; publishing the first frame")
             self.publish_episode_start()
+
+    def resend_if_stalled(self) -> None:
+        """A frame lost while the graph was still connecting would stall lock-step forever: say it again.
+        Downstream nodes recognise the repeated stamp and answer it again without mapping it twice."""
+        if not self.started or self.finished or not self.last_frame or self.resend_after_s <= 0:
+            return
+        if self.get_clock().now().nanoseconds - self.last_frame_ns < self.resend_after_s * 1e9:
+            return
+        self.get_logger().warning(f"no answer to the last frame for {self.resend_after_s:.1f} s; publishing it again")
+        for publisher, msg in self.last_frame:
+            publisher.publish(msg)
+        self.last_frame_ns = self.get_clock().now().nanoseconds
 
     # -- commands ------------------------------------------------------------------------------------
     def on_cmd_vel(self, msg: Twist) -> None:
@@ -159,16 +177,23 @@ class SimNode(Node):
         feedback.collided = collided
         feedback.episode_start = bool(obs["episode_start"][0])
         feedback.episode_end = is_final
-        self.feedback_pub.publish(feedback)
-        self.odom_pub.publish(
-            convert.odometry_msg(obs["odom"][0].cpu().numpy(), convert.header(stamp, topics.ODOM_FRAME))
-        )
         camera_header = convert.header(stamp, topics.CAMERA_FRAME)
-        self.info_pub.publish(convert.camera_info_msg(self.preset.camera, camera_header))
+        odom_header = convert.header(stamp, topics.ODOM_FRAME)
+        outputs = [
+            (self.feedback_pub, feedback),
+            (self.odom_pub, convert.odometry_msg(obs["odom"][0].cpu().numpy(), odom_header)),
+            (self.info_pub, convert.camera_info_msg(self.preset.camera, camera_header)),
+        ]
         if self.publish_extras:
-            self.depth_pub.publish(convert.image_msg(obs["depth"][0].cpu().numpy(), "32FC1", camera_header))
-            self.semantic_pub.publish(convert.image_msg(obs["labels"][0].cpu().numpy(), "mono8", camera_header))
-        self.image_pub.publish(convert.image_msg(obs["rgb"][0].cpu().numpy(), "rgb8", camera_header))
+            outputs.append((self.depth_pub, convert.image_msg(obs["depth"][0].cpu().numpy(), "32FC1", camera_header)))
+            outputs.append(
+                (self.semantic_pub, convert.image_msg(obs["labels"][0].cpu().numpy(), "mono8", camera_header))
+            )
+        outputs.append((self.image_pub, convert.image_msg(obs["rgb"][0].cpu().numpy(), "rgb8", camera_header)))
+        for publisher, msg in outputs:
+            publisher.publish(msg)
+        self.last_frame = outputs
+        self.last_frame_ns = self.get_clock().now().nanoseconds
         return stamp_ns
 
     def publish_ground_truth(self) -> None:
