@@ -3,7 +3,9 @@
 Runs 128x128 and 257x257 views at batch 1 and 64 on robots at random start poses of test buildings and
 writes ``benchmarks/results/render.json``. Memory is the growth of the process's max resident set size
 (``resource.getrusage(...).ru_maxrss``, a high-water mark, so configurations run from small to large)
-and, on CUDA, ``torch.cuda.max_memory_allocated``. ``--quick`` times fewer repetitions.
+and, on CUDA, ``torch.cuda.max_memory_allocated``. Besides wall-clock frames/s it reports frames per
+second of process CPU time, which other programs loading a shared machine disturb far less.
+``--quick`` times fewer repetitions.
 
     python benchmarks/render.py [--quick] [--device cpu] [--threads 2]
 """
@@ -60,17 +62,19 @@ def time_config(
     rss_before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     if device.type == "cuda":
         torch.cuda.reset_peak_memory_stats(device)
-    times = []
+    times: list[float] = []
+    cpu_times: list[float] = []
     for i in range(repeats + 1):
         index, poses = start_poses(buildings, batch, rng)
         if device.type == "cuda":
             torch.cuda.synchronize(device)
-        start = time.perf_counter()
+        start, cpu_start = time.perf_counter(), time.process_time()
         out = renderer.render(index, poses, generator)
         if device.type == "cuda":
             torch.cuda.synchronize(device)
         if i > 0:  # the first render warms up allocators and thread pools
             times.append(time.perf_counter() - start)
+            cpu_times.append(time.process_time() - cpu_start)
         del out
     result = {
         "batch": batch,
@@ -78,6 +82,8 @@ def time_config(
         "fps_median": batch / statistics.median(times),
         "fps_best": batch / min(times),
         "ms_per_batch_median": 1e3 * statistics.median(times),
+        # Frames per second of process CPU time (all threads): robust to other load on the machine.
+        "frames_per_cpu_s": batch / statistics.median(cpu_times),
         "max_rss_growth_mib": (resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - rss_before) / 1024.0,
     }
     if device.type == "cuda":
@@ -104,8 +110,11 @@ def main() -> None:
             repeats = (5 if batch > 1 else 20) if args.quick else (20 if batch > 1 else 100)
             result = {"width": size, "height": size, **time_config(renderer, buildings, batch, repeats, rng, device)}
             configs.append(result)
-            print(f"{size}x{size} batch {batch:3d}: {result['fps_median']:8.1f} frames/s (median), "
-                  f"{result['fps_best']:8.1f} best, RSS +{result['max_rss_growth_mib']:.0f} MiB")
+            print(
+                f"{size}x{size} batch {batch:3d}: {result['fps_median']:8.1f} frames/s (median), "
+                f"{result['fps_best']:8.1f} best, {result['frames_per_cpu_s']:8.1f} per CPU-s, "
+                f"RSS +{result['max_rss_growth_mib']:.0f} MiB"
+            )
     report = {
         "benchmark": "sim.render: RGB + labels + depth, level camera, hfov 90, max depth 20 m",
         "machine": {

@@ -201,6 +201,8 @@ class Renderer:
         surface = torch.empty_like(labels)
         noise = None
         if generator is not None:
+            # Sensor noise: per frame a window of one fixed bank of Gaussian noise, picked by the
+            # generator; far cheaper than fresh normals per pixel and still deterministic by seed.
             window = torch.randint(0, _NOISE_WINDOWS, (batch,), device=dev, generator=generator)
             noise = self.noise_bank.unfold(0, width * height * 3, _NOISE_STRIDE)[window].view(batch, height, width, 3)
         # Shade a few frames at a time: bounded temporaries, same result.

@@ -16,6 +16,7 @@ import numpy as np
 
 from ..actions import ACTION_UNIT_DELTAS
 from ..config import RobotConfig
+from .building import Building
 
 
 def swept_disk_hits(
@@ -99,7 +100,7 @@ def wrap_angle(angle: np.ndarray) -> np.ndarray:
 
 
 def try_move(
-    blocked: Sequence[np.ndarray] | np.ndarray,
+    blocked: Sequence[np.ndarray | Building] | np.ndarray | Building,
     cell_m: float,
     poses: np.ndarray,
     actions: np.ndarray,
@@ -108,13 +109,14 @@ def try_move(
 ) -> tuple[np.ndarray, np.ndarray]:
     """Apply ``actions`` [B] to world ``poses`` [B, 3]; returns (new poses, collided [B] bool).
 
-    ``blocked`` is one bool [H, W] grid of non-floor cells (``~building.free``) or a list of them, with
-    ``grid_index`` [B] saying which grid each robot is in.
+    ``blocked`` is one bool [H, W] grid of non-floor cells (``~building.free``) or a building, or a list
+    of them, with ``grid_index`` [B] saying which one each robot is in.
     """
     poses = np.asarray(poses, dtype=np.float64)
     deltas = body_deltas(actions, robot)
     targets = compose(poses, deltas)
-    grids = [blocked] if isinstance(blocked, np.ndarray) else list(blocked)
+    grids = [blocked] if isinstance(blocked, (np.ndarray, Building)) else list(blocked)
+    grids = [~g.free if isinstance(g, Building) else g for g in grids]
     index = np.zeros(len(poses), np.int64) if grid_index is None else np.asarray(grid_index, np.int64)
     translating = np.any(deltas[:, :2] != 0, axis=1)
     collided = np.zeros(len(poses), dtype=bool)
