@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import subprocess
 import sys
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -13,14 +14,19 @@ import torch
 from exploration_msgs.msg import ExplorationStatus
 from geometry_msgs.msg import Twist
 from nav_msgs.msg import OccupancyGrid
+from rclpy.serialization import deserialize_message
 from ros_harness import Harness
 
+from mapper_node.node import MapperNode
+from sem_seg_node.node import SemSegNode
 from semantic_exploration.actions import action_from_twist
 from semantic_exploration.agent import build_agent
 from semantic_exploration.config import LITE, with_overrides
 from semantic_exploration.evaluation.rollout import policy_actions, run_episodes
 from semantic_exploration.mapping.occupancy import decode_bem
 from semantic_exploration.ros import convert, qos
+from semantic_exploration.ros.bag.player import Player
+from semantic_exploration.ros.bag.reader import BagReader
 from semantic_exploration.sim.env import ExplorationVectorEnv
 from semantic_exploration.training.checkpoint import preset_fingerprint, save_checkpoint
 
@@ -54,8 +60,26 @@ def params_file(tmp_path: Path) -> Path:
     return path
 
 
-def run_graph(tmp_path: Path) -> tuple[list[int], np.ndarray, list[ExplorationStatus]]:
-    """Launch the four nodes; return the actions they took, the final BEM and the status messages."""
+@dataclass
+class GraphRun:
+    """What one launched episode left behind."""
+
+    tmp_path: Path
+    actions: list[int | None]
+    final_free: np.ndarray
+    statuses: list[ExplorationStatus]
+    bag: Path
+
+
+@pytest.fixture(scope="module")
+def graph_run(tmp_path_factory: pytest.TempPathFactory) -> GraphRun:
+    tmp_path = tmp_path_factory.mktemp("graph")
+    actions, free, statuses = run_graph(tmp_path)
+    return GraphRun(tmp_path, actions, free, statuses, tmp_path / "bag")
+
+
+def run_graph(tmp_path: Path) -> tuple[list[int | None], np.ndarray, list[ExplorationStatus]]:
+    """Launch the four nodes and record a bag; return the actions taken, the final BEM and the statuses."""
     rclpy.init()
     harness = Harness()
     twists = harness.collect(Twist, "/cmd_vel", qos.LOCKSTEP)
@@ -68,6 +92,8 @@ def run_graph(tmp_path: Path) -> tuple[list[int], np.ndarray, list[ExplorationSt
             str(params_file(tmp_path)),
             "--timeout",
             "150",
+            "--record",
+            str(tmp_path / "bag"),
         ]
     )
     try:
@@ -85,8 +111,13 @@ def run_graph(tmp_path: Path) -> tuple[list[int], np.ndarray, list[ExplorationSt
     return actions, free, statuses
 
 
-def test_graph_reproduces_the_in_process_episode(tmp_path: Path) -> None:
-    actions, graph_free, statuses = run_graph(tmp_path)
+def test_graph_reproduces_the_in_process_episode(graph_run: GraphRun) -> None:
+    actions, graph_free, statuses, tmp_path = (
+        graph_run.actions,
+        graph_run.final_free,
+        graph_run.statuses,
+        graph_run.tmp_path,
+    )
 
     preset = with_overrides(LITE, OVERRIDES)
     agent = build_agent(preset, seed=SEED, checkpoint=str(tmp_path / "biased.pt"))
@@ -104,3 +135,34 @@ def test_graph_reproduces_the_in_process_episode(tmp_path: Path) -> None:
     assert episode.bem[0].sum() > 100  # the comparison above is not between two empty maps
     assert [s.step for s in statuses] == list(range(OVERRIDES["train.episode_steps"] + 1))
     assert final.explored_free_area_m2 + final.falsely_free_area_m2 > 0
+
+
+def test_replaying_the_bag_into_segmentation_and_mapping_reproduces_the_recorded_maps(graph_run: GraphRun) -> None:
+    reader = BagReader(graph_run.bag)
+    assert reader.complete and not reader.problems
+    recorded = [
+        convert.array_from_occupancy_grid(deserialize_message(m.data, OccupancyGrid)).copy()
+        for m in reader.messages(topics=["/map"])
+    ]
+    assert len(recorded) == OVERRIDES["train.episode_steps"] + 1
+    node_args = ["--ros-args", *(a for k, v in OVERRIDES.items() for a in ("-p", f"{k}:={v}"))]
+    node_args += ["-p", f"checkpoint:={graph_run.tmp_path / 'biased.pt'}", "-p", f"seed:={SEED}"]
+    rclpy.init()
+    harness = Harness()
+    try:
+        harness.add(SemSegNode(cli_args=node_args))
+        harness.add(MapperNode(cli_args=node_args))
+        replayed = harness.collect(OccupancyGrid, "/map", qos.LATCHED_MAP)
+        player = harness.add(Player(graph_run.bag, topics=["/camera/image_raw", "/odom", "/base/move_feedback"]))
+        assert player.wait_for_subscribers(1, timeout_s=10.0)
+        harness.spin_for(0.5)
+        player.start()
+        harness.spin_until(lambda: len(replayed) == len(recorded), timeout_s=60)
+        player.wait(5.0)
+    finally:
+        for node in harness.nodes:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    assert len(replayed) == len(recorded)
+    for replay, record in zip(replayed, recorded, strict=True):
+        np.testing.assert_array_equal(convert.array_from_occupancy_grid(replay), record)

@@ -61,6 +61,9 @@ class SimNode(Node):
         self.startup_delay_s = float(
             declare(self, "startup_delay_s", 1.0, "Wait this long after a /cmd_vel publisher appears.")
         )
+        self.min_image_subscribers = int(
+            declare(self, "min_image_subscribers", 1, "Start once this many subscribe to the camera (a recorder too).")
+        )
         self.resend_after_s = float(
             declare(self, "resend_after_s", 5.0, "Publish the current frame again if nothing answers it this long.")
         )
@@ -101,7 +104,10 @@ class SimNode(Node):
         """Publish the first frame once the graph is there (lock-step frames must not be lost)."""
         if self.started:
             return
-        if self.cmd_sub.get_publisher_count() == 0 or self.image_pub.get_subscription_count() == 0:
+        if (
+            self.cmd_sub.get_publisher_count() == 0
+            or self.image_pub.get_subscription_count() < self.min_image_subscribers
+        ):
             self.ready_since_ns = None
             return
         now = self.get_clock().now().nanoseconds

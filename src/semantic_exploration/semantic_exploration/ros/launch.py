@@ -55,6 +55,8 @@ def build_commands(args: argparse.Namespace) -> list[tuple[str, list[str]]]:
             ros_args += ["-p", assignment]
         if node == "sim_node" and args.episodes is not None:
             ros_args += ["-p", f"episodes:={args.episodes}"]
+        if node == "sim_node" and args.record:
+            ros_args += ["-p", "min_image_subscribers:=2"]  # sem_seg_node and the recorder: record from frame 0
         commands.append((node, [executable(node), *ros_args]))
     if args.record:
         commands.insert(0, ("recorder", [executable("explore-bag"), "record", "-o", str(args.record), "-a"]))
