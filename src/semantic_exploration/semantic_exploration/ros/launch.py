@@ -59,7 +59,8 @@ def build_commands(args: argparse.Namespace) -> list[tuple[str, list[str]]]:
             ros_args += ["-p", "min_image_subscribers:=2"]  # sem_seg_node and the recorder: record from frame 0
         commands.append((node, [executable(node), *ros_args]))
     if args.record:
-        commands.insert(0, ("recorder", [executable("explore-bag"), "record", "-o", str(args.record), "-a"]))
+        recorder = [executable("explore-bag"), "record", "-o", str(args.record), "-a"]
+        commands.insert(0, ("recorder", [*recorder, "--compression", args.record_compression]))
     return commands
 
 
@@ -134,6 +135,9 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     parser.add_argument("-p", "--param", action="append", default=[], metavar="NAME:=VALUE", help="extra -p for all")
     parser.add_argument("--episodes", type=int, default=None, help="episode budget (overrides the params file)")
     parser.add_argument("--record", type=Path, default=None, metavar="DIR", help="record all topics to this bag")
+    parser.add_argument(
+        "--record-compression", default="zstd", choices=["none", "lz4", "zstd"], help="MCAP chunk compression"
+    )
     parser.add_argument("--timeout", type=float, default=0.0, help="stop after this many seconds (0 = never)")
     return parser.parse_args(argv)
 
