@@ -16,7 +16,7 @@ def test_sample_bag_is_complete_and_matches_its_metadata() -> None:
     info = yaml.safe_load((SAMPLE / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
     assert info["version"] == 9 and info["storage_identifier"] == "mcap" and info["ros_distro"] == "jazzy"
     counts = {t["topic_metadata"]["name"]: t["message_count"] for t in info["topics_with_message_count"]}
-    assert counts == {t.name: t.count for t in reader.topics()}
+    assert counts == {t.name: t.message_count for t in reader.topics()}
     assert counts["/camera/image_raw"] == counts["/map"] == counts["/cmd_vel"] + 1  # lock-step: one final frame
 
 
