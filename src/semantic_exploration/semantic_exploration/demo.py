@@ -82,7 +82,7 @@ def main(argv: list[str] | None = None) -> None:
     else:
         print(f"using checkpoint {checkpoint}")
     command = [executable("explore-launch"), "--episodes", "1", "--timeout", str(args.timeout)]
-    command += ["-p", f"seed:={args.seed}", "-p", f"checkpoint:={checkpoint or ''}"]
+    command += ["-p", f"seed:={args.seed}"] + (["-p", f"checkpoint:={checkpoint}"] if checkpoint else [])
     bag = args.out / "bag"
     if not args.no_record:
         if bag.exists():

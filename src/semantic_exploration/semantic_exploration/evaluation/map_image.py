@@ -33,7 +33,7 @@ def map_picture(
     map_origin_xy: tuple[float, float],
     ground_truth: tuple[np.ndarray, float, tuple[float, float, float]] | None,
     trajectory_xy: np.ndarray,
-    pixels_per_cell: int = 2,
+    pixels_per_cell: int = 4,
     margin_m: float = 2.0,
 ) -> np.ndarray:
     """A BGR image (north up) of the odom-frame map, cropped to what matters.
