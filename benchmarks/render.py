@@ -7,7 +7,7 @@ and, on CUDA, ``torch.cuda.max_memory_allocated``. Besides wall-clock frames/s i
 second of process CPU time, which other programs loading a shared machine disturb far less.
 ``--quick`` times fewer repetitions.
 
-    python benchmarks/render.py [--quick] [--device cpu] [--threads 2]
+    python benchmarks/render.py [--quick] [--device cpu] [--threads 1 2] [--compile]
 """
 
 from __future__ import annotations
@@ -95,33 +95,36 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="fewer repetitions")
     parser.add_argument("--device", default="cpu")
-    parser.add_argument("--threads", type=int, default=2, help="torch CPU threads")
+    parser.add_argument("--threads", type=int, nargs="+", default=[2], help="torch CPU thread counts to run")
     parser.add_argument("--compile", action="store_true", help="torch.compile the renderer's kernels")
     parser.add_argument("--out", type=Path, default=RESULTS)
     args = parser.parse_args()
-    torch.set_num_threads(args.threads)
     device = torch.device(args.device)
     rng = np.random.default_rng(0)
     buildings = [generate_building(split_seed("test", i)) for i in range(4)]
     configs = []
-    for size in (128, 257):
-        renderer = Renderer(buildings, CameraConfig(width=size, height=size), device, compile_kernels=args.compile)
-        for batch in (1, 64):
-            repeats = (5 if batch > 1 else 20) if args.quick else (20 if batch > 1 else 100)
-            result = {"width": size, "height": size, **time_config(renderer, buildings, batch, repeats, rng, device)}
-            configs.append(result)
-            print(
-                f"{size}x{size} batch {batch:3d}: {result['fps_median']:8.1f} frames/s (median), "
-                f"{result['fps_best']:8.1f} best, {result['frames_per_cpu_s']:8.1f} per CPU-s, "
-                f"RSS +{result['max_rss_growth_mib']:.0f} MiB"
-            )
+    for threads in args.threads:
+        torch.set_num_threads(threads)
+        for size in (128, 257):
+            camera = CameraConfig(width=size, height=size)
+            renderer = Renderer(buildings, camera, device, compile_kernels=args.compile)
+            for batch in (1, 64):
+                repeats = (5 if batch > 1 else 20) if args.quick else (20 if batch > 1 else 100)
+                timing = time_config(renderer, buildings, batch, repeats, rng, device)
+                result = {"threads": threads, "width": size, "height": size, **timing}
+                configs.append(result)
+                print(
+                    f"{threads} threads {size}x{size} batch {batch:3d}: {result['fps_median']:8.1f} frames/s "
+                    f"(median), {result['fps_best']:8.1f} best, {result['frames_per_cpu_s']:8.1f} per CPU-s, "
+                    f"RSS +{result['max_rss_growth_mib']:.0f} MiB"
+                )
     report = {
         "benchmark": "sim.render: RGB + labels + depth, level camera, hfov 90, max depth 20 m",
         "machine": {
             "cpu": cpu_model(),
             "cores": os.cpu_count(),
             "torch": torch.__version__,
-            "threads": torch.get_num_threads(),
+            "threads": args.threads,
             "device": str(device),
             "compiled": args.compile,
             "load_average_at_end": os.getloadavg(),

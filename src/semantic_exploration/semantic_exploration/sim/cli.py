@@ -65,7 +65,7 @@ def map_image(building_split: str, index: int) -> np.ndarray:
 
 
 def view_image(building_split: str, index: int, preset_name: str, seed: int) -> np.ndarray:
-    """RGB uint8 [H, 3W, 3]: the view at a random room start pose as RGB | labels | depth."""
+    """RGB uint8 [H, 3W, 3]: the view at a random start pose as RGB | labels | depth."""
     preset = get_preset(preset_name)
     b = generate_building(split_seed(building_split, index))
     rng = np.random.default_rng(seed)
