@@ -30,6 +30,12 @@ from semantic_exploration.sim.building import Building
 from semantic_exploration.sim.env import ExplorationVectorEnv
 from semantic_exploration.sim.score import score_odom_map
 
+try:  # tf2_msgs is not among the PyPI wheels; on a full ROS install the sim also feeds /tf.
+    from geometry_msgs.msg import TransformStamped
+    from tf2_msgs.msg import TFMessage
+except ImportError:  # pragma: no cover - depends on the installation
+    TFMessage = None
+
 FRAME_PERIOD_NS = 100_000_000
 """Stamps of consecutive frames are this far apart (the lock-step clock)."""
 
@@ -76,6 +82,7 @@ class SimNode(Node):
         self.feedback_pub = self.create_publisher(MoveFeedback, topics.MOVE_FEEDBACK, qos.LOCKSTEP)
         self.status_pub = self.create_publisher(ExplorationStatus, topics.STATUS, qos.LOCKSTEP)
         self.gt_pub = self.create_publisher(OccupancyGrid, topics.GROUND_TRUTH_MAP, qos.LATCHED_MAP)
+        self.tf_pub = self.create_publisher(TFMessage, "/tf", qos.LOCKSTEP) if TFMessage is not None else None
         self.cmd_sub = self.create_subscription(Twist, topics.CMD_VEL, self.on_cmd_vel, qos.LOCKSTEP)
         self.create_subscription(OccupancyGrid, topics.MAP, self.on_map, qos.LATCHED_MAP)
 
@@ -196,11 +203,21 @@ class SimNode(Node):
                 (self.semantic_pub, convert.image_msg(obs["labels"][0].cpu().numpy(), "mono8", camera_header))
             )
         outputs.append((self.image_pub, convert.image_msg(obs["rgb"][0].cpu().numpy(), "rgb8", camera_header)))
+        if self.tf_pub is not None:
+            outputs.insert(0, (self.tf_pub, self.odom_transform(obs["odom"][0].cpu().numpy(), odom_header)))
         for publisher, msg in outputs:
             publisher.publish(msg)
         self.last_frame = outputs
         self.last_frame_ns = self.get_clock().now().nanoseconds
         return stamp_ns
+
+    @staticmethod
+    def odom_transform(pose: np.ndarray, odom_header: Any) -> Any:
+        """The odom -> base_link transform of a planar pose, as a TFMessage."""
+        transform = TransformStamped(header=odom_header, child_frame_id=topics.BASE_FRAME)
+        transform.transform.translation.x, transform.transform.translation.y = float(pose[0]), float(pose[1])
+        transform.transform.rotation = convert.quaternion_of_yaw(float(pose[2]))
+        return TFMessage(transforms=[transform])
 
     def publish_ground_truth(self) -> None:
         building = self.env.building_of(0)
