@@ -13,7 +13,8 @@ every update into:
 * ``optimizer``: gradient all-reduce (multi-process only), clipping and the Adam step;
 * ``other``: the rest of the update (logging, bookkeeping).
 
-The first update (allocations, first reset) is excluded from the steady-state numbers. For the ``lite``
+``projection_maps`` is further split by timing its parts (projection, map reset, map update, crops) on
+their own. The first update (allocations, first reset) is excluded from the steady-state numbers. For the ``lite``
 run, a torch.profiler pass over one more update attributes the backward to autograd nodes. The variants
 are preset overrides the report recommends or rejects; config.py is not changed here.
 Writes benchmarks/results/train.json.  Usage: python benchmarks/train.py [--quick] [--threads N]
@@ -23,6 +24,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import statistics
 import sys
 import tempfile
@@ -42,9 +44,11 @@ RESULTS = Path(__file__).parent / "results" / "train.json"
 GOAL_STEPS_PER_S = 500.0
 VARIANTS: dict[str, list[str]] = {
     "lite": [],
-    "lite, projection range 2.5 m": ["map.projection_range_m=2.5"],
     "lite, 10 cm cells": ["map.cell_m=0.1", "map.size_cells=321"],
-    "lite, 10 cm cells, range 2.5 m": ["map.cell_m=0.1", "map.size_cells=321", "map.projection_range_m=2.5"],
+    "lite, crop scales (1, 3)": ["map.crop_scales=1,3"],
+    "lite, 32x32 camera": ["camera.width=32", "camera.height=32"],
+    "lite, all three": ["map.cell_m=0.1", "map.size_cells=321", "map.crop_scales=1,3", "camera.width=32",
+                        "camera.height=32"],
 }
 """Configurations measured: name -> preset overrides."""
 
@@ -90,6 +94,49 @@ def backward_profile(threads: int, num_envs: int) -> dict[str, float]:
     return {e.key.split(": ", 1)[1]: round(e.cpu_time_total / 1e6, 3) for e in nodes[:10]}
 
 
+def mapping_breakdown(threads: int, num_envs: int, repeats: int = 5) -> dict[str, float]:
+    """ms per env step of each part of the ``projection_maps`` stage for lite, forward and forward + backward."""
+    from semantic_exploration.agent import build_agent
+    from semantic_exploration.config import LITE
+    from semantic_exploration.mapping.crops import egocentric_crops
+    from semantic_exploration.mapping.maps import MapState, reset_maps, update_maps
+
+    torch.set_num_threads(threads)
+    agent = build_agent(LITE)
+    confidence = torch.rand(num_envs, LITE.camera.height, LITE.camera.width, requires_grad=True)
+    poses = torch.zeros(num_envs, 3)
+    poses[:, 0] = torch.arange(num_envs) * LITE.robot.step_m
+    poses[:, 2] = (torch.arange(num_envs) % 4) * LITE.robot.turn_rad
+    no = torch.zeros(num_envs, dtype=torch.bool)
+    maps = agent.init_maps(num_envs)
+    aem = maps.aem.clone().requires_grad_()
+
+    def project() -> torch.Tensor:
+        return agent.projector.project(confidence, poses).confidence
+
+    def update() -> torch.Tensor:
+        frame = agent.projector.project(confidence.detach(), poses)
+        return update_maps(MapState(aem, maps.bem, maps.bumped), frame, poses, no, no, poses, LITE.robot, LITE.map)[
+            0
+        ].aem
+
+    parts = {
+        "project": project,
+        "reset_maps (no robot resetting)": lambda: reset_maps(MapState(aem, maps.bem, maps.bumped), no).aem,
+        "update_maps": update,
+        "egocentric_crops": lambda: egocentric_crops(aem, poses, LITE.map),
+    }
+    result = {}
+    for name, part in parts.items():
+        for label, run in (("forward", part), ("forward+backward", lambda p=part: p().sum().backward())):
+            run()
+            started = time.perf_counter()
+            for _ in range(repeats):
+                run()
+            result[f"{name} {label}"] = round(1000 * (time.perf_counter() - started) / repeats / num_envs, 3)
+    return result
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--quick", action="store_true", help="lite only, 2 measured updates, no profile")
@@ -98,6 +145,7 @@ def main() -> None:
     parser.add_argument("--updates", type=int, default=3, help="measured updates per configuration")
     args = parser.parse_args()
     updates = 2 if args.quick else args.updates
+    load_before = os.getloadavg()
     runs = [measure("lite", [], updates, threads, args.num_envs) for threads in args.threads]
     best_threads = max(runs, key=lambda r: r["steps_per_s"])["threads"]
     if not args.quick:
@@ -108,10 +156,14 @@ def main() -> None:
         "machine": machine_info(),
         "goal_steps_per_s": GOAL_STEPS_PER_S,
         "quick": args.quick,
+        # Other processes share these cores; a high load average explains slow multi-threaded runs.
+        "load_average_before": load_before,
         "runs": runs,
     }
     if not args.quick:
+        result["lite_projection_maps_ms_per_env_step"] = mapping_breakdown(best_threads, args.num_envs)
         result["lite_backward_top_nodes_s"] = backward_profile(best_threads, args.num_envs)
+    result["load_average_after"] = os.getloadavg()
     RESULTS.parent.mkdir(parents=True, exist_ok=True)
     RESULTS.write_text(json.dumps(result, indent=2) + "\n")
     for run in runs:

@@ -7,9 +7,10 @@ import pytest
 import torch
 
 from semantic_exploration.agent import build_agent
-from semantic_exploration.training.a2c import Args, n_step_returns, preset_with_overrides, train
-from semantic_exploration.training.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
+from semantic_exploration.training.a2c import Args, n_step_returns, train
+from semantic_exploration.training.checkpoint import CheckpointError, load_agent_part, load_checkpoint, save_checkpoint
 from semantic_exploration.training.metrics import read_jsonl
+from semantic_exploration.training.pretrain_seg import preset_with_overrides
 
 TINY = [
     "camera.width=32",
@@ -108,3 +109,13 @@ def test_bad_checkpoints_are_named(tmp_path: Path) -> None:
     save_checkpoint(tmp_path / "seg.pt", segmenter_only)
     with pytest.raises(CheckpointError, match="init-from"):
         train(tiny_args(tmp_path / "d", 4, resume=str(tmp_path / "seg.pt")))
+
+
+def test_pretrain_steps_start_from_a_pretrained_segmenter(tmp_path: Path) -> None:
+    agent = train(tiny_args(tmp_path, 0, pretrain_steps=2))["agent"]
+    pretrained = build_agent(preset_with_overrides("lite", TINY), seed=0)
+    load_agent_part(pretrained.segmenter, tmp_path / "segmenter.pt", pretrained.preset, "segmenter")
+    assert all(torch.equal(a, b) for a, b in zip(agent.segmenter.state_dict().values(),
+                                                 pretrained.segmenter.state_dict().values(), strict=True))
+    untrained = build_agent(preset_with_overrides("lite", TINY), seed=0)
+    assert not torch.equal(agent.segmenter.classifier.weight, untrained.segmenter.classifier.weight)

@@ -9,7 +9,7 @@ import torch.distributed as dist
 import torch.multiprocessing as mp
 
 from semantic_exploration.training.a2c import Args, train
-from semantic_exploration.training.distributed import DistContext, average_gradients
+from semantic_exploration.training.distributed import DistContext, average_gradients, init_distributed
 
 TINY = [
     "camera.width=32",
@@ -36,11 +36,12 @@ def _worker(rank: int, port: int, out_dir: str) -> None:
          "WORLD_SIZE": str(WORLD_SIZE)}
     )
     torch.set_num_threads(1)
-    dist.init_process_group("gloo", rank=rank, world_size=WORLD_SIZE)
+    context, _ = init_distributed("cpu")  # joins through the environment, as under torchrun
+    assert dist.get_backend() == "gloo" and context == DistContext(rank, WORLD_SIZE, rank)
     # The averaging itself: rank r contributes gradient r, everybody ends with the mean 0.5.
     parameter = torch.nn.Parameter(torch.zeros(3))
     parameter.grad = torch.full((3,), float(rank))
-    average_gradients([parameter], DistContext(rank, WORLD_SIZE, rank))
+    average_gradients([parameter], context)
     summary = train(
         Args(override=TINY, total_steps=WORLD_SIZE * 2 * 4, building_pool=1, run_dir=out_dir, eval_envs=0,
              threads=1, progress=False)

@@ -35,14 +35,13 @@ Multi-process: ``torchrun --nproc_per_node K -m semantic_exploration.training.a2
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import math
 import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, TypeVar
+from typing import Any
 
 import numpy as np
 import torch
@@ -50,7 +49,7 @@ from torch.distributions import Categorical
 from torch.nn.functional import cross_entropy, mse_loss
 
 from semantic_exploration.agent import NO_ACTION, ExplorationAgent, MoveReport, build_agent, select_actions
-from semantic_exploration.config import SECTIONS, Preset, field_docs, get_preset, with_overrides
+from semantic_exploration.config import SECTIONS
 from semantic_exploration.mapping.maps import MapState
 from semantic_exploration.sim.env import ExplorationVectorEnv
 from semantic_exploration.training.checkpoint import (
@@ -73,10 +72,15 @@ from semantic_exploration.training.distributed import (
     shutdown_distributed,
 )
 from semantic_exploration.training.metrics import JsonlLog, ProgressBar, SectionTimer, plot_curves, read_jsonl
+from semantic_exploration.training.pretrain_seg import (
+    PretrainArgs,
+    parse_dataclass_args,
+    preset_with_overrides,
+    pretrain,
+)
 from semantic_exploration.training.rewards import RewardTerms, exploration_reward
 
 Obs = dict[str, torch.Tensor]
-ArgsT = TypeVar("ArgsT")
 
 
 @dataclass
@@ -94,7 +98,7 @@ class Args:
     num_envs: int = 0
     """Robots per rank; 0 takes the preset's train.num_envs."""
     building_pool: int = 8
-    """Train buildings each rank's env draws its episodes from."""
+    """Train buildings each rank's env draws its episodes from (rank r takes train buildings r*pool ...)."""
     device: str = "cpu"
     """'cpu' or 'cuda' (each torchrun rank takes cuda:LOCAL_RANK)."""
     run_dir: str = "runs/a2c"
@@ -111,8 +115,10 @@ class Args:
     """Checkpoint to continue from (weights, optimiser, RNG states, step and update counters)."""
     init_from: str = ""
     """Pre-trained segmentation checkpoint (explore-pretrain-seg) to initialise the segmenter from."""
-    threads: int = 2
-    """torch intra-op threads per rank."""
+    pretrain_steps: int = 0
+    """Without resume/init-from: first pre-train the segmenter for this many steps (run_dir/segmenter.pt)."""
+    threads: int = 1
+    """torch intra-op threads per rank (1 measured fastest on the shared 2-core box; try 2+ on a dedicated one)."""
     plot_every: int = 25
     """Updates between redraws of reward.png."""
     progress: bool = True
@@ -265,17 +271,6 @@ def act(
     return actions, distribution.log_prob(actions.to(logits.device)), distribution.entropy(), values
 
 
-def preset_with_overrides(name: str, overrides: list[str]) -> Preset:
-    """Preset ``name`` with ``section.field=value`` overrides (comma-separated values make a tuple)."""
-    parsed: dict[str, object] = {}
-    for item in overrides:
-        key, separator, value = item.partition("=")
-        if not separator:
-            raise ValueError(f"override {item!r} is not 'section.field=value'")
-        parsed[key.strip()] = value.split(",") if "," in value else value.strip()
-    return with_overrides(get_preset(name), parsed)
-
-
 KIND = "a2c"
 """``kind`` entry of the checkpoints written here."""
 
@@ -389,12 +384,24 @@ def _train(args: Args, context: DistContext, device: torch.device) -> dict[str, 
         update = int(payload["update"])
     elif args.init_from:
         load_agent_part(agent.segmenter, args.init_from, preset, "segmenter")
+    elif args.pretrain_steps:
+        # Every rank pre-trains the same way (same seed, same frames), so no rank waits for another's file.
+        pretrained = pretrain(PretrainArgs(
+            preset=args.preset, override=args.override, steps=args.pretrain_steps, seed=args.seed,
+            building_pool=args.building_pool,
+            device=str(device), threads=args.threads, progress=args.progress and context.is_main,
+            out=str(run_dir / "segmenter.pt") if context.is_main else "",
+        ))
+        agent.segmenter.load_state_dict(pretrained.segmenter.state_dict())
     broadcast_module(agent, context)
     parameters = list(agent.parameters())
 
     timer = SectionTimer(device)
     # The simulator renders on the training device: on CUDA the frames never cross the bus.
-    env = ExplorationVectorEnv(preset, num_envs, split="train", device=device, building_pool=args.building_pool)
+    env = ExplorationVectorEnv(
+        preset, num_envs, split="train", device=device, building_pool=args.building_pool,
+        pool_start=context.rank * args.building_pool,  # each rank explores its own buildings
+    )
     stepper = Stepper(agent, env, device, timer)
     log = JsonlLog(run_dir / "train.jsonl") if context.is_main else None
     val_env = None
@@ -538,22 +545,6 @@ def _train(args: Args, context: DistContext, device: torch.device) -> dict[str, 
 def save_checkpoint_link(run_dir: Path, update: int) -> None:
     """Point ``latest.txt`` at the newest checkpoint (a text file, so it also works where symlinks do not)."""
     (run_dir / "latest.txt").write_text(f"checkpoint_{update:07d}.pt\n")
-
-
-def parse_dataclass_args(config: type[ArgsT], argv: list[str] | None, prog: str, description: str) -> ArgsT:
-    """An instance of the dataclass ``config`` from the command line: one option per field, its doc as help."""
-    docs = field_docs(config)
-    parser = argparse.ArgumentParser(prog=prog, description=description)
-    for spec in dataclasses.fields(config):  # type: ignore[arg-type]
-        option = "--" + spec.name.replace("_", "-")
-        default = spec.default_factory() if spec.default_factory is not dataclasses.MISSING else spec.default
-        if isinstance(default, bool):
-            parser.add_argument(option, action=argparse.BooleanOptionalAction, default=default, help=docs[spec.name])
-        elif isinstance(default, list):
-            parser.add_argument(option, nargs="*", default=default, help=docs[spec.name])
-        else:
-            parser.add_argument(option, type=type(default), default=default, help=docs[spec.name])
-    return config(**vars(parser.parse_args(argv)))
 
 
 def main(argv: list[str] | None = None) -> None:

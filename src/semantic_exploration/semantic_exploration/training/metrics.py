@@ -140,7 +140,7 @@ def plot_curves(
 ) -> None:
     """Write a PNG of ``{label: (x, y)}`` curves: raw translucent, smoothed (weight 0.85) bold, shared axes."""
     width, height = size
-    left, right, top, bottom = 90, 20, 40, 60
+    left, right, top, bottom = 90, 50, 40, 60
     canvas = np.full((height, width, 3), 255, np.uint8)
     series = {k: (np.asarray(x, np.float64), np.asarray(y, np.float64)) for k, (x, y) in curves.items() if len(x)}
     cv2.putText(canvas, title, (left, 25), cv2.FONT_HERSHEY_SIMPLEX, 0.6, (0, 0, 0), 1, cv2.LINE_AA)

@@ -10,9 +10,11 @@ only the ``segmenter.*`` weights, for ``explore-train --init-from``.
 
 from __future__ import annotations
 
+import argparse
 import dataclasses
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TypeVar
 
 import numpy as np
 import torch
@@ -20,11 +22,41 @@ from torch import nn
 from torch.nn.functional import cross_entropy
 
 from semantic_exploration.actions import NUM_ACTIONS
+from semantic_exploration.config import Preset, field_docs, get_preset, with_overrides
 from semantic_exploration.perception import FLOOR_CLASS, build_segmenter, rgb_to_input
 from semantic_exploration.sim.env import ExplorationVectorEnv
-from semantic_exploration.training.a2c import parse_dataclass_args, preset_with_overrides
 from semantic_exploration.training.checkpoint import preset_fingerprint, save_checkpoint
 from semantic_exploration.training.metrics import JsonlLog, ProgressBar
+
+ArgsT = TypeVar("ArgsT")
+
+
+def preset_with_overrides(name: str, overrides: list[str]) -> Preset:
+    """Preset ``name`` with ``section.field=value`` overrides (comma-separated values make a tuple)."""
+    parsed: dict[str, object] = {}
+    for item in overrides:
+        key, separator, value = item.partition("=")
+        if not separator:
+            raise ValueError(f"override {item!r} is not 'section.field=value'")
+        parsed[key.strip()] = value.split(",") if "," in value else value.strip()
+    return with_overrides(get_preset(name), parsed)
+
+
+def parse_dataclass_args(config: type[ArgsT], argv: list[str] | None, prog: str, description: str) -> ArgsT:
+    """An instance of the dataclass ``config`` from the command line: one option per field, its doc as help."""
+    docs = field_docs(config)
+    parser = argparse.ArgumentParser(prog=prog, description=description)
+    for spec in dataclasses.fields(config):  # type: ignore[arg-type]
+        option = "--" + spec.name.replace("_", "-")
+        default = spec.default_factory() if spec.default_factory is not dataclasses.MISSING else spec.default
+        if isinstance(default, bool):
+            parser.add_argument(option, action=argparse.BooleanOptionalAction, default=default, help=docs[spec.name])
+        elif isinstance(default, list):
+            parser.add_argument(option, nargs="*", default=default, help=docs[spec.name])
+        else:
+            parser.add_argument(option, type=type(default), default=default, help=docs[spec.name])
+    return config(**vars(parser.parse_args(argv)))
+
 
 KIND = "pretrain_seg"
 """``kind`` entry of the checkpoints written here."""
@@ -59,7 +91,7 @@ class PretrainArgs:
     device: str = "cpu"
     """'cpu' or 'cuda'."""
     out: str = "runs/pretrain_seg/segmenter.pt"
-    """Checkpoint to write (a log pretrain.jsonl goes next to it)."""
+    """Checkpoint to write (a log pretrain.jsonl goes next to it); empty: write nothing."""
     threads: int = 2
     """torch intra-op threads."""
     progress: bool = True
@@ -129,8 +161,18 @@ class RandomWalkFrames:
         return frames
 
 
-def pretrain(args: PretrainArgs) -> dict[str, float]:
-    """Run the pre-training; returns the last validation metrics."""
+@dataclass
+class PretrainResult:
+    """The trained network and how well it does on the validation frames."""
+
+    segmenter: nn.Module
+    """The trained segmentation network."""
+    metrics: dict[str, float]
+    """Last validation metrics: ce, pixel_accuracy, floor_iou."""
+
+
+def pretrain(args: PretrainArgs) -> PretrainResult:
+    """Run the pre-training (writing ``args.out`` unless it is empty)."""
     torch.set_num_threads(args.threads)
     device = torch.device(args.device)
     preset = preset_with_overrides(args.preset, args.override)
@@ -152,42 +194,48 @@ def pretrain(args: PretrainArgs) -> dict[str, float]:
         warmup_labels = torch.cat([train_frames.next()[1] for _ in range(4)])
         class_weights = median_frequency_weights(warmup_labels, preset.network.num_classes).to(device)
 
-    out = Path(args.out)
-    log = JsonlLog(out.with_name("pretrain.jsonl"))
+    # Without an output file (the non-zero ranks of a distributed run) nothing is written at all.
+    log = JsonlLog(Path(args.out).with_name("pretrain.jsonl")) if args.out else None
     progress = ProgressBar(args.steps * args.num_envs) if args.progress else None
+
+    def write(record: dict[str, float | str]) -> None:
+        if log is not None:
+            log.write(record)
+
     metrics = evaluate(segmenter, val_frames, device)
-    log.write({"kind": "val", "step": 0, **metrics})
+    write({"kind": "val", "step": 0, **metrics})
     for step in range(1, args.steps + 1):
         rgb, labels = train_frames.next()
         loss = train_step(segmenter, optimizer, rgb.to(device), labels.to(device), class_weights)
-        log.write({"kind": "train", "step": step, "frames": step * args.num_envs, "ce": loss})
+        write({"kind": "train", "step": step, "frames": step * args.num_envs, "ce": loss})
         if step % args.eval_every == 0 or step == args.steps:
             metrics = evaluate(segmenter, val_frames, device)
-            log.write({"kind": "val", "step": step, **metrics})
+            write({"kind": "val", "step": step, **metrics})
         if progress is not None:
             accuracy, iou = metrics["pixel_accuracy"], metrics["floor_iou"]
             progress.update(step * args.num_envs, f"CE {loss:.3f}  val acc {accuracy:.3f}  floor IoU {iou:.3f}")
     if progress is not None:
         progress.close()
-    log.close()
-    save_checkpoint(out, {
-        "kind": KIND,
-        "preset": preset_fingerprint(preset),
-        "model": {f"segmenter.{key}": value for key, value in segmenter.state_dict().items()},
-        "optimizer": optimizer.state_dict(),
-        "step": args.steps * args.num_envs,
-        "update": args.steps,
-        "rng": {"torch_cpu": torch.get_rng_state()},
-        "args": dataclasses.asdict(args),
-        "val": metrics,
-    })
-    return metrics
+    if log is not None:
+        log.close()
+        save_checkpoint(Path(args.out), {
+            "kind": KIND,
+            "preset": preset_fingerprint(preset),
+            "model": {f"segmenter.{key}": value for key, value in segmenter.state_dict().items()},
+            "optimizer": optimizer.state_dict(),
+            "step": args.steps * args.num_envs,
+            "update": args.steps,
+            "rng": {"torch_cpu": torch.get_rng_state()},
+            "args": dataclasses.asdict(args),
+            "val": metrics,
+        })
+    return PretrainResult(segmenter, metrics)
 
 
 def main(argv: list[str] | None = None) -> None:
     """explore-pretrain-seg entry point."""
     args = parse_dataclass_args(PretrainArgs, argv, "explore-pretrain-seg", __doc__.split("\n\n")[0])
-    metrics = pretrain(args)
+    metrics = pretrain(args).metrics
     print(f"val pixel accuracy {metrics['pixel_accuracy']:.3f}, floor IoU {metrics['floor_iou']:.3f}, "
           f"CE {metrics['ce']:.3f}; wrote {args.out}")
 
