@@ -43,14 +43,22 @@ _PADDING_HEIGHT_M = 1000.0
 """Height of the solid cells that pad smaller buildings to the common grid size."""
 _SURFACE_BRIGHTNESS = (1.0, 0.82, 0.68, 0.9)
 """Face-orientation shading per SURFACE_* code (light mostly from above, slightly from +x)."""
-_NO_HIT = torch.iinfo(torch.int64).max
-# A hit key packs (entry depth, face family, flat cell) so that the smallest key is the nearest hit.
+# A hit key packs (entry depth, flat cell, face family) so that the smallest key is the nearest hit.
+# The high 32-bit word holds the entry depth in _KEY_DEPTH_UNIT_M (below _KEY_SENTINEL), the low word
+# the hit id ``cell << 1 | x-face``. Rows no cell covers keep a sentinel key: the sentinel bit makes
+# it larger than any real hit, its decoded depth is 0 and its cell is a virtual ceiling or far-floor
+# cell of the building, so every pixel decodes the same way.
 _KEY_DEPTH_UNIT_M = 1e-5
-_KEY_DEPTH_SHIFT = 29
-_KEY_FACE_SHIFT = 28
-_KEY_CELL_MASK = (1 << _KEY_FACE_SHIFT) - 1
+_KEY_DEPTH_SHIFT = 32
+_KEY_SENTINEL = 1 << 24
+_KEY_DEPTH_MASK = _KEY_SENTINEL - 1
 _NOISE_WINDOWS = 256
 _NOISE_STRIDE = 4099
+_TEXTURE_MASK = TEXTURE_SIZE - 1
+_MIP_ROWS = sum(TEXTURE_SIZE >> level for level in range(NUM_MIP_LEVELS))
+"""Texel rows of one material in the renderer's atlas: all mip levels stacked, row stride TEXTURE_SIZE."""
+_FLOAT_EXPONENT_SHIFT = 23
+_FLOAT_EXPONENT_BIAS = 127
 
 
 @dataclass
@@ -69,6 +77,24 @@ class RenderOutput:
     """uint8 [B, H, W]: SURFACE_* code of the seen surface (orientation used for shading)."""
 
 
+def _padded_atlas() -> tuple[np.ndarray, np.ndarray]:
+    """The texture atlas as packed RGBA int32 texels [M * _MIP_ROWS * S] with every mip level stored at
+    row stride S (texel (u, v) of level l at ``offsets[m, l] + v * S + u``), and offsets [M * L] int32."""
+    atlas, offsets = texture_atlas()
+    materials = offsets.shape[0]
+    padded = np.zeros((materials, _MIP_ROWS, TEXTURE_SIZE, 4), np.uint8)
+    packed_offsets = np.zeros((materials, NUM_MIP_LEVELS), np.int32)
+    for m in range(materials):
+        row = 0
+        for level in range(NUM_MIP_LEVELS):
+            size = TEXTURE_SIZE >> level
+            start = offsets[m, level]
+            padded[m, row : row + size, :size, :3] = atlas[start : start + size * size].reshape(size, size, 3)
+            packed_offsets[m, level] = (m * _MIP_ROWS + row) * TEXTURE_SIZE
+            row += size
+    return padded.view(np.int32).reshape(-1), packed_offsets.reshape(-1)
+
+
 class Renderer:
     """Renders RGB, fine labels and depth of robots in any of ``buildings``, batched."""
 
@@ -80,11 +106,13 @@ class Renderer:
         compile_kernels: bool = False,
     ) -> None:
         """``compile_kernels`` fuses the per-cell and per-pixel stages with ``torch.compile`` (about half a
-        minute of compilation on first use, then roughly 1.5x faster on CPU)."""
+        minute of compilation on first use)."""
         if camera.pitch_deg != 0.0:
             raise ValueError("the renderer draws level cameras only (pitch_deg == 0)")
         if not buildings:
             raise ValueError("the renderer needs at least one building")
+        if camera.max_depth_m / _KEY_DEPTH_UNIT_M >= _KEY_SENTINEL:
+            raise ValueError("max depth too large for the renderer's hit keys")
         self.camera = camera
         self.device = torch.device(device)
         self.cell_m = buildings[0].cell_m
@@ -92,44 +120,45 @@ class Renderer:
             raise ValueError("all buildings of one renderer must share the cell size")
         self.rows = max(b.shape[0] for b in buildings)
         self.cols = max(b.shape[1] for b in buildings)
-        if len(buildings) * self.rows * self.cols > _KEY_CELL_MASK:
+        if (len(buildings) * (self.rows * self.cols + 2)) << 1 >= 1 << 31:
             raise ValueError("too many or too large buildings for one renderer")
-        self._pack(buildings)
-        if compile_kernels:
-            self._events = torch.compile(self._events, dynamic=True)
-            self._shade = torch.compile(self._shade, dynamic=True)
-        atlas, offsets = texture_atlas()
-        self.atlas = torch.from_numpy(atlas).to(self.device)
-        self.mip_offsets = torch.from_numpy(offsets.reshape(-1).astype(np.int32)).to(self.device)
-        self.surface_brightness = torch.tensor(_SURFACE_BRIGHTNESS, dtype=torch.float32, device=self.device)
-        lo = np.zeros(NUM_FINE_CLASSES, np.float32)
-        hi = np.zeros(NUM_FINE_CLASSES, np.float32)
-        for fine, (band_lo, band_hi) in INSET_BANDS_M.items():
-            lo[fine], hi[fine] = band_lo, band_hi
-        self.inset_lo = torch.from_numpy(lo).to(self.device)
-        self.inset_hi = torch.from_numpy(hi).to(self.device)
         f = camera.fx
         u = torch.arange(camera.width, dtype=torch.float32, device=self.device)
         self.column_slope = (u - camera.cx) / f
         v = torch.arange(camera.height, dtype=torch.float32, device=self.device)
-        self.row_slope = (v - camera.cy) / f
+        row_slope = (v - camera.cy) / f
         # Rows at or below the horizon that see no cell look at the floor; the horizon row's slope is
         # nudged positive so its depth comes out as max depth.
-        self.inv_row_slope = 1.0 / torch.where(self.row_slope.abs() < 1e-9, 1e-9, self.row_slope)
-        self.neg_rows = -v
+        inv_row_slope = 1.0 / torch.where(row_slope.abs() < 1e-9, 1e-9, row_slope)
+        self.inv_row_slope = inv_row_slope[:, None]
+        self.neg_row_slope = -row_slope[:, None]
+        self.mount_height = torch.full((camera.height, 1), camera.mount_height_m, device=self.device)
+        # Mip level selection: footprint of a texel is depth / (fx * TEXEL_M) on faces, times the grazing
+        # factor depth / |height difference| = 1 / |slope| on horizontal surfaces.
+        self.face_footprint = 1.0 / (f * TEXEL_M)
+        self.top_footprint = inv_row_slope.abs()[:, None] * self.face_footprint
+        self._pack(buildings, row_slope)
+        if compile_kernels:
+            self._events = torch.compile(self._events, dynamic=True)
+            self._shade = torch.compile(self._shade, dynamic=True)
+        atlas, offsets = _padded_atlas()
+        self.atlas = torch.from_numpy(atlas).to(self.device)
+        self.mip_offsets = torch.from_numpy(offsets).to(self.device)
         frame = camera.width * camera.height * 3
         noise_rng = np.random.default_rng(7)
         bank = noise_rng.normal(0.0, camera.pixel_noise_std, frame + (_NOISE_WINDOWS - 1) * _NOISE_STRIDE)
-        self.noise_bank = torch.from_numpy(np.clip(np.round(bank), -127, 127).astype(np.int8)).to(self.device)
+        self.noise_bank = torch.from_numpy(np.clip(np.round(bank), -127, 127).astype(np.float32)).to(self.device)
 
-    def _pack(self, buildings: list[Building]) -> None:
-        """All buildings in one padded stack, flattened so one index reaches any cell of any building."""
+    def _pack(self, buildings: list[Building], row_slope: torch.Tensor) -> None:
+        """All buildings in one padded stack, flattened so one index reaches any cell of any building,
+        followed by two virtual cells per building (ceiling, far floor), and the per-pixel lookup tables."""
         count = len(buildings)
+        hc = self.camera.mount_height_m
         height = np.full((count, self.rows, self.cols), _PADDING_HEIGHT_M, np.float32)
-        fine = np.full((count, self.rows, self.cols), FineClass.WALL, np.uint8)
-        material = np.zeros((count, self.rows, self.cols), np.uint8)
-        inset_class = np.zeros((count, self.rows, self.cols), np.uint8)
-        inset_material = np.zeros((count, self.rows, self.cols), np.uint8)
+        fine = np.full((count, self.rows, self.cols), FineClass.WALL, np.int64)
+        material = np.zeros((count, self.rows, self.cols), np.int64)
+        inset_class = np.zeros((count, self.rows, self.cols), np.int64)
+        inset_material = np.zeros((count, self.rows, self.cols), np.int64)
         for i, b in enumerate(buildings):
             r, c = b.shape
             height[i, :r, :c] = b.height_m
@@ -137,27 +166,74 @@ class Renderer:
             material[i, :r, :c] = b.material
             inset_class[i, :r, :c] = b.inset_class
             inset_material[i, :r, :c] = b.inset_material
-        # Appearance attributes of a cell packed in one int32 (material | inset class << 8 | inset
-        # material << 16 | fine class << 24), so the per-pixel stage needs one gather for all of them.
-        attributes = (
-            material.astype(np.int32)
-            | (inset_class.astype(np.int32) << 8)
-            | (inset_material.astype(np.int32) << 16)
-            | (fine.astype(np.int32) << 24)
-        )
-        dev = self.device
-        self.height = torch.from_numpy(height.reshape(-1)).to(dev)
-        self.attributes = torch.from_numpy(attributes.reshape(-1)).to(dev)
-        self.ceiling = torch.tensor([b.ceiling_m for b in buildings], dtype=torch.float32, device=dev)
-        self.ceiling_material = torch.tensor([b.ceiling_material for b in buildings], dtype=torch.int64, device=dev)
         # Mild lighting variation: per building a gain and a slow brightness wave over the floor plan,
         # stored per cell so shading a pixel costs one gather.
         light = np.ones((count, self.rows, self.cols), np.float32)
         y, x = (np.mgrid[0 : self.rows, 0 : self.cols] + 0.5) * self.cell_m
+        gains = np.zeros(count, np.float32)
         for i, b in enumerate(buildings):
             gain, phase_x, phase_y = np.random.default_rng(b.seed).uniform([0.85, 0, 0], [1.1, 2 * np.pi, 2 * np.pi])
+            gains[i] = gain
             light[i] = gain * (1.0 + 0.08 * np.sin(0.45 * x + phase_x) * np.sin(0.37 * y + phase_y))
-        self.light = torch.from_numpy(light.reshape(-1)).to(dev)
+        # Virtual cells: the ceiling and, for rows below the horizon that see nothing within max depth,
+        # the floor (in the building's most common floor material).
+        ceiling = np.array([b.ceiling_m for b in buildings], np.float32)
+        floor_material = np.array(
+            [np.bincount(b.material[b.fine_class == FineClass.FLOOR], minlength=1).argmax() for b in buildings]
+        )
+        ceiling_material = np.array([b.ceiling_material for b in buildings])
+
+        def with_virtual(real: np.ndarray, ceiling_value: object, floor_value: object) -> np.ndarray:
+            """``real`` flattened, followed per building by its ceiling and far-floor value."""
+            virtual = np.stack(np.broadcast_arrays(ceiling_value, floor_value, np.zeros(count))[:2], 1)
+            return np.concatenate([real.reshape(-1), virtual.reshape(-1).astype(real.dtype)])
+
+        fine = with_virtual(fine, FineClass.CEILING, FineClass.FLOOR)
+        material = with_virtual(material, ceiling_material, floor_material)
+        inset_class = with_virtual(inset_class, 0, 0)
+        inset_material = with_virtual(inset_material, 0, 0)
+        is_ceiling = with_virtual(np.zeros_like(fine[: -2 * count]), 1, 0)
+        top = height.reshape(-1)
+        plane = np.where(top < hc, hc - top, 0.0).astype(np.float32)
+        plane = with_virtual(plane, hc - ceiling, hc)
+        light = with_virtual(light, gains, gains)
+        # Appearance combinations of cells; a pixel's state is (combination, x-face, face, in inset band).
+        code = (is_ceiling << 40) | (fine << 32) | (inset_material << 16) | (inset_class << 8) | material
+        combos, combo = np.unique(code, return_inverse=True)
+        hid_combo = combo.reshape(-1, 1) * 2 + np.arange(2)
+        c_material, c_inset_class = combos & 0xFF, (combos >> 8) & 0xFF
+        c_inset_material, c_fine, c_ceiling = (combos >> 16) & 0xFF, (combos >> 32) & 0xFF, combos >> 40
+        state = np.arange(len(combos) * 8)
+        s_combo, s_x, s_face, s_band = state >> 3, (state >> 2) & 1, (state >> 1) & 1, state & 1
+        band = s_band.astype(bool)
+        surface = np.where(s_face == 1, np.where(s_x == 1, SURFACE_X_FACE, SURFACE_Y_FACE), SURFACE_TOP)
+        surface = np.where(c_ceiling[s_combo] == 1, SURFACE_CEILING, surface)
+        s_material = np.where(band, c_inset_material[s_combo], c_material[s_combo])
+        band_lo = np.zeros(NUM_FINE_CLASSES, np.float32)
+        band_hi = np.zeros(NUM_FINE_CLASSES, np.float32)
+        for inset, (lo, hi) in INSET_BANDS_M.items():
+            band_lo[inset], band_hi[inset] = lo, hi
+        dev = self.device
+        self.height = torch.from_numpy(height.reshape(-1)).to(dev)
+        self.ceiling = torch.from_numpy(ceiling).to(dev)
+        self.plane = torch.from_numpy(plane).to(dev)
+        self.light = torch.from_numpy(light.astype(np.float32)).to(dev)
+        self.hid_state = torch.from_numpy((hid_combo.reshape(-1) * 4).astype(np.int32)).to(dev)
+        self.band_lo = torch.from_numpy(band_lo[c_inset_class[s_combo]]).to(dev)
+        self.band_hi = torch.from_numpy(band_hi[c_inset_class[s_combo]]).to(dev)
+        self.state_label = torch.from_numpy(np.where(band, c_inset_class[s_combo], c_fine[s_combo]).astype(np.uint8))
+        self.state_label = self.state_label.to(dev)
+        self.state_material = torch.from_numpy(s_material.astype(np.uint8)).to(dev)
+        self.state_mip = torch.from_numpy((s_material * NUM_MIP_LEVELS).astype(np.int32)).to(dev)
+        self.state_surface = torch.from_numpy(surface.astype(np.uint8)).to(dev)
+        self.state_brightness = torch.from_numpy(np.asarray(_SURFACE_BRIGHTNESS, np.float32)[surface]).to(dev)
+        # Sentinel keys per building (ceiling cell) and per image row (+2: the far-floor cell instead).
+        real = count * self.rows * self.cols
+        self.sentinel_key = torch.tensor(
+            [(_KEY_SENTINEL << _KEY_DEPTH_SHIFT) | ((real + 2 * i) << 1) for i in range(count)], device=dev
+        )
+        below = torch.cat([(row_slope >= 0).long(), torch.ones(1, dtype=torch.int64, device=dev)]) * 2
+        self.sentinel_row = below[:, None]
 
     @torch.no_grad()
     def render(
@@ -181,19 +257,12 @@ class Renderer:
         ray_building = bidx.repeat_interleave(width)
         px = poses[:, 0].repeat_interleave(width)
         py = poses[:, 1].repeat_interleave(width)
-        hit_s, hit_cell, hit_face, found = self._march(ray_building, px, py, dir_x, dir_y)
-        num_rays = batch * width
-        exposure = torch.ones(num_rays, device=dev)
+        key = self._march(bidx, ray_building, px, py, dir_x, dir_y)
+        exposure = torch.ones((batch, 1, 1), device=dev)
         if generator is not None:
-            frame_gain = torch.empty(batch, device=dev).uniform_(0.9, 1.1, generator=generator)
-            exposure = frame_gain.repeat_interleave(width)
-        start_cell = ray_building * (self.rows * self.cols) + (
-            torch.floor(py / self.cell_m) * self.cols + torch.floor(px / self.cell_m)
-        ).long()
+            exposure = torch.empty((batch, 1, 1), device=dev).uniform_(0.9, 1.1, generator=generator)
         # Per-ray constants as [B, 1, W] so they broadcast over the image rows.
-        rays = torch.stack([px, py, dir_x, dir_y, self.ceiling[ray_building], exposure]).view(6, batch, 1, width)
-        ray_materials = torch.stack([self.ceiling_material[ray_building], (self.attributes[start_cell] & 0xFF).long()])
-        ray_materials = ray_materials.view(2, batch, 1, width)
+        rays = torch.stack([px, py, dir_x, dir_y]).view(4, batch, 1, width)
         rgb = torch.empty((batch, height, width, 3), dtype=torch.uint8, device=dev)
         labels = torch.empty((batch, height, width), dtype=torch.uint8, device=dev)
         depth = torch.empty((batch, height, width), dtype=torch.float32, device=dev)
@@ -206,22 +275,25 @@ class Renderer:
             window = torch.randint(0, _NOISE_WINDOWS, (batch,), device=dev, generator=generator)
             noise = self.noise_bank.unfold(0, width * height * 3, _NOISE_STRIDE)[window].view(batch, height, width, 3)
         # Shade a few frames at a time: bounded temporaries, same result.
-        step = max(1, (1 << 21) // (height * width))
+        step = max(1, (1 << 18) // (height * width))
         for lo in range(0, batch, step):
             sl = slice(lo, min(lo + step, batch))
-            hits = (hit_s[sl], hit_cell[sl], hit_face[sl], found[sl])
-            colour, labels[sl], depth[sl], material[sl], surface[sl] = self._shade(
-                rays[:, sl], ray_materials[:, sl], *hits
-            )
+            colour, labels[sl], depth[sl], material[sl], surface[sl] = self._shade(key[sl], rays[:, sl], exposure[sl])
             if noise is not None:
                 colour += noise[sl]
             rgb[sl] = colour.clamp_(0.0, 255.0)
         return RenderOutput(rgb, labels, depth, material, surface)
 
     def _march(
-        self, ray_building: torch.Tensor, px: torch.Tensor, py: torch.Tensor, dir_x: torch.Tensor, dir_y: torch.Tensor
-    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
-        """Per pixel [B, H, W]: entry z-depth of the hit cell, its flat index, x-face flag, found."""
+        self,
+        building_index: torch.Tensor,
+        ray_building: torch.Tensor,
+        px: torch.Tensor,
+        py: torch.Tensor,
+        dir_x: torch.Tensor,
+        dir_y: torch.Tensor,
+    ) -> torch.Tensor:
+        """The hit key of every pixel [B, H, W] (a view of a [B, H + 1, W] buffer)."""
         c = self.cell_m
         cam = self.camera
         rows_plus = cam.height + 1
@@ -250,7 +322,8 @@ class Renderer:
         # Crossing counters; -1 on the x family stands for the start cell (entered at depth 0).
         counters = [torch.full((num_rays,), -1.0, device=dev), torch.zeros(num_rays, device=dev)]
         # Per ray and image row (plus one overflow column): the smallest hit key of any covering cell.
-        best = torch.full((num_rays * rows_plus,), _NO_HIT, dtype=torch.int64, device=dev)
+        best = self.sentinel_key[building_index][:, None, None] + self.sentinel_row
+        best = best.expand(-1, -1, width).contiguous().view(-1)
         top_row_min = torch.full((num_rays,), math.inf, device=dev)
         active = torch.arange(num_rays, device=dev)
         params = (*families, offsets_long)
@@ -282,11 +355,7 @@ class Renderer:
         # Row by row over contiguous [B, W] planes: much faster than a strided cummin along dim 1.
         for row in range(1, cam.height):
             torch.minimum(key[:, row], key[:, row - 1], out=key[:, row])
-        found = key != _NO_HIT
-        hit_s = (key >> _KEY_DEPTH_SHIFT).float() * _KEY_DEPTH_UNIT_M
-        hit_x_face = ((key >> _KEY_FACE_SHIFT) & 1).bool()
-        hit_cell = torch.where(found, key & _KEY_CELL_MASK, 0)
-        return hit_s, hit_cell, hit_x_face, found
+        return key
 
     def _events(
         self,
@@ -327,66 +396,58 @@ class Renderer:
         top_row = torch.where(valid, cam.cy - cam.fx * above_camera / edge_depth, math.inf)
         level = torch.ceil(top_row).clamp(0, cam.height)
         slot = ray_row + level.long() * cam.width
-        key = ((entry * (1.0 / _KEY_DEPTH_UNIT_M)).round().long() << _KEY_DEPTH_SHIFT) | cell
-        if axis == 0:
-            key = key | (1 << _KEY_FACE_SHIFT)
+        key = ((entry * (1.0 / _KEY_DEPTH_UNIT_M)).round().long() << _KEY_DEPTH_SHIFT) | (cell << 1 | (1 - axis))
         full = ((top >= ceiling) & valid).any(dim=1)
         return slot, key, full, top_row.min(dim=1).values
 
     def _shade(
-        self,
-        rays: torch.Tensor,
-        ray_materials: torch.Tensor,
-        hit_s: torch.Tensor,
-        hit_cell: torch.Tensor,
-        hit_x_face: torch.Tensor,
-        found: torch.Tensor,
+        self, key: torch.Tensor, rays: torch.Tensor, exposure: torch.Tensor
     ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
         """Noise-free colour (float [B, H, W, 3]), labels, depth, material and surface per pixel.
 
-        ``rays`` [6, B, 1, W] holds (x, y, direction x, direction y, ceiling height, exposure) per ray
-        and ``ray_materials`` [2, B, 1, W] the ceiling material and the floor material under the camera.
+        ``key`` [B, H, W] holds each pixel's hit key, ``rays`` [4, B, 1, W] (x, y, direction x,
+        direction y) per ray and ``exposure`` [B, 1, 1] the gain per frame.
         """
         cam = self.camera
-        hc = cam.mount_height_m
-        px, py, dir_x, dir_y, ceiling, exposure = rays
-        slope, inv_slope = self.row_slope[None, :, None], self.inv_row_slope[None, :, None]
-        flat_cell = hit_cell.view(-1)
-        top = self.height.index_select(0, flat_cell).view(hit_cell.shape)
-        attributes = self.attributes.index_select(0, flat_cell).view(hit_cell.shape)
-        face = found & (hc - hit_s * slope <= top)
-        sees_ceiling = ~found & (slope < 0)
-        # Height of the horizontal surface a non-face pixel sees: a top, the ceiling or the far floor.
-        plane = torch.where(found, top, torch.where(slope < 0, ceiling, 0.0))
-        depth = torch.where(face, hit_s, (hc - plane) * inv_slope).clamp_max(cam.max_depth_m)
-        hit_z = hc - depth * slope
-        inset = (attributes >> 8) & 0xFF
-        band_lo = self.inset_lo.index_select(0, inset.view(-1)).view(inset.shape)
-        band_hi = self.inset_hi.index_select(0, inset.view(-1)).view(inset.shape)
+        shape = key.shape
+        px, py, dir_x, dir_y = rays
+        words = key.view(torch.int32).view(*shape, 2)
+        hid = words[..., 0].reshape(-1)
+        entry = (words[..., 1] & _KEY_DEPTH_MASK) * _KEY_DEPTH_UNIT_M
+        cell = hid >> 1
+        # Height below the camera of the horizontal surface a pixel may see (0 for cells as tall as the
+        # camera): a pixel sees the cell's face where the ray reaches that plane before the entry depth.
+        plane_depth = self.plane.index_select(0, cell).view(shape) * self.inv_row_slope
+        face = entry >= plane_depth
+        depth = torch.maximum(entry, plane_depth).clamp_max_(cam.max_depth_m)
+        hit_x = torch.addcmul(px, depth, dir_x)
+        hit_y = torch.addcmul(py, depth, dir_y)
+        hit_z = torch.addcmul(self.mount_height, depth, self.neg_row_slope)
+        state = self.hid_state.index_select(0, hid).view(shape)
+        band_lo = self.band_lo.index_select(0, state.view(-1)).view(shape)
+        band_hi = self.band_hi.index_select(0, state.view(-1)).view(shape)
         in_band = face & (hit_z >= band_lo) & (hit_z < band_hi)
-        labels = torch.where(in_band, inset, attributes >> 24)
-        labels = torch.where(found, labels, torch.where(sees_ceiling, int(FineClass.CEILING), int(FineClass.FLOOR)))
-        material = torch.where(in_band, (attributes >> 16) & 0xFF, attributes & 0xFF)
-        material = torch.where(found, material, torch.where(sees_ceiling, ray_materials[0], ray_materials[1]))
-        surface = torch.where(face, torch.where(hit_x_face, SURFACE_X_FACE, SURFACE_Y_FACE), SURFACE_TOP)
-        surface = torch.where(sees_ceiling, SURFACE_CEILING, surface)
-        hit_x = px + depth * dir_x
-        hit_y = py + depth * dir_y
-        # Texture coordinates: (x, y) on horizontal surfaces, (along-face, height) on vertical faces.
-        tex_u = torch.where(face & hit_x_face, hit_y, hit_x)
+        state += face.to(torch.int32) << 1
+        state += in_band
+        state = state.view(-1)
+        labels = self.state_label.index_select(0, state).view(shape)
+        material = self.state_material.index_select(0, state).view(shape)
+        surface = self.state_surface.index_select(0, state).view(shape)
+        # Texture coordinates: (x, y) on horizontal surfaces; (x + y, height) on vertical faces, where
+        # x + y runs along the face (the other coordinate is constant on it).
+        tex_u = torch.addcmul(hit_x, hit_y, face.to(torch.float32))
         tex_v = torch.where(face, hit_z, hit_y)
-        # Mip level from the pixel footprint; horizontal surfaces are seen at a grazing angle.
-        grazing = torch.where(face, 1.0, depth / (hc - hit_z).abs().clamp_min(0.05))
-        level = torch.log2(depth * grazing * (1.0 / (cam.fx * TEXEL_M))).floor_().clamp_(0, NUM_MIP_LEVELS - 1)
-        scale = torch.exp2(-level) * (1.0 / TEXEL_M)
-        level = level.int()
-        mask = (TEXTURE_SIZE >> level) - 1
-        texel_u = (tex_u * scale).floor_().int() & mask
-        texel_v = (tex_v * scale).floor_().int() & mask
-        texel = self.mip_offsets[material * NUM_MIP_LEVELS + level] + texel_v * (mask + 1) + texel_u
-        albedo = self.atlas.index_select(0, texel.view(-1)).view(*texel.shape, 3)
-        face_light = self.surface_brightness.index_select(0, surface.view(-1)).view(surface.shape)
-        cell_light = self.light.index_select(0, flat_cell).view(hit_cell.shape)
-        brightness = face_light * cell_light * exposure / (1.0 + 0.035 * depth)
-        colour = albedo * brightness[..., None]
-        return colour, labels.to(torch.uint8), depth, material.to(torch.uint8), surface.to(torch.uint8)
+        texel_u = (tex_u * (1.0 / TEXEL_M)).int() & _TEXTURE_MASK
+        texel_v = (tex_v * (1.0 / TEXEL_M)).int() & _TEXTURE_MASK
+        # Mip level floor(log2(footprint)) straight from the float exponent bits.
+        footprint = depth * torch.where(face, self.face_footprint, self.top_footprint)
+        level = footprint.view(torch.int32) >> _FLOAT_EXPONENT_SHIFT
+        level = level.clamp_(_FLOAT_EXPONENT_BIAS, _FLOAT_EXPONENT_BIAS + NUM_MIP_LEVELS - 1) - _FLOAT_EXPONENT_BIAS
+        mip = self.state_mip.index_select(0, state).view(shape) + level
+        texel = self.mip_offsets.index_select(0, mip.view(-1)).view(shape)
+        texel += ((texel_v >> level) << TEXTURE_SIZE.bit_length() - 1) + (texel_u >> level)
+        albedo = self.atlas.index_select(0, texel.view(-1)).view(torch.uint8).view(*shape, 4)[..., :3].float()
+        light = self.light.index_select(0, cell).view(shape) * self.state_brightness.index_select(0, state).view(shape)
+        brightness = light.mul_(exposure).div_(depth * 0.035 + 1.0)
+        colour = albedo.mul_(brightness[..., None])
+        return colour, labels, depth, material, surface
