@@ -539,6 +539,7 @@ def _train(args: Args, context: DistContext, device: torch.device) -> dict[str, 
         "seconds": elapsed,
         "sections": section_totals,
         "agent": agent,
+        "rank": context.rank,
     }
 
 
@@ -554,8 +555,9 @@ def main(argv: list[str] | None = None) -> None:
         summary = train(args)
     except CheckpointError as error:
         sys.exit(f"explore-train: {error}")
-    print(f"trained {summary['steps']} env steps in {summary['updates']} updates, "
-          f"{summary['steps_per_s']:.0f} steps/s; run directory {args.run_dir}")
+    if summary["rank"] == 0:
+        print(f"trained {summary['steps']} env steps in {summary['updates']} updates, "
+              f"{summary['steps_per_s']:.0f} steps/s; run directory {args.run_dir}")
 
 
 if __name__ == "__main__":
