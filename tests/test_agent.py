@@ -58,3 +58,35 @@ def test_attempted_poses_follow_the_body_frame() -> None:
     poses = torch.tensor([[1.0, 2.0, math.pi / 2], [0.0, 0.0, 0.0]], dtype=torch.float64)
     target = attempted_poses(poses, torch.tensor([0, 2]), 0.4, math.pi / 2)  # forward, left
     torch.testing.assert_close(target, torch.tensor([[1.0, 2.4, math.pi / 2], [0.0, 0.4, 0.0]], dtype=torch.float64))
+
+
+def test_map_step_gradient_equals_that_of_cropping_the_updated_map() -> None:
+    """The in-place maps pass the gradient of crop(A_{t-1} + M_t) through this frame's evidence."""
+    from semantic_exploration.mapping.crops import egocentric_crops
+    from semantic_exploration.mapping.maps import update_maps
+
+    agent = build_agent(PRESET)
+    poses = torch.tensor([[0.4, -0.4, math.pi / 2], [0.0, 0.8, 0.0]])
+    start = first_step(2)
+    maps = agent.init_maps(2)
+    maps.aem.uniform_(0.0, 30.0)  # earlier evidence
+    confidence = torch.rand(2, 32, 32, generator=torch.Generator().manual_seed(0), requires_grad=True)
+    weights = torch.randn(2, 2, 33, 33, generator=torch.Generator().manual_seed(1))
+    before = maps.aem.clone()
+
+    reference_maps = type(maps)(before.clone(), maps.bem.clone(), maps.bumped.clone())
+    frame = agent.projector.project(confidence, poses)
+    updated, _ = update_maps(reference_maps, frame, poses, start.episode_start, start.collided, poses,
+                             PRESET.robot, PRESET.map)  # fmt: skip
+    (reference_grad,) = torch.autograd.grad(
+        (egocentric_crops(updated.aem, poses, PRESET.map) * weights).sum(), confidence
+    )
+
+    no_reset = MoveReport(start.last_action, start.collided, torch.zeros(2, dtype=torch.bool))
+    _, _, crops = agent.map_step(maps, confidence, poses, no_reset)
+    saturation = PRESET.map.aem_saturation
+    # Undo the tanh's local slope to compare the crops' own gradient.
+    slope = 1 - torch.tanh(egocentric_crops(maps.aem, poses, PRESET.map) / saturation) ** 2
+    (grad,) = torch.autograd.grad((crops * weights * saturation / slope).sum(), confidence)
+    torch.testing.assert_close(grad, reference_grad, rtol=1e-4, atol=1e-6)
+    assert not torch.equal(maps.aem, before)  # updated in place

@@ -101,10 +101,17 @@ class ExplorationAgent(nn.Module):
     def map_step(
         self, maps: MapState, confidence: torch.Tensor, poses: torch.Tensor, move: MoveReport
     ) -> tuple[MapState, torch.Tensor, torch.Tensor]:
-        """Fold one frame's floor confidence into the maps; returns (maps, newly free cells, policy input)."""
+        """Fold one frame's floor confidence into the maps; returns (maps, newly free cells, policy input).
+
+        The maps are updated in place and are never tracked by autograd: copying a full map per step (and
+        back-propagating through it) would cost more than everything else. The gradient of the policy
+        input reaches the floor confidence through this frame's projected evidence instead: crops are
+        linear in the map, so crop(A_t) = crop(A_{t-1} + M_t) has the derivative of crop(M_t). Evidence
+        of earlier frames enters as a constant, i.e. the map's gradient is truncated to the current frame.
+        """
         robot, map_cfg = self.preset.robot, self.preset.map
         poses = poses.to(torch.float32)
-        maps = reset_maps(maps, move.episode_start)
+        maps = reset_maps(maps, move.episode_start, in_place=True)
         is_translation = torch.zeros_like(move.collided)
         for action in _TRANSLATIONS:
             is_translation |= move.last_action == int(action)
@@ -112,8 +119,15 @@ class ExplorationAgent(nn.Module):
         bumped = move.collided & is_translation & ~move.episode_start
         target = attempted_poses(poses, move.last_action, robot.step_m, robot.turn_rad)
         frame = self.projector.project(confidence, poses)
-        maps, newly_free = update_maps(maps, frame, poses, moved, bumped, target, robot, map_cfg)
-        crops = egocentric_crops(maps.aem, poses, map_cfg)
+        with torch.no_grad():
+            maps, newly_free = update_maps(
+                maps, frame.detached(), poses, moved, bumped, target, robot, map_cfg, in_place=True
+            )
+            crops = egocentric_crops(maps.aem, poses, map_cfg)
+        if frame.confidence.requires_grad:
+            evidence = frame.evidence(map_cfg.size_cells)
+            window_crops = egocentric_crops(evidence, poses, map_cfg, origin=(frame.row0, frame.col0))
+            crops = crops + (window_crops - window_crops.detach())  # the value stays exactly crop(A_t)
         return maps, newly_free, policy_input(crops, map_cfg.aem_saturation)
 
     def act(self, policy_input_crops: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:

@@ -81,10 +81,16 @@ def _block_means(maps: torch.Tensor, row: torch.Tensor, col: torch.Tensor, scale
     )
 
 
-def egocentric_crops(maps: torch.Tensor, pose: torch.Tensor, map_cfg: MapConfig) -> torch.Tensor:
+def egocentric_crops(
+    maps: torch.Tensor, pose: torch.Tensor, map_cfg: MapConfig, origin: tuple[torch.Tensor, torch.Tensor] | None = None
+) -> torch.Tensor:
     """[B, n_scales, C, C] crops of ``maps`` [B, S, S] around odom ``pose`` [B, 3], one per ``crop_scales``.
 
     Float maps (the AEM) give block means; bool maps (the BEM, for visualisation) give the free fraction.
+
+    ``origin`` = (row0 [B], col0 [B]): ``maps`` is then a window [B, K, K] whose cell [0, 0] is map cell
+    [row0, col0] (zero elsewhere), e.g. one frame's projected evidence. Crops are linear in the map, so
+    crops of the AEM plus crops of a frame's window equal the crops of the AEM with that frame added.
     """
     if not maps.is_floating_point():
         maps = maps.float()
@@ -99,5 +105,8 @@ def egocentric_crops(maps: torch.Tensor, pose: torch.Tensor, map_cfg: MapConfig)
         x = pose[:, :1] + cos_yaw * forward - sin_yaw * left
         y = pose[:, 1:2] + sin_yaw * forward + cos_yaw * left
         row, col = cell_coordinates(x, y, map_cfg)
+        if origin is not None:
+            row = row - origin[0].to(row)[:, None]
+            col = col - origin[1].to(col)[:, None]
         crops.append(_block_means(maps, _snap(row), _snap(col), scale).view(batch, crop_cells, crop_cells))
     return torch.stack(crops, dim=1)

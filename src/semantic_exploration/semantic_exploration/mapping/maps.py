@@ -59,9 +59,18 @@ def init_maps(batch: int, map_cfg: MapConfig, device: torch.device | str = "cpu"
     )
 
 
-def reset_maps(state: MapState, mask: torch.Tensor) -> MapState:
-    """Empty the maps of the robots where ``mask`` [B] bool is set (a new episode); the others are kept."""
-    keep = ~mask.to(device=state.aem.device, dtype=torch.bool)[:, None, None]
+def reset_maps(state: MapState, mask: torch.Tensor, in_place: bool = False) -> MapState:
+    """Empty the maps of the robots where ``mask`` [B] bool is set (a new episode); the others are kept.
+
+    ``in_place=True`` clears those robots' rows of ``state`` itself (and costs nothing when none starts)."""
+    mask = mask.to(device=state.aem.device, dtype=torch.bool)
+    if in_place:
+        if bool(mask.any()):
+            state.aem[mask] = 0.0
+            state.bem[mask] = False
+            state.bumped[mask] = False
+        return state
+    keep = ~mask[:, None, None]
     return MapState(aem=state.aem * keep, bem=state.bem & keep, bumped=state.bumped & keep)
 
 
@@ -115,8 +124,12 @@ def update_maps(
     attempted_pose: torch.Tensor,
     robot_cfg: RobotConfig,
     map_cfg: MapConfig,
+    in_place: bool = False,
 ) -> tuple[MapState, torch.Tensor]:
     """Fold one step into the maps; returns (new maps, [B] int64 count of BEM cells that turned free).
+
+    ``in_place=True`` writes into ``state``'s tensors instead of copying them (no full-map copy per step;
+    only for maps that autograd does not track, see :meth:`ExplorationAgent.map_step`).
 
     ``pose`` [B, 3] is the (odom) pose the frame was taken from. ``moved`` [B] bool: the robot stands at a
     new position, i.e. a translation succeeded or the episode just started (pass True on the first step so
@@ -141,7 +154,11 @@ def update_maps(
 
     # Out of place for the frame (autograd may hold the old map); the footprint stencils then go into the
     # fresh copy in place, which saves concatenating them with the big window.
-    aem = state.aem.reshape(-1).index_add(0, seen.flat.reshape(-1), evidence.reshape(-1))
+    flat_aem = state.aem.reshape(-1)
+    if in_place:
+        aem = flat_aem.index_add_(0, seen.flat.reshape(-1), evidence.reshape(-1).to(flat_aem.dtype))
+    else:
+        aem = flat_aem.index_add(0, seen.flat.reshape(-1), evidence.reshape(-1))
     stencil_cells = torch.cat((here.flat, target.flat), dim=1).reshape(-1)
     stencil_values = torch.cat((visited * map_cfg.visit_bonus, hit * -map_cfg.bump_penalty), dim=1).reshape(-1)
     aem.index_add_(0, stencil_cells, stencil_values.to(aem.dtype))
@@ -149,11 +166,11 @@ def update_maps(
     free_now = valid & (confidence.detach() > map_cfg.free_threshold)
     old_bem = state.bem.reshape(-1)
     newly_free = (free_now & ~old_bem[seen.flat]).sum(dim=1)
-    bem = old_bem.clone()
+    bem = old_bem if in_place else old_bem.clone()
     bem[seen.flat[free_now]] = True
     bumped = state.bumped
     if bool(hit.any()):  # refused moves are rare: copy the map only when one happened
-        bumped = bumped.reshape(-1).clone()
+        bumped = bumped.reshape(-1) if in_place else bumped.reshape(-1).clone()
         bumped[target.flat[hit]] = True
     new_state = MapState(aem=aem.view_as(state.aem), bem=bem.view_as(state.bem), bumped=bumped.view_as(state.bumped))
     return new_state, newly_free

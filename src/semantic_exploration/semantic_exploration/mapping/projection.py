@@ -44,6 +44,17 @@ class ProjectedFrame:
     col0: torch.Tensor
     """[B] int64: map column of the window's first column."""
 
+    def detached(self) -> ProjectedFrame:
+        """The same frame cut from the autograd graph."""
+        return ProjectedFrame(self.confidence.detach(), self.observed, self.row0, self.col0)
+
+    def evidence(self, size: int) -> torch.Tensor:
+        """[B, K, K] what this frame adds to a map of ``size`` cells: confidence where observed and inside."""
+        cells = torch.arange(self.confidence.shape[-1], device=self.confidence.device)
+        rows_in = ((self.row0[:, None] + cells) >= 0) & ((self.row0[:, None] + cells) < size)
+        cols_in = ((self.col0[:, None] + cells) >= 0) & ((self.col0[:, None] + cells) < size)
+        return self.confidence * (self.observed & rows_in[:, :, None] & cols_in[:, None, :])
+
 
 def ground_to_camera_matrix(camera: CameraConfig) -> torch.Tensor:
     """[3, 3] float64 map from body-frame floor points (forward, left, 1) to optical-frame (x right, y down, z)."""
