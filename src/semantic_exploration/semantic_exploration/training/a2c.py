@@ -367,6 +367,10 @@ def _train(args: Args, context: DistContext, device: torch.device) -> dict[str, 
     steps_per_update = cfg.n_steps * num_envs * context.world_size
     total_updates = math.ceil(args.total_steps / steps_per_update)
     run_dir = Path(args.run_dir)
+    if context.is_main and (args.checkpoint_every * cfg.n_steps) % cfg.episode_steps:
+        print(f"explore-train: warning: a segment ({args.checkpoint_every} updates x {cfg.n_steps} steps) is not a "
+              f"whole number of {cfg.episode_steps}-step episodes, so the reseeding cuts episodes short",
+              file=sys.stderr)
 
     agent = build_agent(preset, seed=args.seed, device=device).train()
     optimizer = torch.optim.Adam(agent.parameters(), lr=cfg.learning_rate)
