@@ -30,7 +30,15 @@ never cuts an episode. The checkpoint written at the very end may sit inside a s
 continues correctly but from a fresh reset there.
 
 Multi-process: ``torchrun --nproc_per_node K -m semantic_exploration.training.a2c ...``; every rank owns
-``num_envs`` robots with its own seeds, rank 0 logs, validates and checkpoints (see :mod:`.distributed`).
+``num_envs`` robots with its own seeds and buildings, rank 0 logs, validates and checkpoints (see
+:mod:`.distributed`).
+
+Usage, one command each::
+
+    explore-train --preset lite --pretrain-steps 3000 --total-steps 2000000 --run-dir runs/lite
+    explore-train --preset lite --total-steps 4000000 --run-dir runs/lite --resume runs/lite/checkpoint_0003100.pt
+    torchrun --nproc_per_node 4 -m semantic_exploration.training.a2c --preset paper --device cuda --num-envs 8 \
+        --pretrain-steps 3000 --total-steps 2000000 --run-dir runs/paper
 """
 
 from __future__ import annotations
