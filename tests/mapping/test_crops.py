@@ -126,3 +126,20 @@ def test_crops_are_differentiable_and_accept_the_bem() -> None:
     fractions = egocentric_crops(bem, lattice_pose(1, 1, 1), MAP)
     assert fractions.dtype == torch.float32 and float(fractions.min()) >= 0 and float(fractions.max()) <= 1
     assert torch.equal(fractions, egocentric_crops(bem.float(), lattice_pose(1, 1, 1), MAP))
+
+
+@pytest.mark.parametrize("quarter_turns", [0, 1, 2, 3, -1])
+def test_lattice_poses_take_the_sliced_path_and_agree_with_sampling(quarter_turns: int) -> None:
+    from unittest import mock
+
+    from semantic_exploration.mapping import crops as crops_module
+
+    aem = torch.cat([random_map(7), random_map(8)])
+    # on the lattice, and one robot whose crop reaches past the map's edge
+    edge = (MAP.size_cells // 2 - 3) * MAP.cell_m
+    pose = torch.tensor([[0.4, -0.8, quarter_turns * math.pi / 2], [edge, 0.4, quarter_turns * math.pi / 2]])
+    assert crops_module._grid_aligned(pose, MAP, None) is not None
+    sliced = egocentric_crops(aem, pose, MAP)
+    with mock.patch.object(crops_module, "_grid_aligned", lambda *args: None):
+        sampled = egocentric_crops(aem, pose, MAP)
+    torch.testing.assert_close(sliced, sampled, rtol=0, atol=1e-5)

@@ -17,7 +17,10 @@ reported pose smoothly. Differentiable wrt the map.
 
 from __future__ import annotations
 
+import math
+
 import torch
+import torch.nn.functional as F
 
 from semantic_exploration.config import MapConfig
 from semantic_exploration.mapping.grid import cell_coordinates
@@ -81,6 +84,49 @@ def _block_means(maps: torch.Tensor, row: torch.Tensor, col: torch.Tensor, scale
     )
 
 
+def _grid_aligned(
+    pose: torch.Tensor, map_cfg: MapConfig, origin: tuple[torch.Tensor, torch.Tensor] | None
+) -> tuple[list[int], list[int], list[int]] | None:
+    """(rows, cols, quarter turns) of robots that all sit on cell centres facing a multiple of 90 deg, else None."""
+    row, col = cell_coordinates(pose[:, 0], pose[:, 1], map_cfg)
+    if origin is not None:
+        row, col = row - origin[0].to(row), col - origin[1].to(col)
+    turns = pose[:, 2] / (math.pi / 2)
+    snapped = [torch.round(v) for v in (row, col, turns)]
+    if any(bool(((v - r).abs() > _SNAP_CELLS).any()) for v, r in zip((row, col, turns), snapped, strict=True)):
+        return None
+    rows, cols, quarter_turns = (r.long().tolist() for r in snapped)
+    return rows, cols, [t % 4 for t in quarter_turns]
+
+
+def _aligned_crops(
+    maps: torch.Tensor, rows: list[int], cols: list[int], quarter_turns: list[int], crop_cells: int, scale: int
+) -> torch.Tensor:
+    """Crops of robots on cell centres at 90 deg headings: a slice, an s x s mean pool, a rotation.
+
+    Exact (no interpolation) and an order of magnitude cheaper than sampling each crop cell: the case of
+    perfect odometry, where every pose is a lattice pose."""
+    half = (crop_cells * scale - 1) // 2
+    size_rows, size_cols = maps.shape[1:]
+    crops = []
+    for index, (row, col, turns) in enumerate(zip(rows, cols, quarter_turns, strict=True)):
+        top, left = row - half, col - half
+        bottom, right = top + 2 * half + 1, left + 2 * half + 1
+        row_lo, col_lo = min(max(top, 0), size_rows), min(max(left, 0), size_cols)
+        row_hi, col_hi = max(min(bottom, size_rows), row_lo), max(min(right, size_cols), col_lo)
+        window = maps[index, row_lo:row_hi, col_lo:col_hi]
+        if window.numel() == 0:  # entirely off the map
+            window = maps.new_zeros((2 * half + 1, 2 * half + 1))
+        elif window.shape != (2 * half + 1, 2 * half + 1):  # reaches past the map: outside reads as 0
+            window = F.pad(window, (col_lo - left, right - col_hi, row_lo - top, bottom - row_hi))
+        pooled = F.avg_pool2d(window[None, None], scale)[0, 0] if scale > 1 else window
+        # pooled is indexed [north, east]: transposed it is [east, north], i.e. [ahead, left] at yaw 0 with
+        # ahead growing downwards; half a turn puts ahead at row 0 and left at column 0, each quarter turn
+        # of the robot takes one quarter turn back.
+        crops.append(torch.rot90(pooled.T, (2 - turns) % 4, dims=(0, 1)))
+    return torch.stack(crops)
+
+
 def egocentric_crops(
     maps: torch.Tensor, pose: torch.Tensor, map_cfg: MapConfig, origin: tuple[torch.Tensor, torch.Tensor] | None = None
 ) -> torch.Tensor:
@@ -97,6 +143,9 @@ def egocentric_crops(
     batch = maps.shape[0]
     crop_cells = map_cfg.crop_cells
     pose = pose.to(device=maps.device, dtype=torch.float64)
+    aligned = _grid_aligned(pose, map_cfg, origin)
+    if aligned is not None:
+        return torch.stack([_aligned_crops(maps, *aligned, crop_cells, s) for s in map_cfg.crop_scales], dim=1)
     cos_yaw, sin_yaw = torch.cos(pose[:, 2])[:, None], torch.sin(pose[:, 2])[:, None]
     crops = []
     for scale in map_cfg.crop_scales:
