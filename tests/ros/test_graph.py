@@ -54,7 +54,6 @@ def params_file(tmp_path: Path) -> Path:
     lines += [f"    checkpoint: {floor_biased_checkpoint(tmp_path)}"]
     lines += [f"    {key}: {value}" for key, value in OVERRIDES.items()]
     lines += ["sim_node:", "  ros__parameters:", "    split: test", "    building_pool: 1", "    episodes: 1"]
-    lines += ["    startup_delay_s: 1.0"]
     path = tmp_path / "graph.yaml"
     path.write_text("\n".join(lines) + "\n")
     return path
@@ -78,37 +77,29 @@ def graph_run(tmp_path_factory: pytest.TempPathFactory) -> GraphRun:
     return GraphRun(tmp_path, actions, free, statuses, tmp_path / "bag")
 
 
+def recorded(bag: Path, topic: str, msg_type: type) -> list:
+    """Every message of ``topic`` in the bag, in order."""
+    return [deserialize_message(m.data, msg_type) for m in BagReader(bag).messages(topics=[topic])]
+
+
 def run_graph(tmp_path: Path) -> tuple[list[int | None], np.ndarray, list[ExplorationStatus]]:
-    """Launch the four nodes and record a bag; return the actions taken, the final BEM and the statuses."""
-    rclpy.init()
-    harness = Harness()
-    twists = harness.collect(Twist, "/cmd_vel", qos.LOCKSTEP)
-    maps = harness.collect(OccupancyGrid, "/map", qos.LATCHED_MAP)
-    statuses = harness.collect(ExplorationStatus, "/exploration/status", qos.LOCKSTEP)
-    launcher = subprocess.Popen(
+    """Launch the four nodes and record a bag; return the actions taken, the final BEM and the statuses.
+
+    Everything is read back from the recording: the launcher holds the sim until the recorder listens, so
+    the bag has every message from the first frame on (a probe subscribing here could join late)."""
+    launcher = subprocess.run(
         [
             str(Path(sys.executable).parent / "explore-launch"),
-            "--params",
-            str(params_file(tmp_path)),
-            "--timeout",
-            "150",
-            "--record",
-            str(tmp_path / "bag"),
-        ]
+            *("--params", str(params_file(tmp_path)), "--timeout", "150", "--record", str(tmp_path / "bag")),
+        ],
+        timeout=180,
     )
-    try:
-        harness.spin_until(lambda: launcher.poll() is not None, timeout_s=180)
-        harness.spin_for(0.5)
-    finally:
-        if launcher.poll() is None:
-            launcher.kill()
-        for node in harness.nodes:
-            node.destroy_node()
-        rclpy.try_shutdown()
     assert launcher.returncode == 0, "the graph did not finish its episode"
-    actions = [action_from_twist(t.linear.x, t.linear.y, t.angular.z) for t in twists]
+    bag = tmp_path / "bag"
+    actions = [action_from_twist(t.linear.x, t.linear.y, t.angular.z) for t in recorded(bag, "/cmd_vel", Twist)]
+    maps = recorded(bag, "/map", OccupancyGrid)
     free, _ = decode_bem(convert.array_from_occupancy_grid(maps[-1]))
-    return actions, free, statuses
+    return actions, free, recorded(bag, "/exploration/status", ExplorationStatus)
 
 
 def test_graph_reproduces_the_in_process_episode(graph_run: GraphRun) -> None:
@@ -155,7 +146,8 @@ def test_replaying_the_bag_into_segmentation_and_mapping_reproduces_the_recorded
         replayed = harness.collect(OccupancyGrid, "/map", qos.LATCHED_MAP)
         player = harness.add(Player(graph_run.bag, topics=["/camera/image_raw", "/odom", "/base/move_feedback"]))
         assert player.wait_for_subscribers(1, timeout_s=10.0)
-        harness.spin_for(0.5)
+        assert harness.spin_until(lambda: harness.probe.count_publishers("/floor_confidence") >= 1)
+        harness.spin_for(1.0)  # let sem_seg_node -> mapper_node match before the first frame
         player.start()
         harness.spin_until(lambda: len(replayed) == len(recorded), timeout_s=60)
         player.wait(5.0)

@@ -6,7 +6,6 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
-import rclpy
 import torch
 from exploration_msgs.msg import MoveFeedback
 from nav_msgs.msg import OccupancyGrid, Odometry, Path
@@ -22,7 +21,7 @@ from semantic_exploration.mapping.occupancy import (
     map_origin_xy,
 )
 from semantic_exploration.ros import convert, qos, topics
-from semantic_exploration.ros.node_main import spin
+from semantic_exploration.ros.node_main import run_node
 from semantic_exploration.ros.parameters import declare_device, declare_preset
 from semantic_exploration.ros.sync import ExactStampSync
 
@@ -153,5 +152,4 @@ class MapperNode(Node):
 
 
 def main(args: list[str] | None = None) -> None:
-    rclpy.init(args=args)
-    spin(MapperNode())
+    run_node(MapperNode, args)

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 from typing import Any
 
-import rclpy
 import torch
 from geometry_msgs.msg import Twist
 from nav_msgs.msg import OccupancyGrid
@@ -14,7 +13,7 @@ from semantic_exploration.actions import twist_of_action
 from semantic_exploration.agent import build_agent, select_actions
 from semantic_exploration.mapping.occupancy import crop_to_grid_rows
 from semantic_exploration.ros import convert, qos, topics
-from semantic_exploration.ros.node_main import spin
+from semantic_exploration.ros.node_main import run_node
 from semantic_exploration.ros.parameters import (
     declare,
     declare_checkpoint,
@@ -77,5 +76,4 @@ class PolicyNode(Node):
 
 
 def main(args: list[str] | None = None) -> None:
-    rclpy.init(args=args)
-    spin(PolicyNode())
+    run_node(PolicyNode, args)

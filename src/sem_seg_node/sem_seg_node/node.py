@@ -4,14 +4,13 @@ from __future__ import annotations
 
 from typing import Any
 
-import rclpy
 import torch
 from rclpy.node import Node
 from sensor_msgs.msg import Image
 
 from semantic_exploration.agent import build_agent
 from semantic_exploration.ros import convert, qos, topics
-from semantic_exploration.ros.node_main import spin
+from semantic_exploration.ros.node_main import run_node
 from semantic_exploration.ros.parameters import (
     declare,
     declare_checkpoint,
@@ -54,5 +53,4 @@ class SemSegNode(Node):
 
 
 def main(args: list[str] | None = None) -> None:
-    rclpy.init(args=args)
-    spin(SemSegNode())
+    run_node(SemSegNode, args)

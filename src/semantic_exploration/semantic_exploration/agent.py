@@ -82,12 +82,12 @@ def attempted_poses(poses: torch.Tensor, actions: torch.Tensor, step_m: float, t
 class ExplorationAgent(nn.Module):
     """Segmentation network + floor projection + maps + actor-critic, for one preset."""
 
-    def __init__(self, preset: Preset) -> None:
+    def __init__(self, preset: Preset, generator: torch.Generator | None = None) -> None:
         super().__init__()
         self.preset = preset
-        self.segmenter = build_segmenter(preset.network)
+        self.segmenter = build_segmenter(preset.network, generator)
         self.projector = FloorProjector(preset.camera, preset.map)
-        self.policy = build_policy(preset.network, preset.map.crop_cells, len(preset.map.crop_scales))
+        self.policy = build_policy(preset.network, preset.map.crop_cells, len(preset.map.crop_scales), generator)
 
     def init_maps(self, batch: int, device: torch.device | str = "cpu") -> MapState:
         """Empty maps for ``batch`` robots."""
@@ -159,8 +159,7 @@ def build_agent(
     from ``checkpoint``; in eval mode on ``device``."""
     from semantic_exploration.training.checkpoint import load_agent_part
 
-    torch.manual_seed(seed)
-    agent = ExplorationAgent(preset)
+    agent = ExplorationAgent(preset, torch.Generator().manual_seed(seed))
     if checkpoint:
         load_agent_part(agent.segmenter, checkpoint, preset, "segmenter")
         load_agent_part(agent.policy, checkpoint, preset, "policy")

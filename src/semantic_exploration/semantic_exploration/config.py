@@ -131,11 +131,11 @@ class RewardConfig:
 
     new_free_cell: float = 1.0
     """Per BEM cell that turned free this step."""
-    false_free_pixel: float = 1.0
-    """Per image pixel predicted floor that is not floor."""
-    collision: float = 10.0
+    false_free_pixel: float = 0.00125
+    """Per image pixel predicted floor that is not floor (0.02 per 64x64-image pixel: the same per image area)."""
+    collision: float = 20.0
     """Per failed move."""
-    scale: float = 0.01
+    scale: float = 0.02
     """Multiplies the sum of the terms, so returns stay O(1) for the critic."""
 
 
@@ -189,6 +189,7 @@ LITE = Preset(
     network=NetworkConfig(
         seg_backbone="lite", seg_width=16, aspp_channels=32, aspp_rates=(2, 4, 6), policy_trunk="lite", policy_width=16
     ),
+    reward=RewardConfig(false_free_pixel=0.02),
     train=TrainConfig(num_envs=32, learning_rate=3e-4),
 )
 

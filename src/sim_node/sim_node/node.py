@@ -7,17 +7,13 @@ Lock-step by default: the next frame is published right after the action it foll
 
 from __future__ import annotations
 
-import sys
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-import rclpy
-import torch
 from exploration_msgs.msg import ExplorationStatus, MoveFeedback
 from geometry_msgs.msg import Twist
 from nav_msgs.msg import OccupancyGrid
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from sensor_msgs.msg import CameraInfo, Image
 
@@ -25,6 +21,7 @@ from semantic_exploration.actions import action_from_twist
 from semantic_exploration.mapping.occupancy import decode_bem
 from semantic_exploration.ros import convert, qos, topics
 from semantic_exploration.ros.ground_truth import ground_truth_grid
+from semantic_exploration.ros.node_main import run_node
 from semantic_exploration.ros.parameters import declare, declare_preset, declare_seed
 from semantic_exploration.sim.building import Building
 from semantic_exploration.sim.env import ExplorationVectorEnv
@@ -68,10 +65,10 @@ class SimNode(Node):
             declare(self, "startup_delay_s", 1.0, "Wait this long after a /cmd_vel publisher appears.")
         )
         self.min_image_subscribers = int(
-            declare(self, "min_image_subscribers", 1, "Start once this many subscribe to the camera (a recorder too).")
+            declare(self, "min_image_subscribers", 1, "Start once this many listen to camera/odom (a recorder too).")
         )
         self.resend_after_s = float(
-            declare(self, "resend_after_s", 5.0, "Publish the current frame again if nothing answers it this long.")
+            declare(self, "resend_after_s", 30.0, "Publish the current frame again if nothing answers it this long.")
         )
         self.env = ExplorationVectorEnv(self.preset, num_envs=1, split=split, start_kind=start_kind, building_pool=pool)
         self.image_pub = self.create_publisher(Image, topics.IMAGE, qos.LOCKSTEP)
@@ -84,7 +81,7 @@ class SimNode(Node):
         self.gt_pub = self.create_publisher(OccupancyGrid, topics.GROUND_TRUTH_MAP, qos.LATCHED_MAP)
         self.tf_pub = self.create_publisher(TFMessage, "/tf", qos.LOCKSTEP) if TFMessage is not None else None
         self.cmd_sub = self.create_subscription(Twist, topics.CMD_VEL, self.on_cmd_vel, qos.LOCKSTEP)
-        self.create_subscription(OccupancyGrid, topics.MAP, self.on_map, qos.LATCHED_MAP)
+        self.map_sub = self.create_subscription(OccupancyGrid, topics.MAP, self.on_map, qos.LATCHED_MAP)
 
         self.frame_index = 0
         self.stamp_base_ns = self.get_clock().now().nanoseconds
@@ -267,15 +264,4 @@ class SimNode(Node):
 
 
 def main(args: list[str] | None = None) -> None:
-    rclpy.init(args=args)
-    torch.set_num_threads(1)
-    node = SimNode()
-    try:
-        while rclpy.ok() and not node.finished:
-            rclpy.spin_once(node, timeout_sec=0.1)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
-    sys.exit(0)
+    run_node(SimNode, args, until=lambda node: node.finished)

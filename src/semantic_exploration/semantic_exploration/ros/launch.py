@@ -50,13 +50,17 @@ def build_commands(args: argparse.Namespace) -> list[tuple[str, list[str]]]:
     """The command line of each process to start."""
     commands = []
     for node in NODES:
-        ros_args = ["--ros-args", "--params-file", str(args.params)]
-        for assignment in args.param:
-            ros_args += ["-p", assignment]
+        # Node-scoped (-p node:name:=value) so they win over the params file, wildcard or per-node entries.
+        overrides = list(args.param)
         if node == "sim_node" and args.episodes is not None:
-            ros_args += ["-p", f"episodes:={args.episodes}"]
+            overrides.append(f"episodes:={args.episodes}")
         if node == "sim_node" and args.record:
-            ros_args += ["-p", "min_image_subscribers:=2"]  # sem_seg_node and the recorder: record from frame 0
+            # sem_seg_node / mapper_node and the recorder listening, and time for the recorder to find
+            # every topic, so the bag holds the episode from its first frame
+            overrides += ["min_image_subscribers:=2", "startup_delay_s:=3.0"]
+        ros_args = ["--ros-args", "--params-file", str(args.params)]
+        for assignment in overrides:
+            ros_args += ["-p", f"{node}:{assignment}"]
         commands.append((node, [executable(node), *ros_args]))
     if args.record:
         recorder = [executable("explore-bag"), "record", "-o", str(args.record), "-a"]
