@@ -6,10 +6,11 @@ One file, read top to bottom (in the spirit of cleanrl's ``ppo_atari.py``):
 2. The rollout: for t = 0..n-1 the policy acts on the crops of the current frame, the simulator renders
    the next frame, and the agent processes it (segmentation -> floor projection -> AEM/BEM -> crops).
    The reward of action a_t is computed from that next frame: BEM cells it turned free, pixels its
-   segmentation calls floor that are not, and whether a_t collided. The graph is kept over the whole
-   rollout, so the policy gradient reaches the segmenter through the floor confidence written into the
-   AEM (and through the AEM over later steps); the maps are detached between rollouts, so the first
-   action of a rollout acts on detached crops (its gradient trains the policy, not the segmenter).
+   segmentation calls floor that are not, and whether a_t collided. The policy gradient of each action
+   reaches the segmenter through the floor confidence of the frame it acted on, projected into the AEM
+   and cropped (``ExplorationAgent.map_step``: the maps themselves are not tracked by autograd, so the
+   gradient is truncated to the current frame's evidence); the first action of a rollout acts on crops
+   computed in the previous rollout, so its gradient trains the policy, not the segmenter.
 3. Episode ends: the env truncates every ``episode_steps`` and resets in the same step, returning the last
    frame as ``info['final_obs']``. That frame yields the reward of the last action; the episode is then
    treated as finished (**bootstrap value 0**: the horizon is fixed and part of the task), and the new
