@@ -10,17 +10,11 @@ from nav_msgs.msg import OccupancyGrid
 from rclpy.node import Node
 
 from semantic_exploration.actions import twist_of_action
-from semantic_exploration.agent import build_agent, select_actions
+from semantic_exploration.agent import select_actions
 from semantic_exploration.mapping.occupancy import crop_to_grid_rows
 from semantic_exploration.ros import convert, qos, topics
 from semantic_exploration.ros.node_main import run_node
-from semantic_exploration.ros.parameters import (
-    declare,
-    declare_checkpoint,
-    declare_device,
-    declare_preset,
-    declare_seed,
-)
+from semantic_exploration.ros.parameters import declare, declare_agent
 from semantic_exploration.ros.sync import ExactStampSync
 
 
@@ -29,15 +23,10 @@ class PolicyNode(Node):
 
     def __init__(self, **node_options: Any) -> None:
         super().__init__("policy_node", **node_options)
-        self.preset = declare_preset(self, ("camera", "map", "network"))
-        self.device = declare_device(self)
-        checkpoint = declare_checkpoint(self)
-        seed = declare_seed(self)
+        built = declare_agent(self, ("camera", "map", "network"), "policy")
+        self.preset, self.device, self.agent = built.preset, built.device, built.agent
         self.greedy = bool(declare(self, "greedy", False, "Take the most likely action instead of sampling."))
-        self.agent = build_agent(self.preset, seed, checkpoint or None, self.device)
-        if not checkpoint:
-            self.get_logger().warning("no checkpoint given: the policy is UNTRAINED (random weights)")
-        self.generator = torch.Generator().manual_seed(seed)
+        self.generator = torch.Generator().manual_seed(built.seed)
         scales = self.preset.map.crop_scales
         self.sync = ExactStampSync(tuple(topics.crop_topic(s) for s in scales))
         self.cmd_pub = self.create_publisher(Twist, topics.CMD_VEL, qos.LOCKSTEP)

@@ -8,16 +8,9 @@ import torch
 from rclpy.node import Node
 from sensor_msgs.msg import Image
 
-from semantic_exploration.agent import build_agent
 from semantic_exploration.ros import convert, qos, topics
 from semantic_exploration.ros.node_main import run_node
-from semantic_exploration.ros.parameters import (
-    declare,
-    declare_checkpoint,
-    declare_device,
-    declare_preset,
-    declare_seed,
-)
+from semantic_exploration.ros.parameters import declare, declare_agent
 
 
 class SemSegNode(Node):
@@ -25,14 +18,9 @@ class SemSegNode(Node):
 
     def __init__(self, **node_options: Any) -> None:
         super().__init__("sem_seg_node", **node_options)
-        self.preset = declare_preset(self, ("camera", "map", "network"))
-        self.device = declare_device(self)
-        checkpoint = declare_checkpoint(self)
-        seed = declare_seed(self)
+        built = declare_agent(self, ("camera", "map", "network"), "segmentation network")
+        self.preset, self.device, self.agent = built.preset, built.device, built.agent
         self.publish_labels = bool(declare(self, "publish_labels", False, "Also publish argmax class ids (mono8)."))
-        self.agent = build_agent(self.preset, seed, checkpoint or None, self.device)
-        if not checkpoint:
-            self.get_logger().warning("no checkpoint given: the segmentation network is UNTRAINED")
         self.confidence_pub = self.create_publisher(Image, topics.FLOOR_CONFIDENCE, qos.LOCKSTEP)
         self.labels_pub = self.create_publisher(Image, topics.SEMANTIC_LABELS, qos.LOCKSTEP)
         self.create_subscription(Image, topics.IMAGE, self.on_image, qos.LOCKSTEP)

@@ -8,10 +8,12 @@ params file configures the whole graph consistently.
 from __future__ import annotations
 
 import dataclasses
+from dataclasses import dataclass
 
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 
+from semantic_exploration.agent import ExplorationAgent, build_agent
 from semantic_exploration.config import SECTIONS, Preset, field_docs, get_preset, with_overrides
 
 
@@ -52,3 +54,25 @@ def declare_checkpoint(node: Node) -> str:
 def declare_seed(node: Node) -> int:
     """Declare ``seed`` (weight initialisation, action sampling, simulator)."""
     return int(declare(node, "seed", 0, "Seed of weight initialisation, action sampling and the simulator."))
+
+
+@dataclass
+class NodeAgent:
+    """What a network-running node declares and builds: its preset, device, seed and the shared agent."""
+
+    preset: Preset
+    device: str
+    seed: int
+    agent: ExplorationAgent
+
+
+def declare_agent(node: Node, sections: tuple[str, ...], role: str) -> NodeAgent:
+    """Declare preset, device, checkpoint and seed; build the agent (loudly warning when untrained)."""
+    preset = declare_preset(node, sections)
+    device = declare_device(node)
+    checkpoint = declare_checkpoint(node)
+    seed = declare_seed(node)
+    agent = build_agent(preset, seed, checkpoint or None, device)
+    if not checkpoint:
+        node.get_logger().warning(f"no checkpoint given: the {role} is UNTRAINED (weights from seed {seed})")
+    return NodeAgent(preset, device, seed, agent)
