@@ -23,6 +23,7 @@ from rclpy.node import Node
 from semantic_exploration.evaluation.map_image import map_picture
 from semantic_exploration.ros import convert, qos, topics
 from semantic_exploration.ros.launch import executable
+from semantic_exploration.sim.cli import map_image, view_image
 
 
 def shipped_checkpoint() -> Path | None:
@@ -110,6 +111,9 @@ def main(argv: list[str] | None = None) -> None:
     final = listener.statuses[-1]
     picture = args.out / "map.png"
     write_picture(listener, picture)
+    # The building the graph explored (test building 0, as graph.yaml's building_pool 1 draws it) and a view.
+    cv2.imwrite(str(args.out / "building.png"), np.ascontiguousarray(map_image("test", 0)[..., ::-1]))
+    cv2.imwrite(str(args.out / "view.png"), np.ascontiguousarray(view_image("test", 0, "paper", args.seed)[..., ::-1]))
     listener.destroy_node()
     rclpy.try_shutdown()
     print(
@@ -118,7 +122,8 @@ def main(argv: list[str] | None = None) -> None:
         f"  falsely free area:               {final.falsely_free_area_m2:.2f} m^2\n"
         f"  score (paper's metric):          {final.score_m2:.2f} m^2\n"
         f"  collisions:                      {final.collisions}\n"
-        f"  map picture: {picture}" + ("" if args.no_record else f"\n  bag: {bag}")
+        f"  map picture: {picture} (building: {args.out / 'building.png'}, a view: {args.out / 'view.png'})"
+        + ("" if args.no_record else f"\n  bag: {bag}")
     )
 
 
