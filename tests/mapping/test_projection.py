@@ -204,11 +204,12 @@ def test_batched_equals_one_by_one() -> None:
         assert int(batched.row0[b]) == int(single.row0[0]) and int(batched.col0[b]) == int(single.col0[0])
 
 
-def test_simulated_floor_lands_where_the_depth_puts_it() -> None:
+@pytest.mark.parametrize("pitch_deg", [0.0, 20.0])
+def test_simulated_floor_lands_where_the_depth_puts_it(pitch_deg: float) -> None:
     from semantic_exploration.sim.env import ExplorationVectorEnv
 
-    cam = LITE.camera  # the simulator renders level cameras only
-    env = ExplorationVectorEnv(LITE, num_envs=2, split="test", building_pool=1)
+    cam = camera(pitch_deg)
+    env = ExplorationVectorEnv(dataclasses.replace(LITE, camera=cam), num_envs=2, split="test", building_pool=1)
     obs, _ = env.reset(seed=3)
     assert float(obs["odom"].abs().max()) == 0.0  # the odom frame is the start pose
     floor = obs["labels"] == 0

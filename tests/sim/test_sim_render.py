@@ -103,6 +103,10 @@ def test_batch_mixes_buildings():
         assert torch.allclose(together.depth[j], alone.depth[0])
 
 
-def test_pitched_camera_is_refused():
-    with pytest.raises(ValueError, match="level"):
-        Renderer([rectangular_room(2.0, 2.0)], CameraConfig(pitch_deg=10.0))
+def test_pitched_camera_renders_per_pixel():
+    # (geometry of pitched cameras: test_render_pitched.py)
+    renderer = Renderer([rectangular_room(2.0, 2.0)], CameraConfig(width=16, height=16, pitch_deg=10.0))
+    index, poses = torch.zeros(1, dtype=torch.int64), torch.tensor([[1.0, 1.0, 0.3]])
+    out, per_pixel = renderer.render(index, poses), renderer.render_per_pixel(index, poses)
+    assert torch.equal(out.labels, per_pixel.labels) and torch.equal(out.depth, per_pixel.depth)
+    assert (out.labels[0, -1] == FineClass.FLOOR).all()

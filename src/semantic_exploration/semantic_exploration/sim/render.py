@@ -1,18 +1,26 @@
-"""Batched voxel-space renderer of level cameras in grid buildings (torch, CPU or CUDA).
+"""Batched renderer of cameras in grid buildings (torch, CPU or CUDA): voxel-space columns for a level
+camera, rays marched per pixel for a pitched one.
 
-Each image column is one vertical plane through the camera; its ray is marched exactly through the
-grid's cells. The cells are visited as two sorted event sequences, the crossings of vertical grid
-lines and of horizontal grid lines (each cell except the start cell is entered by exactly one
-crossing), so no sort or per-step Python loop is needed: a window of crossings is computed in closed
-form for all rays at once. For every cell the image row where its top becomes visible is computed
-(near edge for cells at least as tall as the camera, far edge for lower ones); a running minimum of
-these rows along the ray, searched with ``searchsorted``, gives every pixel row its first hit in each
+Level camera (``pitch_deg == 0``): each image column is one vertical plane through the camera; its ray
+is marched exactly through the grid's cells. The cells are visited as two sorted event sequences, the
+crossings of vertical grid lines and of horizontal grid lines (each cell except the start cell is entered
+by exactly one crossing), so no sort or per-step Python loop is needed: a window of crossings is computed
+in closed form for all rays at once. For every cell the image row where its top becomes visible is
+computed (near edge for cells at least as tall as the camera, far edge for lower ones); a running minimum
+of these rows along the ray, searched with ``searchsorted``, gives every pixel row its first hit in each
 sequence, and the nearer of the two wins. Floor cells take part as cells of height 0, so floor pixels
 come out of the same search; rows no cell covers see the ceiling. Rays stop at the first full-height
 cell (nothing behind a wall that reaches the ceiling is visible), at max depth, or once the column's
 top row is covered. Texture, labels and shading are computed once per pixel after the hits are known.
 
-Only level cameras (``pitch_deg == 0``) are rendered; a pitched camera is refused at construction.
+Pitched camera: the pixels of a column no longer share a vertical plane, so every pixel's ray is marched on its
+own through the same closed-form crossing sequences, in 2D on the floor plan, the ray's height falling
+linearly with its z-depth. A crossing's cell is hit where the ray is at or below the cell's top anywhere in
+the cell (at entry: its vertical face; further in: its top); the hit of the smallest entry depth is the
+first one. Rays that rise leave through the ceiling plane; the floor is the top of the floor cells. The
+pixels' hit keys are shaded by the same code as the level path's (the per-row tables generalise: a row's
+slope becomes its ray's descent per metre of z-depth), so both paths agree exactly at pitch 0. It is 10-30
+times slower than the level path.
 """
 
 from __future__ import annotations
@@ -39,6 +47,14 @@ SURFACE_CEILING = 3
 
 _WINDOW_M = 1.5
 """Ray length processed per marching step for all active rays at once."""
+_PIXEL_WINDOW_M = 0.25
+"""z-depth processed per marching step of the per-pixel path (many more rays, so a shorter window)."""
+_PIXEL_CHUNK = 1 << 18
+"""Rays marched together by the per-pixel path (bounded temporaries)."""
+_TOP_SLACK_M = 2e-6
+"""Height tolerance of the per-pixel hit test (float32 rounding of the ray's height is about 1e-7 m)."""
+_NO_HIT = (1 << 63) - 1
+"""Key of a crossing whose cell the ray passes over (larger than any hit or sentinel key)."""
 _PADDING_HEIGHT_M = 1000.0
 """Height of the solid cells that pad smaller buildings to the common grid size."""
 _SURFACE_BRIGHTNESS = (1.0, 0.82, 0.68, 0.9)
@@ -107,8 +123,6 @@ class Renderer:
     ) -> None:
         """``compile_kernels`` fuses the per-cell and per-pixel stages with ``torch.compile`` (about half a
         minute of compilation on first use)."""
-        if camera.pitch_deg != 0.0:
-            raise ValueError("the renderer draws level cameras only (pitch_deg == 0)")
         if not buildings:
             raise ValueError("the renderer needs at least one building")
         if camera.max_depth_m / _KEY_DEPTH_UNIT_M >= _KEY_SENTINEL:
@@ -127,6 +141,16 @@ class Renderer:
         self.column_slope = (u - camera.cx) / f
         v = torch.arange(camera.height, dtype=torch.float32, device=self.device)
         row_slope = (v - camera.cy) / f
+        # Per metre of z-depth the ray of row v advances ``row_forward`` along the heading and descends
+        # ``row_slope``; for a pitched camera both follow from rotating ((u - cx)/fx, (v - cy)/fy, 1) down by
+        # the pitch, and every per-row table below holds with the generalised slope.
+        self.row_forward = torch.ones_like(row_slope)
+        if camera.pitch_deg != 0.0:
+            pitch = math.radians(camera.pitch_deg)
+            optical = row_slope.double()
+            self.row_forward = (math.cos(pitch) - optical * math.sin(pitch)).float()
+            row_slope = (optical * math.cos(pitch) + math.sin(pitch)).float()
+        self.row_slope = row_slope
         # Rows at or below the horizon that see no cell look at the floor; the horizon row's slope is
         # nudged positive so its depth comes out as max depth.
         inv_row_slope = 1.0 / torch.where(row_slope.abs() < 1e-9, 1e-9, row_slope)
@@ -141,6 +165,7 @@ class Renderer:
         if compile_kernels:
             self._events = torch.compile(self._events, dynamic=True)
             self._shade = torch.compile(self._shade, dynamic=True)
+            self._pixel_events = torch.compile(self._pixel_events, dynamic=True)
         atlas, offsets = _padded_atlas()
         self.atlas = torch.from_numpy(atlas).to(self.device)
         self.mip_offsets = torch.from_numpy(offsets).to(self.device)
@@ -241,13 +266,16 @@ class Renderer:
     ) -> RenderOutput:
         """Views of robots at ``poses`` [B, 3] (world x, y, yaw) in buildings ``building_index`` [B].
 
-        ``generator`` draws the sensor noise and exposure jitter; None renders noise-free images.
+        ``generator`` draws the sensor noise and exposure jitter; None renders noise-free images. A pitched
+        camera is rendered by ``render_per_pixel``.
         """
+        if self.camera.pitch_deg != 0.0:
+            return self.render_per_pixel(building_index, poses, generator)
         cam = self.camera
         dev = self.device
         bidx = building_index.to(dev, torch.int64)
         poses = poses.to(dev, torch.float32)
-        batch, width, height = poses.shape[0], cam.width, cam.height
+        batch, width = poses.shape[0], cam.width
         yaw = poses[:, 2:3]
         cos_yaw, sin_yaw = torch.cos(yaw), torch.sin(yaw)
         slope = self.column_slope[None, :]
@@ -258,11 +286,43 @@ class Renderer:
         px = poses[:, 0].repeat_interleave(width)
         py = poses[:, 1].repeat_interleave(width)
         key = self._march(bidx, ray_building, px, py, dir_x, dir_y)
+        # Per-ray constants as [B, 1, W] so they broadcast over the image rows.
+        rays = torch.stack([px, py, dir_x, dir_y]).view(4, batch, 1, width)
+        return self._output(key, rays, generator)
+
+    @torch.no_grad()
+    def render_per_pixel(
+        self, building_index: torch.Tensor, poses: torch.Tensor, generator: torch.Generator | None = None
+    ) -> RenderOutput:
+        """Like ``render``, every pixel's ray marched on its own: the path of pitched cameras (at pitch 0 it
+        renders what the level path does, only slower)."""
+        cam = self.camera
+        dev = self.device
+        bidx = building_index.to(dev, torch.int64)
+        poses = poses.to(dev, torch.float32)
+        batch, width, height = poses.shape[0], cam.width, cam.height
+        yaw = poses[:, 2].view(-1, 1, 1)
+        cos_yaw, sin_yaw = torch.cos(yaw), torch.sin(yaw)
+        forward, slope = self.row_forward.view(1, -1, 1), self.column_slope.view(1, 1, -1)
+        # Ray of pixel (u, v) at z-depth s: pose + s * (forward_v * heading + slope_u * right), right = (sin, -cos).
+        dir_x = forward * cos_yaw + slope * sin_yaw
+        dir_y = forward * sin_yaw - slope * cos_yaw
+        shape = (batch, height, width)
+        rays = torch.stack([poses[:, 0:1, None].expand(shape), poses[:, 1:2, None].expand(shape), dir_x, dir_y])
+        key = torch.empty(shape, dtype=torch.int64, device=dev)
+        step = max(1, _PIXEL_CHUNK // (height * width))
+        for lo in range(0, batch, step):
+            sl = slice(lo, min(lo + step, batch))
+            key[sl] = self._march_pixels(bidx[sl], rays[:, sl])
+        return self._output(key, rays, generator)
+
+    def _output(self, key: torch.Tensor, rays: torch.Tensor, generator: torch.Generator | None) -> RenderOutput:
+        """The images of hit keys ``key`` [B, H, W] seen along ``rays`` [4, B, 1 or H, W] (see ``_shade``)."""
+        dev = self.device
+        batch, height, width = key.shape
         exposure = torch.ones((batch, 1, 1), device=dev)
         if generator is not None:
             exposure = torch.empty((batch, 1, 1), device=dev).uniform_(0.9, 1.1, generator=generator)
-        # Per-ray constants as [B, 1, W] so they broadcast over the image rows.
-        rays = torch.stack([px, py, dir_x, dir_y]).view(4, batch, 1, width)
         rgb = torch.empty((batch, height, width, 3), dtype=torch.uint8, device=dev)
         labels = torch.empty((batch, height, width), dtype=torch.uint8, device=dev)
         depth = torch.empty((batch, height, width), dtype=torch.float32, device=dev)
@@ -406,7 +466,7 @@ class Renderer:
         """Noise-free colour (float [B, H, W, 3]), labels, depth, material and surface per pixel.
 
         ``key`` [B, H, W] holds each pixel's hit key, ``rays`` [4, B, 1, W] (x, y, direction x,
-        direction y) per ray and ``exposure`` [B, 1, 1] the gain per frame.
+        direction y) per column ([4, B, H, W] per pixel) and ``exposure`` [B, 1, 1] the gain per frame.
         """
         cam = self.camera
         shape = key.shape
@@ -451,3 +511,95 @@ class Renderer:
         brightness = light.mul_(exposure).div_(depth * 0.035 + 1.0)
         colour = albedo.mul_(brightness[..., None])
         return colour, labels, depth, material, surface
+
+    def _march_pixels(self, building_index: torch.Tensor, rays: torch.Tensor) -> torch.Tensor:
+        """The hit key [B, H, W] of every pixel's ray ``rays`` [4, B, H, W] (x, y, direction x, direction y
+        per metre of z-depth), marched through the cells in order until its first hit."""
+        c = self.cell_m
+        cam = self.camera
+        dev = self.device
+        frames, height, width = rays.shape[1:]
+        px, py, dir_x, dir_y = (r.reshape(-1) for r in rays)
+        num_rays = px.numel()
+        ray_building = building_index.repeat_interleave(height * width)
+        descent = self.row_slope.view(1, -1, 1).expand(frames, -1, width).reshape(-1)
+        abs_x = dir_x.abs().clamp_min(1e-6)
+        abs_y = dir_y.abs().clamp_min(1e-6)
+        step_x, step_y = c / abs_x, c / abs_y
+        cell_x, cell_y = torch.floor(px / c), torch.floor(py / c)
+        first_x = torch.where(dir_x > 0, (cell_x + 1) * c - px, px - cell_x * c) / abs_x
+        first_y = torch.where(dir_y > 0, (cell_y + 1) * c - py, py - cell_y * c) / abs_y
+        sign_x, sign_y = torch.where(dir_x > 0, 1.0, -1.0), torch.where(dir_y > 0, 1.0, -1.0)
+        # A rising ray ends at the ceiling plane (cells reaching the ceiling are hit before it), every ray at
+        # max depth; a falling one always meets a floor cell's top first (the grid is padded by solid cells).
+        ceiling = self.ceiling[ray_building]
+        rising = torch.where(descent < 0, (ceiling - cam.mount_height_m) / -descent, math.inf)
+        limit = rising.clamp_max(cam.max_depth_m)
+        families = (
+            torch.stack([first_x, step_x, cell_x, sign_x, py, dir_y, first_y, step_y, descent, limit], 1),
+            torch.stack([first_y, step_y, cell_y, sign_y, px, dir_x, first_x, step_x, descent, limit], 1),
+        )
+        ray_base = ray_building * (self.rows * self.cols)
+        # Rays that hit no cell see the ceiling (rising) or, beyond max depth, the far floor: the sentinels.
+        best = self.sentinel_key[ray_building] + (descent >= 0).long() * 2
+        counters = [torch.full((num_rays,), -1.0, device=dev), torch.zeros(num_rays, device=dev)]
+        active = torch.arange(num_rays, device=dev)
+        params = (*families, ray_base)
+        start = 0.0
+        while active.numel() > 0 and start < cam.max_depth_m:
+            end = min(start + _PIXEL_WINDOW_M, cam.max_depth_m)
+            found = torch.full((active.numel(),), _NO_HIT, dtype=torch.int64, device=dev)
+            for axis in (0, 1):
+                family = params[axis]
+                begin = counters[axis]
+                stop = torch.ceil((end - family[:, 0]) / family[:, 1]).clamp_min(0.0)
+                count = int((stop - begin).max().item())
+                if count > 0:
+                    offsets = torch.arange(count, device=dev, dtype=torch.float32)
+                    found = torch.minimum(found, self._pixel_events(family, params[2], begin, stop, offsets, axis))
+                counters[axis] = torch.maximum(stop, begin)
+            # Every cell entered before ``end`` has been tested, so a hit in this window is the first one.
+            hit = found != _NO_HIT
+            best[active[hit]] = found[hit]
+            done = hit | (params[0][:, 9] <= end)
+            if bool(done.any()):
+                keep = ~done
+                active = active[keep]
+                counters = [counter[keep] for counter in counters]
+                params = tuple(p[keep] for p in params)
+            start = end
+        return best.view(frames, height, width)
+
+    def _pixel_events(
+        self,
+        family: torch.Tensor,
+        ray_base: torch.Tensor,
+        begin: torch.Tensor,
+        stop: torch.Tensor,
+        offsets: torch.Tensor,
+        axis: int,
+    ) -> torch.Tensor:
+        """The smallest hit key [R] among the cells entered by crossings ``begin + offsets`` of one grid-line
+        family (``_NO_HIT`` where the ray passes over all of them)."""
+        c = self.cell_m
+        first, step, own_cell, own_sign, across_pos, across_dir, across_first, across_step, descent, limit = (
+            family[:, i : i + 1] for i in range(10)
+        )
+        index = begin[:, None] + offsets[None, :]
+        raw = first + index * step
+        entry = raw.clamp_min(0.0)
+        valid = (index < stop[:, None]) & (entry < limit)
+        across_next = across_first + (torch.floor((entry - across_first) / across_step) + 1.0) * across_step
+        exit_ = torch.minimum(raw + step, across_next)
+        across_cell = torch.floor((across_pos + 0.5 * (entry + exit_) * across_dir) * (1.0 / c))
+        own = own_cell + own_sign * (index + 1.0)
+        row, col = (across_cell, own) if axis == 0 else (own, across_cell)
+        cell = ray_base[:, None] + (row.clamp(0, self.rows - 1) * self.cols + col.clamp(0, self.cols - 1)).long()
+        top = self.height.index_select(0, cell.view(-1)).view(cell.shape)
+        # The ray is lowest in the cell where it leaves it when falling, where it enters when rising; at or
+        # below the top there, it hits the cell (the face at entry or the top further in: ``_shade`` decides).
+        # The slack settles float rounding where the ray reaches a top right on a grid line: the top is seen.
+        lowest = self.camera.mount_height_m - descent * torch.where(descent > 0, exit_, entry)
+        hit = valid & (lowest <= top + _TOP_SLACK_M)
+        key = ((entry * (1.0 / _KEY_DEPTH_UNIT_M)).round().long() << _KEY_DEPTH_SHIFT) | (cell << 1 | (1 - axis))
+        return torch.where(hit, key, _NO_HIT).min(dim=1).values
