@@ -35,7 +35,7 @@ class MapperNode(Node):
         self.device = declare_device(self)
         self.agent = build_agent(self.preset, device=self.device)
         self.maps = self.agent.init_maps(1, self.device)
-        self.trajectory: list[np.ndarray] = []
+        self.trajectory = Path(header=convert.header(convert.stamp_of_ns(0), topics.ODOM_FRAME))
         self.last_outputs: list[tuple[object, OccupancyGrid]] = []
         self.sync = ExactStampSync((topics.FLOOR_CONFIDENCE, topics.ODOM, topics.MOVE_FEEDBACK))
         self.camera_checked = False
@@ -119,8 +119,8 @@ class MapperNode(Node):
             episode_start=torch.tensor([bool(feedback.episode_start)], device=self.device),
         )
         if feedback.episode_start:
-            self.trajectory = []
-        self.trajectory.append(pose)
+            self.trajectory.poses = []
+        self.trajectory.poses.append(convert.pose_stamped(pose, convert.header(header.stamp, topics.ODOM_FRAME)))
         with torch.no_grad():
             self.maps, _, crops = self.agent.map_step(
                 self.maps, confidence, torch.from_numpy(pose).unsqueeze(0).to(self.device), move
@@ -145,7 +145,8 @@ class MapperNode(Node):
         aem = encode_aem(self.maps.aem[0].detach().cpu().numpy(), map_cfg.aem_saturation)
         outputs.insert(0, (self.map_pub, convert.occupancy_grid_msg(bem, map_cfg.cell_m, origin, odom_header)))
         outputs.insert(1, (self.aem_pub, convert.occupancy_grid_msg(aem, map_cfg.cell_m, origin, odom_header)))
-        self.path_pub.publish(convert.path_msg(self.trajectory, odom_header))
+        self.trajectory.header = odom_header  # the path grows by one pose per frame instead of being rebuilt
+        self.path_pub.publish(self.trajectory)
         for publisher, msg in outputs:
             publisher.publish(msg)
         self.last_outputs = outputs

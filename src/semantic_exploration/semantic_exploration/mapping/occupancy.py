@@ -49,6 +49,10 @@ def _like(result: torch.Tensor, template: np.ndarray | torch.Tensor) -> np.ndarr
 
 def encode_bem(bem: ArrayLike, bumped: ArrayLike) -> ArrayLike:
     """int8 OccupancyGrid values of a BEM and its bumped cells (same shapes, bool)."""
+    if not isinstance(bem, torch.Tensor):  # numpy is several times faster for whole maps on the CPU
+        codes = np.where(np.asarray(bumped, bool), np.int8(OCCUPIED), np.int8(UNKNOWN))
+        codes[np.asarray(bem, bool) & ~np.asarray(bumped, bool)] = FREE
+        return codes
     free, occupied = _to_tensor(bem).bool(), _to_tensor(bumped).bool()
     codes = torch.full(free.shape, UNKNOWN, dtype=torch.int8, device=free.device)
     codes = codes.masked_fill(free, FREE).masked_fill(occupied, OCCUPIED)
@@ -62,7 +66,15 @@ def decode_bem(codes: ArrayLike) -> tuple[ArrayLike, ArrayLike]:
 
 
 def encode_aem(aem: ArrayLike, saturation: float) -> ArrayLike:
-    """int8 code ``round(127 * tanh(a / saturation))`` of AEM values (computed in float32)."""
+    """int8 code ``round(127 * tanh(a / saturation))`` of AEM values (computed in float32).
+
+    The policy's input always takes the torch path (:func:`policy_input`), in training and in
+    mapper_node alike; numpy input (whole maps for display) uses numpy, which may differ in the last
+    bit of tanh and so, rarely, by one code."""
+    if not isinstance(aem, torch.Tensor):
+        values = np.asarray(aem, dtype=np.float32)
+        scaled = np.float32(AEM_CODE_MAX) * np.tanh(values / np.float32(saturation))
+        return np.round(scaled).astype(np.int8)
     values = _to_tensor(aem).float()
     codes = torch.round(AEM_CODE_MAX * torch.tanh(values / saturation)).to(torch.int8)
     return _like(codes, aem)  # type: ignore[return-value]

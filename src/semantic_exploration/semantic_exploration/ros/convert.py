@@ -11,7 +11,7 @@ import math
 import numpy as np
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import Pose, PoseStamped, Quaternion
-from nav_msgs.msg import OccupancyGrid, Odometry, Path
+from nav_msgs.msg import OccupancyGrid, Odometry
 from sensor_msgs.msg import CameraInfo, Image
 from std_msgs.msg import Header
 
@@ -149,8 +149,7 @@ def array_from_occupancy_grid(msg: OccupancyGrid, shape: tuple[int, int] | None 
     return np.frombuffer(buffer, dtype=np.int8).reshape(rows, cols)
 
 
-def path_msg(poses_xyyaw: list[np.ndarray], msg_header: Header) -> Path:
-    """A Path through planar poses, all stamped like the header."""
-    msg = Path(header=msg_header)
-    msg.poses = [PoseStamped(header=msg_header, pose=planar_pose(*p[:3])) for p in poses_xyyaw]
-    return msg
+def pose_stamped(pose_xyyaw: np.ndarray, msg_header: Header) -> PoseStamped:
+    """A PoseStamped of a planar pose."""
+    return PoseStamped(header=msg_header, pose=planar_pose(*pose_xyyaw[:3]))
+
