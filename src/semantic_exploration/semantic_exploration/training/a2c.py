@@ -123,7 +123,7 @@ class Args:
     resume: str = ""
     """Checkpoint to continue from (weights, optimiser, RNG states, step and update counters)."""
     init_from: str = ""
-    """Pre-trained segmentation checkpoint (explore-pretrain-seg) to initialise the segmenter from."""
+    """Checkpoint to initialise from: its segmenter (explore-pretrain-seg), and its policy too where it has one."""
     pretrain_steps: int = 0
     """Without resume/init-from: first pre-train the segmenter for this many steps (run_dir/segmenter.pt)."""
     threads: int = 1
@@ -397,6 +397,8 @@ def _train(args: Args, context: DistContext, device: torch.device) -> dict[str, 
         update = int(payload["update"])
     elif args.init_from:
         load_agent_part(agent.segmenter, args.init_from, preset, "segmenter")
+        if any(key.startswith("policy.") for key in load_checkpoint(args.init_from).get("model", {})):
+            load_agent_part(agent.policy, args.init_from, preset, "policy")
     elif args.pretrain_steps:
         # Every rank pre-trains the same way (same seed, same frames), so no rank waits for another's file.
         pretrained = pretrain(PretrainArgs(
