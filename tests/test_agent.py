@@ -7,7 +7,11 @@ import torch
 from semantic_exploration.agent import NO_ACTION, MoveReport, attempted_poses, build_agent, select_actions
 from semantic_exploration.config import LITE, with_overrides
 
-PRESET = with_overrides(LITE, {"camera.width": 32, "camera.height": 32, "map.size_cells": 161, "map.crop_cells": 33})
+PRESET = with_overrides(
+    LITE,
+    {"camera.width": 32, "camera.height": 32, "map.size_cells": 161, "map.crop_cells": 33,
+     "train.segmenter_policy_grad": 1.0},
+)  # fmt: skip
 
 
 def first_step(batch: int) -> MoveReport:
@@ -90,3 +94,11 @@ def test_map_step_gradient_equals_that_of_cropping_the_updated_map() -> None:
     (grad,) = torch.autograd.grad((crops * weights * saturation / slope).sum(), confidence)
     torch.testing.assert_close(grad, reference_grad, rtol=1e-4, atol=1e-6)
     assert not torch.equal(maps.aem, before)  # updated in place
+
+    scaled = build_agent(with_overrides(PRESET, {"train.segmenter_policy_grad": 0.1}))
+    scaled_maps = scaled.init_maps(2)
+    scaled_maps.aem.copy_(before)
+    _, _, scaled_crops = scaled.map_step(scaled_maps, confidence, poses, no_reset)
+    assert torch.equal(scaled_crops.detach(), crops.detach())  # the value does not depend on the scale
+    (scaled_grad,) = torch.autograd.grad((scaled_crops * weights * saturation / slope).sum(), confidence)
+    torch.testing.assert_close(scaled_grad, 0.1 * grad, rtol=1e-4, atol=1e-7)

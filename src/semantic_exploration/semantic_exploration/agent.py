@@ -127,7 +127,8 @@ class ExplorationAgent(nn.Module):
         if frame.confidence.requires_grad:
             evidence = frame.evidence(map_cfg.size_cells)
             window_crops = egocentric_crops(evidence, poses, map_cfg, origin=(frame.row0, frame.col0))
-            crops = crops + (window_crops - window_crops.detach())  # the value stays exactly crop(A_t)
+            # The value stays exactly crop(A_t); only the gradient flows, scaled as configured.
+            crops = crops + self.preset.train.segmenter_policy_grad * (window_crops - window_crops.detach())
         return maps, newly_free, policy_input(crops, map_cfg.aem_saturation)
 
     def act(self, policy_input_crops: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:

@@ -131,8 +131,8 @@ class RewardConfig:
 
     new_free_cell: float = 1.0
     """Per BEM cell that turned free this step."""
-    false_free_pixel: float = 0.00125
-    """Per image pixel predicted floor that is not floor (0.02 per 64x64-image pixel: the same per image area)."""
+    false_free_pixel: float = 0.0124
+    """Per image pixel predicted floor that is not floor (lite's 0.2 per 64x64-image pixel, per image area)."""
     collision: float = 20.0
     """Per failed move."""
     scale: float = 0.02
@@ -159,6 +159,8 @@ class TrainConfig:
     """Scale of the entropy bonus."""
     seg_coef: float = 1.0
     """Scale of the segmentation cross-entropy."""
+    segmenter_policy_grad: float = 1.0
+    """Scale of the actor-critic gradient that reaches the segmenter through the map (1 = plain end to end)."""
     max_grad_norm: float = 0.5
     """Gradient clipping norm."""
 
@@ -189,8 +191,8 @@ LITE = Preset(
     network=NetworkConfig(
         seg_backbone="lite", seg_width=16, aspp_channels=32, aspp_rates=(2, 4, 6), policy_trunk="lite", policy_width=16
     ),
-    reward=RewardConfig(false_free_pixel=0.02),
-    train=TrainConfig(num_envs=32, learning_rate=3e-4),
+    reward=RewardConfig(false_free_pixel=0.2),
+    train=TrainConfig(num_envs=32, learning_rate=3e-4, entropy_coef=0.03, segmenter_policy_grad=0.1),
 )
 
 PRESETS: dict[str, Preset] = {"paper": PAPER, "lite": LITE}
