@@ -55,7 +55,7 @@ def test_same_seed_same_weights() -> None:
     first = resnet18(generator=torch.Generator().manual_seed(3))
     second = resnet18(generator=torch.Generator().manual_seed(3))
     other = resnet18(generator=torch.Generator().manual_seed(4))
-    for a, b, c in zip(first.parameters(), second.parameters(), other.parameters(), strict=True):
+    for a, b, _ in zip(first.parameters(), second.parameters(), other.parameters(), strict=True):
         assert torch.equal(a, b)
     assert not torch.equal(first.stem[0].weight, other.stem[0].weight)
 
