@@ -78,38 +78,37 @@ def measure_one(preset_name: str, batch: int, repeats: int, threads: int) -> dic
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--quick", action="store_true")
-    parser.add_argument("--threads", type=int, default=2)
+    parser.add_argument("--threads", type=int, nargs="+", default=[1, 2], help="torch threads to measure")
     parser.add_argument("--one", nargs=2, metavar=("PRESET", "BATCH"), help=argparse.SUPPRESS)
     args = parser.parse_args()
     repeats = 3 if args.quick else 10
     if args.one:
-        print(json.dumps(measure_one(args.one[0], int(args.one[1]), repeats, args.threads)))
+        print(json.dumps(measure_one(args.one[0], int(args.one[1]), repeats, args.threads[0])))
         return
-    gemm = matmul_gflops(args.threads)
+    gemm = matmul_gflops(max(args.threads))
     runs = []
-    for preset in ("lite", "paper"):
-        for batch in (1, 16):
-            output = subprocess.run(
-                [sys.executable, __file__, "--one", preset, str(batch), "--threads", str(args.threads)]
-                + (["--quick"] if args.quick else []),
-                check=True,
-                capture_output=True,
-                text=True,
-            ).stdout
-            result = {"preset": preset, "batch": batch, **json.loads(output.strip().splitlines()[-1])}
-            seconds = result["median_ms"] / 1000
-            result["achieved_gflops"] = result["flops_per_robot_step"] * batch / seconds / 1e9
-            result["fraction_of_matmul_rate"] = result["achieved_gflops"] / gemm
-            if batch == 1:
-                result["goal_ms"] = GOALS_MS[preset]
-                result["meets_goal"] = result["median_ms"] <= GOALS_MS[preset]
-            runs.append(result)
-            print(
-                f"{preset:5s} batch {batch:2d}: {result['median_ms']:8.1f} ms/step "
-                f"({result['ms_per_robot']:.2f} ms/robot), {result['flops_per_robot_step'] / 1e9:.2f} GFLOP/robot, "
-                f"{100 * result['fraction_of_matmul_rate']:.0f}% of GEMM, peak +{result['peak_rss_mib']:.0f} MiB"
-            )
-    payload = {"machine": machine_info(), "matmul_gflops": gemm, "threads": args.threads, "runs": runs}
+    for preset, batch, threads in ((p, b, t) for p in ("lite", "paper") for b in (1, 16) for t in args.threads):
+        output = subprocess.run(
+            [sys.executable, __file__, "--one", preset, str(batch), "--threads", str(threads)]
+            + (["--quick"] if args.quick else []),
+            check=True,
+            capture_output=True,
+            text=True,
+        ).stdout
+        result = {"preset": preset, "batch": batch, "threads": threads, **json.loads(output.strip().splitlines()[-1])}
+        seconds = result["median_ms"] / 1000
+        result["achieved_gflops"] = result["flops_per_robot_step"] * batch / seconds / 1e9
+        result["fraction_of_matmul_rate"] = result["achieved_gflops"] / gemm
+        if batch == 1:
+            result["goal_ms"] = GOALS_MS[preset]
+            result["meets_goal"] = result["median_ms"] <= GOALS_MS[preset]
+        runs.append(result)
+        print(
+            f"{preset:5s} batch {batch:2d} threads {threads}: {result['median_ms']:8.1f} ms/step "
+            f"({result['ms_per_robot']:.2f} ms/robot), {result['flops_per_robot_step'] / 1e9:.2f} GFLOP/robot, "
+            f"{100 * result['fraction_of_matmul_rate']:.0f}% of GEMM, peak +{result['peak_rss_mib']:.0f} MiB"
+        )
+    payload = {"machine": machine_info(), "matmul_gflops": gemm, "matmul_threads": max(args.threads), "runs": runs}
     RESULTS.parent.mkdir(parents=True, exist_ok=True)
     RESULTS.write_text(json.dumps(payload, indent=2) + "\n")
     print(f"matmul: {gemm:.1f} GFLOP/s; wrote {RESULTS}")
