@@ -7,12 +7,15 @@ from collections.abc import Callable
 
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.qos import HistoryPolicy, QoSProfile
 
 TINY = [
     "-p", "preset:=lite", "-p", "camera.width:=32", "-p", "camera.height:=32",
     "-p", "map.size_cells:=161", "-p", "map.crop_cells:=33", "-p", "map.projection_range_m:=2.0",
 ]  # fmt: skip
 """Parameters that make every node small and fast."""
+
+COLLECT_DEPTH = 1000
 
 
 class Harness:
@@ -40,9 +43,14 @@ class Harness:
     def spin_for(self, seconds: float) -> None:
         self.spin_until(lambda: False, seconds)
 
-    def collect(self, msg_type: type, topic: str, qos: object) -> list:
+    def collect(self, msg_type: type, topic: str, qos: QoSProfile) -> list:
+        """Every message on ``topic``. The history is deepened (it does not affect matching): a latched,
+        keep-last-1 subscriber would otherwise keep only the newest of two maps published in one spin."""
         received: list = []
-        self.probe.create_subscription(msg_type, topic, received.append, qos)
+        deep = QoSProfile(
+            history=HistoryPolicy.KEEP_LAST, depth=COLLECT_DEPTH, reliability=qos.reliability, durability=qos.durability
+        )
+        self.probe.create_subscription(msg_type, topic, received.append, deep)
         return received
 
     def wait_for_subscribers(self, publisher: object, count: int = 1) -> None:
