@@ -3,10 +3,11 @@
 import math
 
 import numpy as np
+import pytest
 import torch
 
 from semantic_exploration.sim.building import rectangular_room
-from semantic_exploration.sim.score import FreeGridStack, score_odom_map
+from semantic_exploration.sim.score import FreeGridStack, OdomMapScorer, score_odom_map
 
 ROOM = rectangular_room(4.0, 3.0)
 START = np.array([2.075, 1.575, 0.0])
@@ -55,3 +56,15 @@ def test_batched_matches_numpy():
         assert math.isclose(float(correct[i]), expected.correct_m2, abs_tol=1e-9)
         assert math.isclose(float(false[i]), expected.false_m2, abs_tol=1e-9)
         assert math.isclose(float(score[i]), expected.score_m2, abs_tol=1e-9)
+
+
+def test_episode_scorer_matches_the_per_map_score():
+    rng = np.random.default_rng(1)
+    pose = np.array([1.575, 2.025, 1.0])
+    scorer = OdomMapScorer(ROOM, pose, 101, CELL)
+    for density in (0.0, 0.05, 0.5, 1.0):
+        free = rng.random((101, 101)) < density
+        expected = score_odom_map(free, CELL, pose, ROOM)
+        assert scorer.score(free) == expected
+    with pytest.raises(ValueError, match="101, 101"):
+        scorer.score(np.zeros((99, 99), bool))

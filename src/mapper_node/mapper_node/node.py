@@ -141,15 +141,19 @@ class MapperNode(Node):
                     crop_to_grid_rows(code), map_cfg.cell_m * scale, geometry, odom_header
                 )
                 outputs.append((self.crop_pubs[scale], grid))
-        bem = encode_bem(self.maps.bem[0].cpu().numpy(), self.maps.bumped[0].cpu().numpy())
-        aem = encode_aem(self.maps.aem[0].detach().cpu().numpy(), map_cfg.aem_saturation)
-        outputs.insert(0, (self.map_pub, convert.occupancy_grid_msg(bem, map_cfg.cell_m, origin, odom_header)))
-        outputs.insert(1, (self.aem_pub, convert.occupancy_grid_msg(aem, map_cfg.cell_m, origin, odom_header)))
-        self.trajectory.header = odom_header  # the path grows by one pose per frame instead of being rebuilt
-        self.path_pub.publish(self.trajectory)
+        # The crops first: the policy is waiting for them; the whole maps are for the sim's score and RViz.
         for publisher, msg in outputs:
             publisher.publish(msg)
-        self.last_outputs = outputs
+        bem = encode_bem(self.maps.bem[0].cpu().numpy(), self.maps.bumped[0].cpu().numpy())
+        maps = [(self.map_pub, convert.occupancy_grid_msg(bem, map_cfg.cell_m, origin, odom_header))]
+        if self.aem_pub.get_subscription_count():  # encoding the AEM costs as much as the BEM: only for listeners
+            aem = encode_aem(self.maps.aem[0].detach().cpu().numpy(), map_cfg.aem_saturation)
+            maps.append((self.aem_pub, convert.occupancy_grid_msg(aem, map_cfg.cell_m, origin, odom_header)))
+        for publisher, msg in maps:
+            publisher.publish(msg)
+        self.trajectory.header = odom_header  # the path grows by one pose per frame instead of being rebuilt
+        self.path_pub.publish(self.trajectory)
+        self.last_outputs = outputs + maps
 
 
 def main(args: list[str] | None = None) -> None:

@@ -23,9 +23,8 @@ from semantic_exploration.ros import convert, qos, topics
 from semantic_exploration.ros.ground_truth import ground_truth_grid
 from semantic_exploration.ros.node_main import run_node
 from semantic_exploration.ros.parameters import declare, declare_preset, declare_seed
-from semantic_exploration.sim.building import Building
 from semantic_exploration.sim.env import ExplorationVectorEnv
-from semantic_exploration.sim.score import score_odom_map
+from semantic_exploration.sim.score import OdomMapScorer
 
 try:  # tf2_msgs is not among the PyPI wheels; on a full ROS install the sim also feeds /tf.
     from geometry_msgs.msg import TransformStamped
@@ -44,8 +43,7 @@ class FrameRecord:
     episode: int
     step: int
     is_final: bool
-    start_pose: np.ndarray
-    building: Building
+    scorer: OdomMapScorer
 
 
 class SimNode(Node):
@@ -169,6 +167,9 @@ class SimNode(Node):
 
     # -- frames --------------------------------------------------------------------------------------
     def publish_episode_start(self) -> None:
+        map_cfg = self.preset.map
+        start_pose = np.asarray(self.info["start_pose"][0])
+        self.scorer = OdomMapScorer(self.env.building_of(0), start_pose, map_cfg.size_cells, map_cfg.cell_m)
         self.collisions = 0
         self.last_action = ExplorationStatus.NO_ACTION
         self.publish_ground_truth()
@@ -180,8 +181,7 @@ class SimNode(Node):
         self.frame_index += 1
         stamp = convert.stamp_of_ns(stamp_ns)
         episode, step = int(info["episode"][0]), int(info["step"][0])
-        building = self.env.buildings[int(info["building_index"][0])]
-        self.frames[stamp_ns] = FrameRecord(episode, step, is_final, np.asarray(info["start_pose"][0]), building)
+        self.frames[stamp_ns] = FrameRecord(episode, step, is_final, self.scorer)
         feedback = MoveFeedback(header=convert.header(stamp, topics.BASE_FRAME), episode=episode, step=step)
         feedback.action = int(action)
         feedback.collided = collided
@@ -189,19 +189,22 @@ class SimNode(Node):
         feedback.episode_end = is_final
         camera_header = convert.header(stamp, topics.CAMERA_FRAME)
         odom_header = convert.header(stamp, topics.ODOM_FRAME)
+        # The image first: segmenting it is the next step of the lock-step loop; the rest is needed later.
         outputs = [
-            (self.feedback_pub, feedback),
+            (self.image_pub, convert.image_msg(obs["rgb"][0].cpu().numpy(), "rgb8", camera_header)),
             (self.odom_pub, convert.odometry_msg(obs["odom"][0].cpu().numpy(), odom_header)),
+            (self.feedback_pub, feedback),
             (self.info_pub, convert.camera_info_msg(self.preset.camera, camera_header)),
         ]
-        if self.publish_extras:
+        # Depth and labels are for baselines and recordings: built only when someone listens.
+        if self.publish_extras and self.depth_pub.get_subscription_count():
             outputs.append((self.depth_pub, convert.image_msg(obs["depth"][0].cpu().numpy(), "32FC1", camera_header)))
+        if self.publish_extras and self.semantic_pub.get_subscription_count():
             outputs.append(
                 (self.semantic_pub, convert.image_msg(obs["labels"][0].cpu().numpy(), "mono8", camera_header))
             )
-        outputs.append((self.image_pub, convert.image_msg(obs["rgb"][0].cpu().numpy(), "rgb8", camera_header)))
         if self.tf_pub is not None:
-            outputs.insert(0, (self.tf_pub, self.odom_transform(obs["odom"][0].cpu().numpy(), odom_header)))
+            outputs.append((self.tf_pub, self.odom_transform(obs["odom"][0].cpu().numpy(), odom_header)))
         for publisher, msg in outputs:
             publisher.publish(msg)
         self.last_frame = outputs
@@ -235,7 +238,7 @@ class SimNode(Node):
             self.get_logger().warning(f"/map: {error}; not scored")
             return
         free, _ = decode_bem(grid)
-        score = score_odom_map(free, self.preset.map.cell_m, frame.start_pose, frame.building)
+        score = frame.scorer.score(free)
         status = ExplorationStatus(header=msg.header, episode=frame.episode, step=frame.step)
         status.collisions = self.collisions
         status.explored_free_area_m2 = float(score.correct_m2)

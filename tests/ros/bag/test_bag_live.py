@@ -158,7 +158,7 @@ def _start_cli(args: list[str]) -> subprocess.Popen[str]:
     )
 
 
-@pytest.mark.parametrize("stop_signal", [signal.SIGINT, signal.SIGKILL])
+@pytest.mark.parametrize("stop_signal", [signal.SIGINT, signal.SIGTERM, signal.SIGKILL])
 def test_cli_recorder_discovers_late_topics_and_survives_signals(
     spinner, wait_for: Callable[..., bool], tmp_path: Path, stop_signal: int
 ) -> None:
@@ -182,8 +182,9 @@ def test_cli_recorder_discovers_late_topics_and_survives_signals(
     reader = BagReader(bag)
     late = [data for topic, _, data, _ in reader if topic == "/bag_cli/late"]
     assert [deserialize_message(data, String).data for data in late] == [f"late {index}" for index in range(MESSAGES)]
-    if stop_signal == signal.SIGINT:
+    if stop_signal != signal.SIGKILL:
         assert process.returncode == 0, output
+        assert "recorded" in output and "context is invalid" not in output, output
         assert _counts(bag)["/bag_cli/late"] == MESSAGES and reader.complete and not reader.truncated
         offered = yaml.safe_load(next(t for t in reader.topics() if t.name == "/bag_cli/late").offered_qos_profiles)
         assert offered[0]["durability"] == "transient_local"

@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import os
 import sys
 from collections.abc import Callable
 
 import rclpy
 import torch
-from rclpy.executors import ExternalShutdownException
+from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
+from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 
 from semantic_exploration.training.checkpoint import CheckpointError
@@ -31,15 +33,28 @@ def run_node(
     spin(node, until)
 
 
+def make_executor(kind: str = "") -> Executor:
+    """The executor a node process spins on: ``events`` (rclpy's EventsExecutor: callbacks dispatched
+    from C++, a fraction of the per-message overhead) or ``single`` (the classic SingleThreadedExecutor).
+    The default comes from ``SEMEXP_EXECUTOR``, else ``events``."""
+    kind = kind or os.environ.get("SEMEXP_EXECUTOR", "events")
+    if kind == "events":
+        return EventsExecutor()
+    if kind == "single":
+        return SingleThreadedExecutor()
+    raise ValueError(f"unknown executor {kind!r}: expected 'events' or 'single'")
+
+
 def spin(node: Node, until: Callable[[Node], bool] | None = None) -> None:
     """Spin ``node`` until Ctrl-C, shutdown or ``until(node)``, then clean up quietly."""
+    executor = make_executor()
+    executor.add_node(node)
     try:
-        if until is None:
-            rclpy.spin(node)
-        while until is not None and rclpy.ok() and not until(node):
-            rclpy.spin_once(node, timeout_sec=0.1)
+        while rclpy.ok() and not (until is not None and until(node)):
+            executor.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
+        executor.shutdown()
         node.destroy_node()
         rclpy.try_shutdown()

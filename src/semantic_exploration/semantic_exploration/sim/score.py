@@ -52,6 +52,27 @@ def score_odom_map(free: np.ndarray, cell_m: float, start_pose_world: np.ndarray
     return ScoreResult(correct, false, correct - false)
 
 
+class OdomMapScorer:
+    """Scores the maps of one episode, each exactly as :func:`score_odom_map` does, with the ground truth under
+    every odom-map cell looked up once (a whole map then costs two counts instead of a lookup per free cell)."""
+
+    def __init__(self, building: Building, start_pose_world: np.ndarray, size: int, cell_m: float) -> None:
+        rows, cols = np.indices((size, size)).reshape(2, -1)
+        world = odom_cells_to_world(rows, cols, size, cell_m, start_pose_world)
+        self.truly_free = gt_free_at(building, world).reshape(size, size)
+        self.cell_area_m2 = cell_m * cell_m
+
+    def score(self, free: np.ndarray) -> ScoreResult:
+        """Score a bool [S, S] odom-frame map of free cells."""
+        free = np.asarray(free, dtype=bool)
+        if free.shape != self.truly_free.shape:
+            raise ValueError(f"the map must be {list(self.truly_free.shape)}, got {list(free.shape)}")
+        correct_cells = int(np.count_nonzero(free & self.truly_free))
+        correct = correct_cells * self.cell_area_m2
+        false = (int(np.count_nonzero(free)) - correct_cells) * self.cell_area_m2
+        return ScoreResult(correct, false, correct - false)
+
+
 def gt_free_at(building: Building, xy: np.ndarray) -> np.ndarray:
     """bool [N]: is world point (x, y) [N, 2] on bare floor of ``building`` (False outside it)?"""
     cells = building.world_to_cell(xy)

@@ -3,12 +3,14 @@
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
 import time
 from collections.abc import Sequence
 
 import rclpy
-from rclpy.executors import ExternalShutdownException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.signals import SignalHandlerOptions
 
 from semantic_exploration.ros.bag.player import Player
 from semantic_exploration.ros.bag.reader import BagError, BagReader, format_time
@@ -65,8 +67,15 @@ def _info(args: argparse.Namespace) -> int:
     return 0
 
 
+def _interrupt(signum: int, frame: object) -> None:
+    raise KeyboardInterrupt
+
+
 def _record(args: argparse.Namespace) -> int:
-    rclpy.init()
+    # Ctrl-C / SIGINT as a plain KeyboardInterrupt: the context stays valid while the bag is closed, so the
+    # closing summary still reaches /rosout.
+    rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
+    signal.signal(signal.SIGTERM, _interrupt)
     try:
         recorder = Recorder(
             args.output,
@@ -76,12 +85,15 @@ def _record(args: argparse.Namespace) -> int:
             compression=args.compression,
             discovery_period_s=args.discovery_period,
         )
+        executor = SingleThreadedExecutor()  # subscriptions appear as topics are discovered
+        executor.add_node(recorder)
         try:
             while rclpy.ok() and not recorder.stopped:
-                rclpy.spin_once(recorder, timeout_sec=0.1)
+                executor.spin_once(timeout_sec=0.1)
         except (KeyboardInterrupt, ExternalShutdownException):
             recorder.get_logger().info("interrupted: closing the bag")
         finally:
+            executor.shutdown()
             recorder.destroy_node()
     finally:
         rclpy.try_shutdown()
