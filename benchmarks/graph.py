@@ -3,6 +3,7 @@
 1. The four nodes (one process each, lock-step over DDS) run one episode of the `lite` preset on the
    default test building; steps/s comes from the arrival times of /exploration/status. The in-process
    loop (evaluation.rollout, batch 1, same preset, building, seed and checkpoint) runs the same episode.
+   The two alternate three times (once with --quick); the medians are compared.
 2. A 257x257 rgb8 Image goes from one process to another N times; latency = receive time - send stamp.
 Writes benchmarks/results/graph.json.  Usage: python benchmarks/graph.py [--quick]
 """
@@ -16,7 +17,9 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -27,10 +30,20 @@ RESULTS = Path(__file__).parent / "results" / "graph.json"
 HOP_TOPIC = "/bench/image"
 
 
-def graph_steps_per_s(steps: int, seed: int) -> dict[str, float]:
-    """Launch the graph for one episode of ``steps`` steps; time its status messages."""
+STAGE_TOPICS = ("/cmd_vel", "/camera/image_raw", "/floor_confidence", "/policy/crop_s5")
+"""Where each stage of a lock-step step ends, as an observer hears it (crop_s5: lite's second, last-published
+crop): sim (command -> image), sem_seg
+(image -> confidence), mapper (confidence -> last crop), policy (last crop -> command)."""
+
+
+def graph_steps_per_s(steps: int, seed: int, observe_stages: bool = False) -> dict[str, float]:
+    """Launch the graph for one episode of ``steps`` steps; time its status messages. ``observe_stages``
+    also listens to the stage topics (more subscribers, so only for the breakdown, not the ratio)."""
     import rclpy
     from exploration_msgs.msg import ExplorationStatus
+    from geometry_msgs.msg import Twist
+    from nav_msgs.msg import OccupancyGrid
+    from sensor_msgs.msg import Image
 
     from semantic_exploration.ros import qos
 
@@ -40,6 +53,13 @@ def graph_steps_per_s(steps: int, seed: int) -> dict[str, float]:
     node.create_subscription(
         ExplorationStatus, "/exploration/status", lambda _: arrivals.append(time.perf_counter()), qos.LOCKSTEP
     )
+    heard: dict[str, list[float]] = {topic: [] for topic in STAGE_TOPICS}
+    if observe_stages:
+        types = {"/cmd_vel": Twist, "/policy/crop_s5": OccupancyGrid}
+        for topic in STAGE_TOPICS:
+            node.create_subscription(
+                types.get(topic, Image), topic, lambda _, t=topic: heard[t].append(time.perf_counter()), qos.LOCKSTEP
+            )
     launcher = subprocess.Popen(
         [str(Path(sys.executable).parent / "explore-launch"), "--episodes", "1", "--timeout", "900",
          "-p", f"seed:={seed}", "-p", f"train.episode_steps:={steps}"],
@@ -52,7 +72,65 @@ def graph_steps_per_s(steps: int, seed: int) -> dict[str, float]:
     if launcher.returncode != 0 or len(arrivals) < steps:
         raise SystemExit(f"graph run failed (exit {launcher.returncode}, {len(arrivals)} statuses)")
     elapsed = arrivals[-1] - arrivals[0]
-    return {"steps": steps, "seconds": elapsed, "steps_per_s": steps / elapsed}
+    result = {"steps": steps, "seconds": elapsed, "steps_per_s": steps / elapsed}
+    if observe_stages:
+        result["stage_ms"] = _stage_ms(heard, steps)
+    return result
+
+
+def _stage_ms(heard: dict[str, list[float]], steps: int) -> dict[str, float]:
+    """Median ms per stage from the arrival times of the stage topics (step k: image k, confidence k,
+    crop k, command k, then image k + 1)."""
+    n = steps - 1
+    cmd, image, confidence, crop = (np.array(heard[t]) for t in STAGE_TOPICS)
+    if min(len(cmd), len(image), len(confidence), len(crop)) < n + 1:
+        raise SystemExit(f"stage topics incomplete: { {t: len(v) for t, v in heard.items()} }")
+    stages = {
+        "sim (cmd_vel -> image)": image[1 : n + 1] - cmd[:n],
+        "sem_seg (image -> floor_confidence)": confidence[:n] - image[:n],
+        "mapper (floor_confidence -> crops)": crop[:n] - confidence[:n],
+        "policy (crops -> cmd_vel)": cmd[:n] - crop[:n],
+    }
+    return {name: float(np.median(gaps) * 1e3) for name, gaps in stages.items()}
+
+
+def in_process_stage_ms(steps: int, seed: int, idle_s: float) -> dict[str, float]:
+    """Median ms of each stage of the in-process loop, with ``idle_s`` of sleep before each stage: in the
+    graph every stage runs in a process that has just woken up, caches cold from the others' work."""
+    import torch
+
+    from semantic_exploration.agent import NO_ACTION, build_agent
+    from semantic_exploration.config import get_preset
+    from semantic_exploration.evaluation.rollout import move_report
+    from semantic_exploration.sim.env import ExplorationVectorEnv
+
+    torch.set_num_threads(1)
+    preset = get_preset("lite")
+    agent = build_agent(preset, seed=seed)
+    env = ExplorationVectorEnv(preset, num_envs=1, split="test", building_pool=1)
+    obs, _ = env.reset(seed=seed)
+    maps = agent.init_maps(1, torch.device("cpu"))
+    last = torch.full((1,), NO_ACTION, dtype=torch.long)
+    times: dict[str, list[float]] = {"sim": [], "segmentation": [], "mapping": [], "policy": []}
+
+    def timed(stage: str, work: Callable[..., Any], *args: Any) -> Any:
+        time.sleep(idle_s)
+        start = time.perf_counter()
+        result = work(*args)
+        times[stage].append(time.perf_counter() - start)
+        return result
+
+    generator = torch.Generator().manual_seed(seed)
+    with torch.no_grad():
+        for _ in range(steps):
+            _, confidence = timed("segmentation", agent.perceive, obs["rgb"])
+            maps, _, crops = timed("mapping", agent.map_step, maps, confidence, obs["odom"], move_report(obs, last))
+            logits, _ = timed("policy", agent.act, crops)
+            last = torch.multinomial(torch.softmax(logits, -1), 1, generator=generator)[:, 0]
+            obs, _, _, truncated, info = timed("sim", env.step, last.numpy())
+            if bool(truncated.all()):
+                obs = info["final_obs"]
+    return {stage: float(np.median(values) * 1e3) for stage, values in times.items()}
 
 
 def in_process_steps_per_s(steps: int, seed: int) -> dict[str, float]:
@@ -125,6 +203,10 @@ def hop_latency_ms(count: int) -> dict[str, float]:
             "p99_ms": float(np.percentile(values, 99)), "min_ms": float(values[0])}  # fmt: skip
 
 
+def _median_run(runs: list[dict[str, float]]) -> dict[str, float]:
+    return sorted(runs, key=lambda run: run["steps_per_s"])[len(runs) // 2]
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--quick", action="store_true")
@@ -134,17 +216,29 @@ def main() -> None:
     if args.hop_peer:
         hop_peer(args.hop_peer)
         return
-    steps, seed = (50 if args.quick else 200), 0
-    graph = graph_steps_per_s(steps, seed)
-    in_process = in_process_steps_per_s(steps, seed)
+    steps, seed, repeats = (50 if args.quick else 200), 0, (1 if args.quick else 3)
+    # This VM's speed drifts by tens of percent within minutes: alternate the two loops and compare medians.
+    graphs, in_processes = [], []
+    for _ in range(repeats):
+        graphs.append(graph_steps_per_s(steps, seed))
+        in_processes.append(in_process_steps_per_s(steps, seed))
+    graph, in_process = _median_run(graphs), _median_run(in_processes)
+    observed = graph_steps_per_s(steps, seed, observe_stages=True)
+    stages = {"graph": observed["stage_ms"]}
+    for idle_ms in (0, 5):
+        stages[f"in_process_idle_{idle_ms}ms"] = in_process_stage_ms(steps, seed, idle_ms / 1e3)
     hop = hop_latency_ms(100 if args.quick else 500)
     payload = {
         "machine": machine_info(),
         "preset": "lite",
+        "repeats": repeats,
         "graph": graph,
         "in_process": in_process,
+        "graph_steps_per_s_each": [run["steps_per_s"] for run in graphs],
+        "in_process_steps_per_s_each": [run["steps_per_s"] for run in in_processes],
         "ratio": graph["steps_per_s"] / in_process["steps_per_s"],
         "ratio_goal": 0.9,
+        "stage_ms_median": stages,
         "hop_257x257_rgb8": hop,
     }
     RESULTS.parent.mkdir(parents=True, exist_ok=True)
@@ -153,6 +247,7 @@ def main() -> None:
         f"graph {graph['steps_per_s']:.1f} steps/s, in-process {in_process['steps_per_s']:.1f} steps/s, "
         f"ratio {payload['ratio']:.2f}; image hop median {hop['median_ms']:.2f} ms, p99 {hop['p99_ms']:.2f} ms"
     )
+    print(f"stage medians (ms): {json.dumps(stages)}")
     print(f"wrote {RESULTS}")
 
 
