@@ -31,9 +31,9 @@ HOP_TOPIC = "/bench/image"
 
 
 STAGE_TOPICS = ("/cmd_vel", "/camera/image_raw", "/floor_confidence", "/policy/crop_s5")
-"""Where each stage of a lock-step step ends, as an observer hears it (crop_s5: lite's second, last-published
-crop): sim (command -> image), sem_seg
-(image -> confidence), mapper (confidence -> last crop), policy (last crop -> command)."""
+"""Where each stage of a lock-step step ends, as an observer hears it: sim (command -> image), sem_seg
+(image -> confidence), mapper (confidence -> crop_s5, lite's second and last-published crop), policy
+(crop -> command)."""
 
 
 def graph_steps_per_s(steps: int, seed: int, observe_stages: bool = False) -> dict[str, float]:
