@@ -3,7 +3,10 @@
 1. The four nodes (one process each, lock-step over DDS) run one episode of the `lite` preset on the
    default test building; steps/s comes from the arrival times of /exploration/status. The in-process
    loop (evaluation.rollout, batch 1, same preset, building, seed and checkpoint) runs the same episode.
-   The two alternate three times (once with --quick); the medians are compared.
+   The two alternate three times (once with --quick); the medians are compared. One more graph run with
+   the nodes on rclpy's SingleThreadedExecutor, and one with an observer on the stage topics, whose
+   arrival times split the step into sim, sem_seg, mapper and policy; the in-process stages are timed
+   with and without 5 ms of idle before each, as every graph stage starts in a process just woken up.
 2. A 257x257 rgb8 Image goes from one process to another N times; latency = receive time - send stamp.
 Writes benchmarks/results/graph.json.  Usage: python benchmarks/graph.py [--quick]
 """
@@ -36,9 +39,12 @@ STAGE_TOPICS = ("/cmd_vel", "/camera/image_raw", "/floor_confidence", "/policy/c
 (crop -> command)."""
 
 
-def graph_steps_per_s(steps: int, seed: int, observe_stages: bool = False) -> dict[str, float]:
+def graph_steps_per_s(
+    steps: int, seed: int, observe_stages: bool = False, executor: str = "events"
+) -> dict[str, float]:
     """Launch the graph for one episode of ``steps`` steps; time its status messages. ``observe_stages``
-    also listens to the stage topics (more subscribers, so only for the breakdown, not the ratio)."""
+    also listens to the stage topics (more subscribers, so only for the breakdown, not the ratio);
+    ``executor`` is the nodes' executor (ros.node_main.make_executor)."""
     import rclpy
     from exploration_msgs.msg import ExplorationStatus
     from geometry_msgs.msg import Twist
@@ -64,6 +70,7 @@ def graph_steps_per_s(steps: int, seed: int, observe_stages: bool = False) -> di
         [str(Path(sys.executable).parent / "explore-launch"), "--episodes", "1", "--timeout", "900",
          "-p", f"seed:={seed}", "-p", f"train.episode_steps:={steps}"],
         stdout=subprocess.DEVNULL,
+        env={**os.environ, "SEMEXP_EXECUTOR": executor},
     )  # fmt: skip
     while launcher.poll() is None:
         rclpy.spin_once(node, timeout_sec=0.05)
@@ -223,6 +230,7 @@ def main() -> None:
         graphs.append(graph_steps_per_s(steps, seed))
         in_processes.append(in_process_steps_per_s(steps, seed))
     graph, in_process = _median_run(graphs), _median_run(in_processes)
+    single = graph_steps_per_s(steps, seed, executor="single")
     observed = graph_steps_per_s(steps, seed, observe_stages=True)
     stages = {"graph": observed["stage_ms"]}
     for idle_ms in (0, 5):
@@ -235,6 +243,7 @@ def main() -> None:
         "graph": graph,
         "in_process": in_process,
         "graph_steps_per_s_each": [run["steps_per_s"] for run in graphs],
+        "graph_single_threaded_executor": single,
         "in_process_steps_per_s_each": [run["steps_per_s"] for run in in_processes],
         "ratio": graph["steps_per_s"] / in_process["steps_per_s"],
         "ratio_goal": 0.9,
