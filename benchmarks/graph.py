@@ -188,6 +188,7 @@ def hop_latency_ms(count: int) -> dict[str, float]:
     from sensor_msgs.msg import Image
 
     from semantic_exploration.ros import convert, qos
+    from semantic_exploration.ros.node_main import make_executor
 
     rclpy.init()
     node = rclpy.create_node("hop_subscriber")
@@ -198,11 +199,14 @@ def hop_latency_ms(count: int) -> dict[str, float]:
         lambda m: latencies.append((time.time_ns() - convert.stamp_ns(m.header.stamp)) / 1e6),
         qos.LOCKSTEP,
     )
+    executor = make_executor()  # as the nodes spin
+    executor.add_node(node)
     peer = subprocess.Popen([sys.executable, __file__, "--hop-peer", str(count)])
     deadline = time.monotonic() + 60 + count * 0.05
     while len(latencies) < count and time.monotonic() < deadline:
-        rclpy.spin_once(node, timeout_sec=0.05)
+        executor.spin_once(timeout_sec=0.05)
     peer.wait(10)
+    executor.shutdown()
     node.destroy_node()
     rclpy.try_shutdown()
     values = np.sort(np.array(latencies))
