@@ -14,6 +14,7 @@ Writes benchmarks/results/graph.json.  Usage: python benchmarks/graph.py [--quic
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import os
 import subprocess
@@ -37,6 +38,12 @@ STAGE_TOPICS = ("/cmd_vel", "/camera/image_raw", "/floor_confidence", "/policy/c
 """Where each stage of a lock-step step ends, as an observer hears it: sim (command -> image), sem_seg
 (image -> confidence), mapper (confidence -> crop_s5, lite's second and last-published crop), policy
 (crop -> command)."""
+STAGE_NAMES = (
+    "sim (cmd_vel -> image)",
+    "sem_seg (image -> floor_confidence)",
+    "mapper (floor_confidence -> crops)",
+    "policy (crops -> cmd_vel)",
+)
 
 
 def graph_steps_per_s(
@@ -49,22 +56,34 @@ def graph_steps_per_s(
     from exploration_msgs.msg import ExplorationStatus
     from geometry_msgs.msg import Twist
     from nav_msgs.msg import OccupancyGrid
+    from rclpy.qos import QoSProfile
     from sensor_msgs.msg import Image
 
-    from semantic_exploration.ros import qos
+    from semantic_exploration.ros import convert, qos
+    from semantic_exploration.ros.node_main import make_executor
 
     rclpy.init()
     node = rclpy.create_node("graph_benchmark")
-    arrivals: list[float] = []
+    spinner = make_executor()
+    spinner.add_node(node)
+    # A deep history: an observer that falls behind must not lose (keep-last) the messages it times.
+    deep = QoSProfile(depth=10 * steps, reliability=qos.LOCKSTEP.reliability, durability=qos.LOCKSTEP.durability)
+    statuses: list[tuple[int, float]] = []  # (step, arrival)
     node.create_subscription(
-        ExplorationStatus, "/exploration/status", lambda _: arrivals.append(time.perf_counter()), qos.LOCKSTEP
+        ExplorationStatus, "/exploration/status", lambda m: statuses.append((m.step, time.perf_counter())), deep
     )
-    heard: dict[str, list[float]] = {topic: [] for topic in STAGE_TOPICS}
+    # Arrivals by frame stamp (the lock-step frame's stamp is shared by image, confidence and crops); /cmd_vel
+    # has no header, so its arrivals are kept in order.
+    heard: dict[str, dict[int, float]] = {topic: {} for topic in STAGE_TOPICS[1:]}
+    commands: list[float] = []
     if observe_stages:
-        types = {"/cmd_vel": Twist, "/policy/crop_s5": OccupancyGrid}
-        for topic in STAGE_TOPICS:
+        node.create_subscription(Twist, STAGE_TOPICS[0], lambda _: commands.append(time.perf_counter()), deep)
+        for topic in STAGE_TOPICS[1:]:
             node.create_subscription(
-                types.get(topic, Image), topic, lambda _, t=topic: heard[t].append(time.perf_counter()), qos.LOCKSTEP
+                OccupancyGrid if "crop" in topic else Image,
+                topic,
+                lambda m, t=topic: heard[t].setdefault(convert.stamp_ns(m.header.stamp), time.perf_counter()),
+                deep,
             )
     launcher = subprocess.Popen(
         [str(Path(sys.executable).parent / "explore-launch"), "--episodes", "1", "--timeout", "900",
@@ -73,32 +92,49 @@ def graph_steps_per_s(
         env={**os.environ, "SEMEXP_EXECUTOR": executor},
     )  # fmt: skip
     while launcher.poll() is None:
-        rclpy.spin_once(node, timeout_sec=0.05)
+        spinner.spin_once(timeout_sec=0.05)
+    drain_until = time.monotonic() + 2.0
+    while (not statuses or statuses[-1][0] < steps) and time.monotonic() < drain_until:
+        spinner.spin_once(timeout_sec=0.05)
+    spinner.shutdown()
     node.destroy_node()
     rclpy.try_shutdown()
-    if launcher.returncode != 0 or len(arrivals) < steps:
-        raise SystemExit(f"graph run failed (exit {launcher.returncode}, {len(arrivals)} statuses)")
-    elapsed = arrivals[-1] - arrivals[0]
-    result = {"steps": steps, "seconds": elapsed, "steps_per_s": steps / elapsed}
+    label = f"graph ({executor} executor{', observed' if observe_stages else ''})"
+    # The sim does not wait for this observer, so the first statuses may pass before it is discovered:
+    # the rate is taken over the steps heard.
+    if launcher.returncode != 0 or len(statuses) < steps // 2:
+        raise SystemExit(f"{label} failed (exit {launcher.returncode}, {len(statuses)} statuses)")
+    (first_step, first_time), (last_step, last_time) = statuses[0], statuses[-1]
+    timed = last_step - first_step
+    result = {"steps": timed, "seconds": last_time - first_time, "steps_per_s": timed / (last_time - first_time)}
+    print(f"{label}: {result['steps_per_s']:.1f} steps/s over {timed} steps", flush=True)
     if observe_stages:
-        result["stage_ms"] = _stage_ms(heard, steps)
+        result["stage_ms"] = _stage_ms(heard, commands)
     return result
 
 
-def _stage_ms(heard: dict[str, list[float]], steps: int) -> dict[str, float]:
-    """Median ms per stage from the arrival times of the stage topics (step k: image k, confidence k,
-    crop k, command k, then image k + 1)."""
-    n = steps - 1
-    cmd, image, confidence, crop = (np.array(heard[t]) for t in STAGE_TOPICS)
-    if min(len(cmd), len(image), len(confidence), len(crop)) < n + 1:
-        raise SystemExit(f"stage topics incomplete: { {t: len(v) for t, v in heard.items()} }")
-    stages = {
-        "sim (cmd_vel -> image)": image[1 : n + 1] - cmd[:n],
-        "sem_seg (image -> floor_confidence)": confidence[:n] - image[:n],
-        "mapper (floor_confidence -> crops)": crop[:n] - confidence[:n],
-        "policy (crops -> cmd_vel)": cmd[:n] - crop[:n],
-    }
-    return {name: float(np.median(gaps) * 1e3) for name, gaps in stages.items()}
+def _stage_ms(heard: dict[str, dict[int, float]], commands: list[float]) -> dict[str, float]:
+    """Median ms per stage from arrival times: frame k's image, confidence and crop (by stamp), then the first
+    command after that crop, then frame k + 1's image."""
+    image, confidence, crop = (heard[t] for t in STAGE_TOPICS[1:])
+    frames = sorted(set(image) & set(confidence) & set(crop))
+    command_times = np.array(commands)
+    gaps: dict[str, list[float]] = {name: [] for name in STAGE_NAMES}
+    for stamp, next_stamp in itertools.pairwise(frames):
+        after = np.searchsorted(command_times, crop[stamp])
+        if after == len(command_times) or command_times[after] > image[next_stamp]:
+            continue  # the command of this frame was not heard
+        command = float(command_times[after])
+        for name, gap in zip(
+            STAGE_NAMES,
+            (image[next_stamp] - command, confidence[stamp] - image[stamp], crop[stamp] - confidence[stamp],
+             command - crop[stamp]),
+            strict=True,
+        ):  # fmt: skip
+            gaps[name].append(gap)
+    if len(gaps[STAGE_NAMES[0]]) < len(frames) // 2:
+        raise SystemExit(f"stage topics incomplete: {len(frames)} frames, {len(commands)} commands")
+    return {name: float(np.median(values) * 1e3) for name, values in gaps.items()}
 
 
 def in_process_stage_ms(steps: int, seed: int, idle_s: float) -> dict[str, float]:
@@ -156,6 +192,7 @@ def in_process_steps_per_s(steps: int, seed: int) -> dict[str, float]:
     start = time.perf_counter()
     run_episodes(agent, env, seed=seed, choose=policy_actions(), generator=torch.Generator().manual_seed(seed))
     elapsed = time.perf_counter() - start
+    print(f"in-process: {steps / elapsed:.1f} steps/s", flush=True)
     return {"steps": steps, "seconds": elapsed, "steps_per_s": steps / elapsed}
 
 
