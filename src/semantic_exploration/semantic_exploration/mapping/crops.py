@@ -109,12 +109,14 @@ def _aligned_crops(
     half = (crop_cells * scale - 1) // 2
     size_rows, size_cols = maps.shape[1:]
     crops = []
-    for index, (row, col, turns) in enumerate(zip(rows, cols, quarter_turns, strict=True)):
+    # One unbind, not maps[index] per robot: each select's backward would write a zero gradient of the whole
+    # batch of maps, so a rollout's backward grew with the square of the batch.
+    for robot_map, row, col, turns in zip(maps.unbind(0), rows, cols, quarter_turns, strict=True):
         top, left = row - half, col - half
         bottom, right = top + 2 * half + 1, left + 2 * half + 1
         row_lo, col_lo = min(max(top, 0), size_rows), min(max(left, 0), size_cols)
         row_hi, col_hi = max(min(bottom, size_rows), row_lo), max(min(right, size_cols), col_lo)
-        window = maps[index, row_lo:row_hi, col_lo:col_hi]
+        window = robot_map[row_lo:row_hi, col_lo:col_hi]
         if window.numel() == 0:  # entirely off the map
             window = maps.new_zeros((2 * half + 1, 2 * half + 1))
         elif window.shape != (2 * half + 1, 2 * half + 1):  # reaches past the map: outside reads as 0
