@@ -12,6 +12,7 @@ from semantic_exploration.perception import (
     FLOOR_CLASS,
     build_segmenter,
     floor_confidence,
+    predicted_classes,
     predicted_floor,
     rgb_to_input,
 )
@@ -81,6 +82,14 @@ def test_predicted_floor_is_argmax_floor() -> None:
     logits[0, FLOOR_CLASS, 0, 2] = 1.0
     logits[0, 3, 0, 2] = 1.5
     assert predicted_floor(logits).tolist() == [[[True, False, False]]]
+
+
+def test_predicted_classes_match_argmax_including_ties() -> None:
+    logits = torch.randn(3, 4, 8, 9, generator=torch.Generator().manual_seed(0))
+    logits[0, :, 0, 0] = 0.0  # a four-way tie: the first class, as argmax
+    logits[1, 1:3, 2, 2] = 5.0  # a tie of classes 1 and 2
+    assert torch.equal(predicted_classes(logits), logits.argmax(dim=1))
+    assert predicted_classes(logits)[0, 0, 0] == 0 and predicted_classes(logits)[1, 2, 2] == 1
 
 
 def test_rgb_to_input_scales_and_moves_channels_first() -> None:

@@ -8,6 +8,7 @@ import torch
 from rclpy.node import Node
 from sensor_msgs.msg import Image
 
+from semantic_exploration.perception import predicted_classes
 from semantic_exploration.ros import convert, qos, topics
 from semantic_exploration.ros.node_main import run_node
 from semantic_exploration.ros.parameters import declare, declare_agent
@@ -36,7 +37,7 @@ class SemSegNode(Node):
             logits, confidence = self.agent.perceive(torch.from_numpy(rgb.copy()).unsqueeze(0).to(self.device))
         self.confidence_pub.publish(convert.image_msg(confidence[0].cpu().numpy(), "32FC1", msg.header))
         if self.publish_labels:
-            labels = logits[0].argmax(dim=0).to(torch.uint8).cpu().numpy()
+            labels = predicted_classes(logits)[0].to(torch.uint8).cpu().numpy()
             self.labels_pub.publish(convert.image_msg(labels, "mono8", msg.header))
 
 

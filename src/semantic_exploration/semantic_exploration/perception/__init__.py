@@ -6,6 +6,7 @@ from semantic_exploration.perception.segmentation import (
     SegmentationNet,
     build_segmenter,
     floor_confidence,
+    predicted_classes,
     predicted_floor,
     rgb_to_input,
 )
@@ -16,6 +17,7 @@ __all__ = [
     "SegmentationNet",
     "build_segmenter",
     "floor_confidence",
+    "predicted_classes",
     "predicted_floor",
     "rgb_to_input",
 ]

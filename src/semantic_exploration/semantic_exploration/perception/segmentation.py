@@ -132,6 +132,12 @@ def floor_confidence(logits: torch.Tensor) -> torch.Tensor:
     return torch.softmax(logits, dim=1)[:, FLOOR_CLASS]
 
 
+def predicted_classes(logits: torch.Tensor) -> torch.Tensor:
+    """int64 [B, H, W]: the most likely class of each pixel (the first one on a tie, as argmax)."""
+    # max().indices, not argmax(): on the CPU argmax over the class dim of [B, C, H, W] is ~15x slower.
+    return logits.max(dim=1).indices
+
+
 def predicted_floor(logits: torch.Tensor) -> torch.Tensor:
     """Bool [B, H, W]: pixels whose most likely class is FLOOR (the reward's false-free-pixel term)."""
-    return logits.argmax(dim=1) == FLOOR_CLASS
+    return predicted_classes(logits) == FLOOR_CLASS

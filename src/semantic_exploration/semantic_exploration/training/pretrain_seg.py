@@ -23,7 +23,7 @@ from torch.nn.functional import cross_entropy
 
 from semantic_exploration.actions import NUM_ACTIONS
 from semantic_exploration.config import Preset, field_docs, get_preset, with_overrides
-from semantic_exploration.perception import FLOOR_CLASS, build_segmenter, rgb_to_input
+from semantic_exploration.perception import FLOOR_CLASS, build_segmenter, predicted_classes, rgb_to_input
 from semantic_exploration.sim.env import ExplorationVectorEnv
 from semantic_exploration.training.checkpoint import preset_fingerprint, save_checkpoint
 from semantic_exploration.training.metrics import JsonlLog, ProgressBar
@@ -110,7 +110,7 @@ def median_frequency_weights(labels: torch.Tensor, num_classes: int) -> torch.Te
 
 def segmentation_metrics(logits: torch.Tensor, labels: torch.Tensor) -> dict[str, float]:
     """Pixel accuracy and floor IoU of logits [B, C, H, W] against labels [B, H, W]."""
-    predicted = logits.argmax(dim=1)
+    predicted = predicted_classes(logits)
     labels = labels.to(predicted.device).long()
     floor_predicted, floor_true = predicted == FLOOR_CLASS, labels == FLOOR_CLASS
     union = (floor_predicted | floor_true).sum().item()

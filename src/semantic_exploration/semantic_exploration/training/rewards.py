@@ -7,8 +7,7 @@ from dataclasses import dataclass
 import torch
 
 from semantic_exploration.config import RewardConfig
-
-FLOOR_LABEL = 0
+from semantic_exploration.perception.segmentation import FLOOR_CLASS, predicted_floor
 
 
 @dataclass
@@ -27,8 +26,8 @@ class RewardTerms:
 
 def false_free_pixels(seg_logits: torch.Tensor, labels: torch.Tensor) -> torch.Tensor:
     """Per image, the pixels whose most likely class is floor but whose label is not."""
-    predicted_floor = seg_logits.argmax(dim=1) == FLOOR_LABEL
-    return (predicted_floor & (labels.to(seg_logits.device) != FLOOR_LABEL)).flatten(1).sum(dim=1)
+    floor = predicted_floor(seg_logits)
+    return (floor & (labels.to(seg_logits.device) != FLOOR_CLASS)).flatten(1).sum(dim=1)
 
 
 def exploration_reward(
