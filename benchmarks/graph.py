@@ -211,7 +211,8 @@ def hop_peer(count: int) -> None:
     time.sleep(0.5)
     rgb = np.random.default_rng(0).integers(0, 256, (257, 257, 3), dtype=np.uint8)
     for _ in range(count):
-        msg = convert.image_msg(rgb, "rgb8", convert.header(convert.stamp_of_ns(time.time_ns()), "camera"))
+        msg = convert.image_msg(rgb, "rgb8", convert.header(convert.stamp_of_ns(0), "camera"))
+        msg.header.stamp = convert.stamp_of_ns(time.time_ns())  # the hop starts at publish, not at conversion
         publisher.publish(msg)
         time.sleep(0.02)
     time.sleep(0.5)

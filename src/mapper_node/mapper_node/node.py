@@ -131,7 +131,13 @@ class MapperNode(Node):
         map_cfg = self.preset.map
         odom_header = convert.header(header.stamp, topics.ODOM_FRAME)  # type: ignore[attr-defined]
         origin = (*map_origin_xy(map_cfg), 0.0)
-        outputs: list[tuple[object, OccupancyGrid]] = []
+        # /map first, while the sim waits for the command: a latched (keep-last 1) writer can drop a map that
+        # the sim's process gets no CPU to receive before the next one, as when it arrives mid-render (seen
+        # under load with crops first). The AEM is only for viewers: after the crops, and only if subscribed.
+        bem = encode_bem(self.maps.bem[0].cpu().numpy(), self.maps.bumped[0].cpu().numpy())
+        sent: list[tuple[object, OccupancyGrid]] = [
+            (self.map_pub, convert.occupancy_grid_msg(bem, map_cfg.cell_m, origin, odom_header))
+        ]
         if not final:
             # The last frame of an episode is only mapped and scored: no action follows it.
             for index, scale in enumerate(map_cfg.crop_scales):
@@ -140,20 +146,16 @@ class MapperNode(Node):
                 grid = convert.occupancy_grid_msg(
                     crop_to_grid_rows(code), map_cfg.cell_m * scale, geometry, odom_header
                 )
-                outputs.append((self.crop_pubs[scale], grid))
-        # The crops first: the policy is waiting for them; the whole maps are for the sim's score and RViz.
-        for publisher, msg in outputs:
-            publisher.publish(msg)
-        bem = encode_bem(self.maps.bem[0].cpu().numpy(), self.maps.bumped[0].cpu().numpy())
-        maps = [(self.map_pub, convert.occupancy_grid_msg(bem, map_cfg.cell_m, origin, odom_header))]
+                sent.append((self.crop_pubs[scale], grid))
+        for publisher, msg in sent:
+            publisher.publish(msg)  # type: ignore[attr-defined]
         if self.aem_pub.get_subscription_count():  # encoding the AEM costs as much as the BEM: only for listeners
             aem = encode_aem(self.maps.aem[0].detach().cpu().numpy(), map_cfg.aem_saturation)
-            maps.append((self.aem_pub, convert.occupancy_grid_msg(aem, map_cfg.cell_m, origin, odom_header)))
-        for publisher, msg in maps:
-            publisher.publish(msg)
+            sent.append((self.aem_pub, convert.occupancy_grid_msg(aem, map_cfg.cell_m, origin, odom_header)))
+            self.aem_pub.publish(sent[-1][1])
         self.trajectory.header = odom_header  # the path grows by one pose per frame instead of being rebuilt
         self.path_pub.publish(self.trajectory)
-        self.last_outputs = outputs + maps
+        self.last_outputs = sent
 
 
 def main(args: list[str] | None = None) -> None:

@@ -79,11 +79,12 @@ class SimNode(Node):
         self.gt_pub = self.create_publisher(OccupancyGrid, topics.GROUND_TRUTH_MAP, qos.LATCHED_MAP)
         self.tf_pub = self.create_publisher(TFMessage, "/tf", qos.LOCKSTEP) if TFMessage is not None else None
         self.cmd_sub = self.create_subscription(Twist, topics.CMD_VEL, self.on_cmd_vel, qos.LOCKSTEP)
-        self.map_sub = self.create_subscription(OccupancyGrid, topics.MAP, self.on_map, qos.LATCHED_MAP)
+        self.map_sub = self.create_subscription(OccupancyGrid, topics.MAP, self.on_map, qos.EVERY_MAP)
 
         self.frame_index = 0
         self.stamp_base_ns = self.get_clock().now().nanoseconds
         self.frames: dict[int, FrameRecord] = {}
+        self.scorer: OdomMapScorer  # the current episode's, made when it starts
         self.collisions = 0
         self.last_action = ExplorationStatus.NO_ACTION
         self.episodes_done = 0

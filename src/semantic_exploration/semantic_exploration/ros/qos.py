@@ -20,3 +20,13 @@ LATCHED_MAP = QoSProfile(
     reliability=ReliabilityPolicy.RELIABLE,
     durability=DurabilityPolicy.TRANSIENT_LOCAL,
 )
+
+# Reading maps that must each be seen (the sim scores every one): the latched profile with a deeper history.
+# History does not affect matching; with depth 1 a map that arrives while the reader is busy rendering the
+# next frame would be replaced by the following one before it is taken.
+EVERY_MAP = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=10,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.TRANSIENT_LOCAL,
+)
