@@ -34,9 +34,9 @@ def run_node(
 
 
 def make_executor(kind: str = "") -> Executor:
-    """The executor a node process spins on: ``events`` (rclpy's EventsExecutor: callbacks dispatched
-    from C++, a fraction of the per-message overhead) or ``single`` (the classic SingleThreadedExecutor).
-    The default comes from ``SEMEXP_EXECUTOR``, else ``events``."""
+    """The executor a node process spins on: ``events`` (rclpy's EventsExecutor: ready callbacks are queued
+    and dispatched from C++, no wait set rebuilt in Python per callback) or ``single`` (the classic
+    SingleThreadedExecutor). The default comes from ``SEMEXP_EXECUTOR``, else ``events``."""
     kind = kind or os.environ.get("SEMEXP_EXECUTOR", "events")
     if kind == "events":
         return EventsExecutor()
