@@ -103,6 +103,22 @@ def test_batch_mixes_buildings():
         assert torch.allclose(together.depth[j], alone.depth[0])
 
 
+def test_large_and_single_batches_render_identically():
+    """Few columns take the renderer's cummin path, many its row-by-row path: both give the same images."""
+    building = generate_building(split_seed("test", 0))
+    cells = building.start_cells("any", 0.18)
+    rng = np.random.default_rng(3)
+    poses = [[*building.cell_centre(cells[i]), rng.uniform(-math.pi, math.pi)] for i in rng.choice(len(cells), 24)]
+    camera = CameraConfig(width=32, height=32, pixel_noise_std=0.0)
+    renderer = Renderer([building], camera)
+    together = renderer.render(torch.zeros(24, dtype=torch.int64), torch.tensor(poses))
+    for i, pose in enumerate(poses):
+        alone = renderer.render(torch.zeros(1, dtype=torch.int64), torch.tensor([pose]))
+        assert torch.equal(together.rgb[i], alone.rgb[0])
+        assert torch.equal(together.labels[i], alone.labels[0])
+        assert torch.equal(together.depth[i], alone.depth[0])
+
+
 def test_pitched_camera_renders_per_pixel():
     # (geometry of pitched cameras: test_render_pitched.py)
     renderer = Renderer([rectangular_room(2.0, 2.0)], CameraConfig(width=16, height=16, pitch_deg=10.0))

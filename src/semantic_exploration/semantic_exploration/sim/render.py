@@ -47,6 +47,8 @@ SURFACE_CEILING = 3
 
 _WINDOW_M = 1.5
 """Ray length processed per marching step for all active rays at once."""
+_CUMMIN_MAX_COLUMNS = 512
+"""Up to this many image columns (batch x width) one cummin over the rows beats a loop of row minima."""
 _PIXEL_WINDOW_M = 0.25
 """z-depth processed per marching step of the per-pixel path (many more rays, so a shorter window)."""
 _PIXEL_CHUNK = 1 << 18
@@ -412,7 +414,9 @@ class Renderer:
             start = end
         # A row is covered by the first cell whose visible top is at or above it: min over rows below.
         key = best.view(-1, rows_plus, width)[:, : cam.height]
-        # Row by row over contiguous [B, W] planes: much faster than a strided cummin along dim 1.
+        if key.shape[0] * width <= _CUMMIN_MAX_COLUMNS:
+            return torch.cummin(key, dim=1).values
+        # Row by row over contiguous [B, W] planes: for many columns much faster than a strided cummin.
         for row in range(1, cam.height):
             torch.minimum(key[:, row], key[:, row - 1], out=key[:, row])
         return key
