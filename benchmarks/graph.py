@@ -56,7 +56,6 @@ def graph_steps_per_s(
     from exploration_msgs.msg import ExplorationStatus
     from geometry_msgs.msg import Twist
     from nav_msgs.msg import OccupancyGrid
-    from rclpy.qos import QoSProfile
     from sensor_msgs.msg import Image
 
     from semantic_exploration.ros import convert, qos
@@ -67,7 +66,7 @@ def graph_steps_per_s(
     spinner = make_executor()
     spinner.add_node(node)
     # A deep history: an observer that falls behind must not lose (keep-last) the messages it times.
-    deep = QoSProfile(depth=10 * steps, reliability=qos.LOCKSTEP.reliability, durability=qos.LOCKSTEP.durability)
+    deep = qos.deeper(qos.LOCKSTEP, 10 * steps)
     statuses: list[tuple[int, float]] = []  # (step, arrival)
     node.create_subscription(
         ExplorationStatus, "/exploration/status", lambda m: statuses.append((m.step, time.perf_counter())), deep

@@ -7,7 +7,9 @@ from collections.abc import Callable
 
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
-from rclpy.qos import HistoryPolicy, QoSProfile
+from rclpy.qos import QoSProfile
+
+from semantic_exploration.ros import qos as qos_profiles
 
 TINY = [
     "-p", "preset:=lite", "-p", "camera.width:=32", "-p", "camera.height:=32",
@@ -47,9 +49,7 @@ class Harness:
         """Every message on ``topic``. The history is deepened (it does not affect matching): a latched,
         keep-last-1 subscriber would otherwise keep only the newest of two maps published in one spin."""
         received: list = []
-        deep = QoSProfile(
-            history=HistoryPolicy.KEEP_LAST, depth=COLLECT_DEPTH, reliability=qos.reliability, durability=qos.durability
-        )
+        deep = qos_profiles.deeper(qos, COLLECT_DEPTH)
         self.probe.create_subscription(msg_type, topic, received.append, deep)
         return received
 

@@ -21,12 +21,15 @@ LATCHED_MAP = QoSProfile(
     durability=DurabilityPolicy.TRANSIENT_LOCAL,
 )
 
-# Reading maps that must each be seen (the sim scores every one): the latched profile with a deeper history.
-# History does not affect matching; with depth 1 a map that arrives while the reader is busy rendering the
-# next frame would be replaced by the following one before it is taken.
-EVERY_MAP = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST,
-    depth=10,
-    reliability=ReliabilityPolicy.RELIABLE,
-    durability=DurabilityPolicy.TRANSIENT_LOCAL,
-)
+
+def deeper(profile: QoSProfile, depth: int) -> QoSProfile:
+    """``profile`` keeping the last ``depth`` messages: a reader that must see every message (history does not
+    affect matching, so it still pairs with the writers of ``profile``)."""
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_LAST, depth=depth, reliability=profile.reliability, durability=profile.durability
+    )
+
+
+# Reading maps that must each be seen (the sim scores every one): with depth 1 a map that arrives while the
+# reader is busy rendering the next frame would be replaced by the following one before it is taken.
+EVERY_MAP = deeper(LATCHED_MAP, 10)

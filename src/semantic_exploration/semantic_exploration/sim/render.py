@@ -113,6 +113,31 @@ def _padded_atlas() -> tuple[np.ndarray, np.ndarray]:
     return padded.view(np.int32).reshape(-1), packed_offsets.reshape(-1)
 
 
+def _first_crossings(
+    px: torch.Tensor, py: torch.Tensor, dir_x: torch.Tensor, dir_y: torch.Tensor, cell_m: float
+) -> tuple[tuple[torch.Tensor, ...], tuple[torch.Tensor, ...]]:
+    """Per ray from (px, py) along (dir_x, dir_y) per metre of z-depth, for the vertical (x) and horizontal (y)
+    grid lines: (z-depth of the first crossing, z-depth between crossings, start cell, step sign)."""
+    abs_x = dir_x.abs().clamp_min(1e-6)
+    abs_y = dir_y.abs().clamp_min(1e-6)
+    step_x, step_y = cell_m / abs_x, cell_m / abs_y
+    cell_x, cell_y = torch.floor(px / cell_m), torch.floor(py / cell_m)
+    first_x = torch.where(dir_x > 0, (cell_x + 1) * cell_m - px, px - cell_x * cell_m) / abs_x
+    first_y = torch.where(dir_y > 0, (cell_y + 1) * cell_m - py, py - cell_y * cell_m) / abs_y
+    sign_x, sign_y = torch.where(dir_x > 0, 1.0, -1.0), torch.where(dir_y > 0, 1.0, -1.0)
+    return (first_x, step_x, cell_x, sign_x), (first_y, step_y, cell_y, sign_y)
+
+
+def _crossings_until(family: torch.Tensor, begin: torch.Tensor, end: float) -> tuple[torch.Tensor, torch.Tensor | None]:
+    """For rays whose crossings of one family start at counter ``begin``: the counter ``stop`` past the last
+    crossing before z-depth ``end`` (columns 0, 1 of ``family``: first crossing, spacing), and the offsets
+    0 .. max(stop - begin) - 1 to visit (None when no ray has a crossing there)."""
+    stop = torch.ceil((end - family[:, 0]) / family[:, 1]).clamp_min(0.0)
+    count = int((stop - begin).max().item())
+    offsets = torch.arange(count, device=family.device, dtype=torch.float32) if count > 0 else None
+    return stop, offsets
+
+
 class Renderer:
     """Renders RGB, fine labels and depth of robots in any of ``buildings``, batched."""
 
@@ -361,14 +386,7 @@ class Renderer:
         rows_plus = cam.height + 1
         num_rays = px.shape[0]
         dev = self.device
-        abs_x = dir_x.abs().clamp_min(1e-6)
-        abs_y = dir_y.abs().clamp_min(1e-6)
-        step_x, step_y = c / abs_x, c / abs_y
-        cell_x, cell_y = torch.floor(px / c), torch.floor(py / c)
-        # z-depth of the first crossing of a vertical (x) and a horizontal (y) grid line.
-        first_x = torch.where(dir_x > 0, (cell_x + 1) * c - px, px - cell_x * c) / abs_x
-        first_y = torch.where(dir_y > 0, (cell_y + 1) * c - py, py - cell_y * c) / abs_y
-        sign_x, sign_y = torch.where(dir_x > 0, 1.0, -1.0), torch.where(dir_y > 0, 1.0, -1.0)
+        (first_x, step_x, cell_x, sign_x), (first_y, step_y, cell_y, sign_y) = _first_crossings(px, py, dir_x, dir_y, c)
         ceiling = self.ceiling[ray_building]
         families = (
             torch.stack([first_x, step_x, cell_x, sign_x, py, dir_y, first_y, step_y, ceiling], 1),
@@ -396,10 +414,8 @@ class Renderer:
             for axis in (0, 1):
                 family = params[axis]
                 begin = counters[axis]
-                stop = torch.ceil((end - family[:, 0]) / family[:, 1]).clamp_min(0.0)
-                count = int((stop - begin).max().item())
-                if count > 0:
-                    offsets = torch.arange(count, device=dev, dtype=torch.float32)
+                stop, offsets = _crossings_until(family, begin, end)
+                if offsets is not None:
                     slot, key, full, top_min = self._events(family, params[2], begin, stop, offsets, axis)
                     best.scatter_reduce_(0, slot.reshape(-1), key.reshape(-1), "amin")
                     top_row_min = torch.minimum(top_row_min, top_min)
@@ -527,13 +543,7 @@ class Renderer:
         num_rays = px.numel()
         ray_building = building_index.repeat_interleave(height * width)
         descent = self.row_slope.view(1, -1, 1).expand(frames, -1, width).reshape(-1)
-        abs_x = dir_x.abs().clamp_min(1e-6)
-        abs_y = dir_y.abs().clamp_min(1e-6)
-        step_x, step_y = c / abs_x, c / abs_y
-        cell_x, cell_y = torch.floor(px / c), torch.floor(py / c)
-        first_x = torch.where(dir_x > 0, (cell_x + 1) * c - px, px - cell_x * c) / abs_x
-        first_y = torch.where(dir_y > 0, (cell_y + 1) * c - py, py - cell_y * c) / abs_y
-        sign_x, sign_y = torch.where(dir_x > 0, 1.0, -1.0), torch.where(dir_y > 0, 1.0, -1.0)
+        (first_x, step_x, cell_x, sign_x), (first_y, step_y, cell_y, sign_y) = _first_crossings(px, py, dir_x, dir_y, c)
         # A rising ray ends at the ceiling plane (cells reaching the ceiling are hit before it), every ray at
         # max depth; a falling one always meets a floor cell's top first (the grid is padded by solid cells).
         ceiling = self.ceiling[ray_building]
@@ -556,10 +566,8 @@ class Renderer:
             for axis in (0, 1):
                 family = params[axis]
                 begin = counters[axis]
-                stop = torch.ceil((end - family[:, 0]) / family[:, 1]).clamp_min(0.0)
-                count = int((stop - begin).max().item())
-                if count > 0:
-                    offsets = torch.arange(count, device=dev, dtype=torch.float32)
+                stop, offsets = _crossings_until(family, begin, end)
+                if offsets is not None:
                     found = torch.minimum(found, self._pixel_events(family, params[2], begin, stop, offsets, axis))
                 counters[axis] = torch.maximum(stop, begin)
             # Every cell entered before ``end`` has been tested, so a hit in this window is the first one.
