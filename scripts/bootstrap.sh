@@ -244,6 +244,19 @@ PY
   rm -f "$VENV/.stamp-verify"
 fi
 
+# ---------------------------------------------------------------- 5b. the renderer's fused C kernel
+# Compiled once per kernel version into the user's cache (sim/native.py); without a compiler the renderer keeps
+# its torch path, so a failure here is reported and not fatal.
+KERNEL_HASH="$(hash_str "$EDIT_HASH" "$(hash_files src/semantic_exploration/semantic_exploration/sim/level_kernel.c \
+  src/semantic_exploration/semantic_exploration/sim/native.py)")"
+if stamp_ok kernel "$KERNEL_HASH"; then
+  say "render kernel: up to date"
+else
+  say "render kernel: compiling sim/level_kernel.c"
+  vpy_clean -m semantic_exploration.sim.native
+  stamp_write kernel "$KERNEL_HASH"
+fi
+
 # ---------------------------------------------------------------- 6. verify (no extra environment)
 VERIFY_HASH="$(hash_str "$REQ_HASH" "$MSGS_HASH" "$EDIT_HASH")"
 if stamp_ok verify "$VERIFY_HASH"; then

@@ -25,6 +25,7 @@ times slower than the level path.
 
 from __future__ import annotations
 
+import ctypes
 import math
 from dataclasses import dataclass
 
@@ -32,6 +33,7 @@ import numpy as np
 import torch
 
 from ..config import CameraConfig
+from . import native
 from .appearance import NUM_MIP_LEVELS, TEXEL_M, TEXTURE_SIZE, texture_atlas
 from .building import INSET_BANDS_M, Building
 from .classes import NUM_FINE_CLASSES, FineClass
@@ -77,6 +79,11 @@ _MIP_ROWS = sum(TEXTURE_SIZE >> level for level in range(NUM_MIP_LEVELS))
 """Texel rows of one material in the renderer's atlas: all mip levels stacked, row stride TEXTURE_SIZE."""
 _FLOAT_EXPONENT_SHIFT = 23
 _FLOAT_EXPONENT_BIAS = 127
+_DEPTH_FALLOFF_PER_M = 0.035
+"""Brightness falls as 1 / (1 + falloff * depth)."""
+BACKENDS = ("auto", "native", "torch")
+"""Renderer backends: the fused C kernel (``native``, level cameras on the CPU), torch ops (``torch``, any
+device and camera) or the kernel where it applies and builds (``auto``)."""
 
 
 @dataclass
@@ -147,9 +154,13 @@ class Renderer:
         camera: CameraConfig,
         device: str | torch.device = "cpu",
         compile_kernels: bool = False,
+        backend: str = "auto",
     ) -> None:
-        """``compile_kernels`` fuses the per-cell and per-pixel stages with ``torch.compile`` (about half a
-        minute of compilation on first use)."""
+        """``backend`` is one of BACKENDS: both render the same images bit for bit. ``compile_kernels``
+        fuses the torch path's per-cell and per-pixel stages with ``torch.compile`` (about half a minute of
+        compilation on first use)."""
+        if backend not in BACKENDS:
+            raise ValueError(f"unknown renderer backend {backend!r}; choose one of {', '.join(BACKENDS)}")
         if not buildings:
             raise ValueError("the renderer needs at least one building")
         if camera.max_depth_m / _KEY_DEPTH_UNIT_M >= _KEY_SENTINEL:
@@ -200,6 +211,68 @@ class Renderer:
         noise_rng = np.random.default_rng(7)
         bank = noise_rng.normal(0.0, camera.pixel_noise_std, frame + (_NOISE_WINDOWS - 1) * _NOISE_STRIDE)
         self.noise_bank = torch.from_numpy(np.clip(np.round(bank), -127, 127).astype(np.float32)).to(self.device)
+        self._kernel, self._scene = self._native_kernel(backend)
+
+    def _native_kernel(self, backend: str) -> tuple[object | None, native.Scene | None]:
+        """The fused kernel and its scene description, or (None, None) where the torch path renders."""
+        if backend == "torch":
+            return None, None
+        usable = self.device.type == "cpu" and self.camera.pitch_deg == 0.0
+        if not usable:
+            if backend == "native":
+                raise ValueError("the native render kernel draws level cameras on the CPU only")
+            return None, None
+        kernel = native.load()
+        if kernel is None:
+            if backend == "native":
+                raise RuntimeError("the native render kernel could not be built (see the logged warning)")
+            return None, None
+        cam = self.camera
+        tables = {
+            "cell_height": (self.height, ctypes.c_float),
+            "cell_plane": (self.plane, ctypes.c_float),
+            "cell_light": (self.light, ctypes.c_float),
+            "hid_state": (self.hid_state, ctypes.c_int32),
+            "band_lo": (self.band_lo, ctypes.c_float),
+            "band_hi": (self.band_hi, ctypes.c_float),
+            "state_brightness": (self.state_brightness, ctypes.c_float),
+            "state_label": (self.state_label, ctypes.c_uint8),
+            "state_material": (self.state_material, ctypes.c_uint8),
+            "state_surface": (self.state_surface, ctypes.c_uint8),
+            "state_mip": (self.state_mip, ctypes.c_int32),
+            "mip_offsets": (self.mip_offsets, ctypes.c_int32),
+            "atlas": (self.atlas, ctypes.c_int32),
+            "inv_row_slope": (self.inv_row_slope, ctypes.c_float),
+            "neg_row_slope": (self.neg_row_slope, ctypes.c_float),
+            "top_footprint": (self.top_footprint, ctypes.c_float),
+            "sentinel_row": (self.sentinel_row, ctypes.c_int64),
+        }
+        f32 = np.float32
+        scene = native.Scene(
+            width=cam.width,
+            height=cam.height,
+            rows=self.rows,
+            cols=self.cols,
+            texture_bits=TEXTURE_SIZE.bit_length() - 1,
+            mip_levels=NUM_MIP_LEVELS,
+            # The float32 values torch's ops convert these Python scalars to.
+            fx=f32(cam.fx),
+            cy=f32(cam.cy),
+            mount_height=f32(cam.mount_height_m),
+            max_depth=f32(cam.max_depth_m),
+            inv_cell=f32(1.0 / self.cell_m),
+            key_scale=f32(1.0 / _KEY_DEPTH_UNIT_M),
+            key_unit=f32(_KEY_DEPTH_UNIT_M),
+            texel_scale=f32(1.0 / TEXEL_M),
+            face_footprint=f32(self.face_footprint),
+            depth_falloff=f32(_DEPTH_FALLOFF_PER_M),
+            window=_WINDOW_M,
+            max_depth_loop=cam.max_depth_m,
+            key_depth_mask=_KEY_DEPTH_MASK,
+            key_depth_shift=_KEY_DEPTH_SHIFT,
+            **{name: native.pointer(tensor, ctype) for name, (tensor, ctype) in tables.items()},
+        )
+        return kernel, scene
 
     def _pack(self, buildings: list[Building], row_slope: torch.Tensor) -> None:
         """All buildings in one padded stack, flattened so one index reaches any cell of any building,
@@ -312,10 +385,54 @@ class Renderer:
         ray_building = bidx.repeat_interleave(width)
         px = poses[:, 0].repeat_interleave(width)
         py = poses[:, 1].repeat_interleave(width)
-        key = self._march(bidx, ray_building, px, py, dir_x, dir_y)
+        families = self._column_families(ray_building, px, py, dir_x, dir_y)
+        if self._kernel is not None:
+            return self._render_native(families, ray_building, (px, py, dir_x, dir_y), generator)
+        key = self._march(bidx, ray_building, families)
         # Per-ray constants as [B, 1, W] so they broadcast over the image rows.
         rays = torch.stack([px, py, dir_x, dir_y]).view(4, batch, 1, width)
         return self._output(key, rays, generator)
+
+    def _render_native(
+        self,
+        families: tuple[torch.Tensor, torch.Tensor],
+        ray_building: torch.Tensor,
+        rays: tuple[torch.Tensor, ...],
+        generator: torch.Generator | None,
+    ) -> RenderOutput:
+        """The fused kernel's images of columns ``rays`` (x, y, direction x, direction y per column)."""
+        cam = self.camera
+        batch = ray_building.shape[0] // cam.width
+        exposure, window = self._frame_jitter(batch, generator)
+        out = self._empty_output(batch)
+        ray_base = (ray_building * (self.rows * self.cols)).contiguous()
+        ray_sentinel = self.sentinel_key[ray_building].contiguous()
+        noise_start = None if window is None else (window * _NOISE_STRIDE).contiguous()
+        f32, i64, u8 = ctypes.c_float, ctypes.c_int64, ctypes.c_uint8
+        px, py, dir_x, dir_y = (r.contiguous() for r in rays)
+        family_x, family_y = (f.contiguous() for f in families)
+        exposure = exposure.contiguous()
+        call = native.Batch(
+            rays=ray_building.shape[0],
+            family_x=native.pointer(family_x, f32),
+            family_y=native.pointer(family_y, f32),
+            ray_base=native.pointer(ray_base, i64),
+            ray_sentinel=native.pointer(ray_sentinel, i64),
+            px=native.pointer(px, f32),
+            py=native.pointer(py, f32),
+            dir_x=native.pointer(dir_x, f32),
+            dir_y=native.pointer(dir_y, f32),
+            exposure=native.pointer(exposure, f32),
+            noise=None if noise_start is None else native.pointer(self.noise_bank, f32),
+            noise_start=None if noise_start is None else native.pointer(noise_start, i64),
+            rgb=native.pointer(out.rgb, u8),
+            labels=native.pointer(out.labels, u8),
+            material=native.pointer(out.material, u8),
+            surface=native.pointer(out.surface, u8),
+            depth=native.pointer(out.depth, f32),
+        )
+        native.render_columns(self._kernel, self._scene, call)
+        return out
 
     @torch.no_grad()
     def render_per_pixel(
@@ -345,21 +462,12 @@ class Renderer:
 
     def _output(self, key: torch.Tensor, rays: torch.Tensor, generator: torch.Generator | None) -> RenderOutput:
         """The images of hit keys ``key`` [B, H, W] seen along ``rays`` [4, B, 1 or H, W] (see ``_shade``)."""
-        dev = self.device
         batch, height, width = key.shape
-        exposure = torch.ones((batch, 1, 1), device=dev)
-        if generator is not None:
-            exposure = torch.empty((batch, 1, 1), device=dev).uniform_(0.9, 1.1, generator=generator)
-        rgb = torch.empty((batch, height, width, 3), dtype=torch.uint8, device=dev)
-        labels = torch.empty((batch, height, width), dtype=torch.uint8, device=dev)
-        depth = torch.empty((batch, height, width), dtype=torch.float32, device=dev)
-        material = torch.empty_like(labels)
-        surface = torch.empty_like(labels)
+        exposure, window = self._frame_jitter(batch, generator)
+        out = self._empty_output(batch)
+        rgb, labels, depth, material, surface = out.rgb, out.labels, out.depth, out.material, out.surface
         noise = None
-        if generator is not None:
-            # Sensor noise: per frame a window of one fixed bank of Gaussian noise, picked by the
-            # generator; far cheaper than fresh normals per pixel and still deterministic by seed.
-            window = torch.randint(0, _NOISE_WINDOWS, (batch,), device=dev, generator=generator)
+        if window is not None:
             noise = self.noise_bank.unfold(0, width * height * 3, _NOISE_STRIDE)[window].view(batch, height, width, 3)
         # Shade a few frames at a time: bounded temporaries, same result.
         step = max(1, (1 << 18) // (height * width))
@@ -369,29 +477,55 @@ class Renderer:
             if noise is not None:
                 colour += noise[sl]
             rgb[sl] = colour.clamp_(0.0, 255.0)
-        return RenderOutput(rgb, labels, depth, material, surface)
+        return out
 
-    def _march(
-        self,
-        building_index: torch.Tensor,
-        ray_building: torch.Tensor,
-        px: torch.Tensor,
-        py: torch.Tensor,
-        dir_x: torch.Tensor,
-        dir_y: torch.Tensor,
-    ) -> torch.Tensor:
-        """The hit key of every pixel [B, H, W] (a view of a [B, H + 1, W] buffer)."""
-        c = self.cell_m
-        cam = self.camera
-        rows_plus = cam.height + 1
-        num_rays = px.shape[0]
+    def _frame_jitter(
+        self, batch: int, generator: torch.Generator | None
+    ) -> tuple[torch.Tensor, torch.Tensor | None]:
+        """Per frame the exposure gain [B, 1, 1] and the window of the sensor-noise bank [B] (None: no
+        noise). A window of one fixed bank of Gaussian noise per frame is far cheaper than fresh normals
+        per pixel and still deterministic by seed."""
         dev = self.device
-        (first_x, step_x, cell_x, sign_x), (first_y, step_y, cell_y, sign_y) = _first_crossings(px, py, dir_x, dir_y, c)
+        if generator is None:
+            return torch.ones((batch, 1, 1), device=dev), None
+        exposure = torch.empty((batch, 1, 1), device=dev).uniform_(0.9, 1.1, generator=generator)
+        window = torch.randint(0, _NOISE_WINDOWS, (batch,), device=dev, generator=generator)
+        return exposure, window
+
+    def _empty_output(self, batch: int) -> RenderOutput:
+        shape = (batch, self.camera.height, self.camera.width)
+        labels = torch.empty(shape, dtype=torch.uint8, device=self.device)
+        return RenderOutput(
+            rgb=torch.empty((*shape, 3), dtype=torch.uint8, device=self.device),
+            labels=labels,
+            depth=torch.empty(shape, dtype=torch.float32, device=self.device),
+            material=torch.empty_like(labels),
+            surface=torch.empty_like(labels),
+        )
+
+    def _column_families(
+        self, ray_building: torch.Tensor, px: torch.Tensor, py: torch.Tensor, dir_x: torch.Tensor, dir_y: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """Per column ray the marching constants [R, 9] of its vertical (x) and horizontal (y) grid-line
+        crossings; columns 4-7 describe the other family, column 8 is the building's ceiling."""
+        (first_x, step_x, cell_x, sign_x), (first_y, step_y, cell_y, sign_y) = _first_crossings(
+            px, py, dir_x, dir_y, self.cell_m
+        )
         ceiling = self.ceiling[ray_building]
-        families = (
+        return (
             torch.stack([first_x, step_x, cell_x, sign_x, py, dir_y, first_y, step_y, ceiling], 1),
             torch.stack([first_y, step_y, cell_y, sign_y, px, dir_x, first_x, step_x, ceiling], 1),
         )
+
+    def _march(
+        self, building_index: torch.Tensor, ray_building: torch.Tensor, families: tuple[torch.Tensor, torch.Tensor]
+    ) -> torch.Tensor:
+        """The hit key of every pixel [B, H, W] (a view of a [B, H + 1, W] buffer) of the column rays
+        described by ``families`` (see ``_column_families``)."""
+        cam = self.camera
+        rows_plus = cam.height + 1
+        num_rays = ray_building.shape[0]
+        dev = self.device
         # Integer offsets of each ray's building in the packed cells and of its column in ``best``,
         # which is laid out [B, H + 1, W] so that the per-pixel stage works in image layout.
         ray_base = ray_building * (self.rows * self.cols)
@@ -528,7 +662,7 @@ class Renderer:
         texel += ((texel_v >> level) << TEXTURE_SIZE.bit_length() - 1) + (texel_u >> level)
         albedo = self.atlas.index_select(0, texel.view(-1)).view(torch.uint8).view(*shape, 4)[..., :3].float()
         light = self.light.index_select(0, cell).view(shape) * self.state_brightness.index_select(0, state).view(shape)
-        brightness = light.mul_(exposure).div_(depth * 0.035 + 1.0)
+        brightness = light.mul_(exposure).div_(depth * _DEPTH_FALLOFF_PER_M + 1.0)
         colour = albedo.mul_(brightness[..., None])
         return colour, labels, depth, material, surface
 

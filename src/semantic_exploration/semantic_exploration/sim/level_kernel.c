@@ -1,0 +1,285 @@
+/* Fused CPU kernel of the level-camera renderer (sim/render.py): marches one image column and shades its
+ * pixels in a single pass, with no per-crossing or per-pixel temporaries.
+ *
+ * It computes exactly what Renderer._march and Renderer._shade compute with torch ops, in the same float32
+ * operations and order (torch's addcmul is one fused multiply-add on CPUs with FMA, hence fmaf), so both
+ * paths give identical images; tests/sim/test_render_native.py holds them to that. Comments name the torch
+ * lines each block mirrors. Built by sim/native.py with the system C compiler and called through ctypes
+ * (which drops the GIL, so Python threads render disjoint column ranges in parallel).
+ */
+#include <math.h>
+#include <stdint.h>
+#include <string.h>
+
+typedef struct {
+    /* camera and grid */
+    int32_t width, height, rows, cols, texture_bits, mip_levels;
+    float fx, cy, mount_height, max_depth, inv_cell, key_scale, key_unit, texel_scale, face_footprint, depth_falloff;
+    double window, max_depth_loop; /* the torch path steps its windows in Python floats (double) */
+    int64_t key_depth_mask, key_depth_shift;
+    /* per packed cell */
+    const float *cell_height, *cell_plane, *cell_light;
+    /* per hit id (cell << 1 | x-face) and per pixel state */
+    const int32_t *hid_state;
+    const float *band_lo, *band_hi, *state_brightness;
+    const uint8_t *state_label, *state_material, *state_surface;
+    const int32_t *state_mip, *mip_offsets, *atlas;
+    /* per image row (+1 overflow row for sentinels) */
+    const float *inv_row_slope, *neg_row_slope, *top_footprint;
+    const int64_t *sentinel_row;
+} Scene;
+
+typedef struct {
+    int64_t rays;                /* batch * width */
+    const float *family_x;       /* [rays, 9]: the torch path's x-family rows */
+    const float *family_y;       /* [rays, 9] */
+    const int64_t *ray_base;     /* [rays]: offset of the ray's building in the packed cells */
+    const int64_t *ray_sentinel; /* [rays]: the building's sentinel key */
+    const float *px, *py, *dir_x, *dir_y; /* [rays] */
+    const float *exposure;       /* [batch] */
+    const float *noise;          /* bank, or NULL for noise-free images */
+    const int64_t *noise_start;  /* [batch]: start of each frame's window in the bank */
+    uint8_t *rgb;                /* [batch, H, W, 3] */
+    uint8_t *labels, *material, *surface; /* [batch, H, W] */
+    float *depth;                /* [batch, H, W] */
+} Batch;
+
+#define TILE 16 /* image columns marched, then shaded row by row, together */
+
+static inline float clampf(float x, float lo, float hi) { return x < lo ? lo : (x > hi ? hi : x); }
+
+/* One crossing of every ray of a tile (Renderer._events): per lane the entered cell's hit id, entry depth in key
+ * units and covered row (the overflow row where the lane has no crossing left); accumulates the lanes' full-
+ * height flags and highest visible rows. Kept out of line: inlined into march, GCC no longer vectorizes it. */
+typedef struct {
+    const float *first, *step, *own_cell, *own_sign, *across_pos, *across_dir, *across_first, *across_step;
+    const float *begin, *ceiling;
+    const int32_t *todo, *base;
+} Lanes;
+
+__attribute__((noinline)) static void crossing_step(const Scene *restrict s, const Lanes *restrict l, int axis, int k,
+                                                    int32_t *restrict units, int32_t *restrict hid,
+                                                    int32_t *restrict level, int32_t *restrict full,
+                                                    float *restrict top_row_min) {
+    const float max_row = (float)(s->rows - 1), max_col = (float)(s->cols - 1), cols = (float)s->cols;
+    const float height = (float)s->height, inv_cell = s->inv_cell, mount_height = s->mount_height, cy = s->cy;
+    const float fx = s->fx, key_scale = s->key_scale;
+    const float *restrict cell_height = s->cell_height;
+    const int32_t overflow_row = s->height;
+#pragma omp simd
+    for (int t = 0; t < TILE; ++t) {
+        const int valid = k < l->todo[t];
+        const float index = l->begin[t] + (float)k;
+        const float step = l->step[t], across_first = l->across_first[t], across_step = l->across_step[t];
+        const float raw = l->first[t] + index * step;
+        const float entry = raw < 0.0f ? 0.0f : raw;
+        /* Exit: the next crossing of either family; the cell is read at the middle of the segment. */
+        const float across_next = across_first + (floorf((entry - across_first) / across_step) + 1.0f) * across_step;
+        const float exit_ = raw + step < across_next ? raw + step : across_next;
+        const float across_cell = floorf((l->across_pos[t] + 0.5f * (entry + exit_) * l->across_dir[t]) * inv_cell);
+        const float own = l->own_cell[t] + l->own_sign[t] * (index + 1.0f);
+        const float row = clampf(axis == 0 ? across_cell : own, 0.0f, max_row);
+        const float col = clampf(axis == 0 ? own : across_cell, 0.0f, max_col);
+        const int32_t cell = l->base[t] + (int32_t)(row * cols + col);
+        const float top = cell_height[cell];
+        /* Cells at least as tall as the camera show their near top edge, lower ones their far top edge. */
+        const float above_camera = top - mount_height;
+        float edge_depth = above_camera >= 0.0f ? entry : exit_;
+        edge_depth = edge_depth < 1e-6f ? 1e-6f : edge_depth;
+        const float top_row = cy - fx * above_camera / edge_depth;
+        units[t] = (int32_t)nearbyintf(entry * key_scale);
+        hid[t] = cell * 2 + (1 - axis);
+        const int32_t row_level = (int32_t)clampf(ceilf(top_row), 0.0f, height);
+        level[t] = valid ? row_level : overflow_row;
+        full[t] |= valid & (top >= l->ceiling[t]);
+        top_row_min[t] = valid & (top_row < top_row_min[t]) ? top_row : top_row_min[t];
+    }
+}
+
+/* Renderer._march for the `count` (at most TILE) rays from `first`: the smallest hit key per image row of each,
+ * in best[t * (H + 1) + v] (row H overflows). The rays advance together, one crossing of each per step, so the
+ * arithmetic of a step runs in SIMD lanes (one lane per ray); the row minima are then updated lane by lane. */
+static void march(const Scene *s, const Batch *b, int64_t first, int count, int64_t *best) {
+    const int stride = s->height + 1;
+    float family[2][8][TILE], ceiling[TILE], counter[2][TILE], top_row_min[TILE];
+    int32_t base[TILE], done[TILE];
+    for (int t = 0; t < TILE; ++t) {
+        /* Lanes past `count` repeat the first ray (safe cell indices) and start done. */
+        const int64_t ray = first + (t < count ? t : 0);
+        for (int axis = 0; axis < 2; ++axis) {
+            const float *f = (axis == 0 ? b->family_x : b->family_y) + ray * 9;
+            for (int i = 0; i < 8; ++i) family[axis][i][t] = f[i];
+        }
+        ceiling[t] = b->family_x[ray * 9 + 8];
+        base[t] = (int32_t)b->ray_base[ray];
+        counter[0][t] = -1.0f; /* the x family's crossing -1 is the start cell, entered at depth 0 */
+        counter[1][t] = 0.0f;
+        top_row_min[t] = INFINITY;
+        done[t] = t >= count;
+        for (int v = 0; v < stride; ++v) best[t * stride + v] = b->ray_sentinel[ray] + s->sentinel_row[v];
+    }
+    for (double start = 0.0; start < s->max_depth_loop;) {
+        const double end = fmin(start + s->window, s->max_depth_loop);
+        const float end_f = (float)end;
+        int32_t full[TILE] = {0};
+        for (int axis = 0; axis < 2; ++axis) {
+            const float *first_ = family[axis][0], *step_ = family[axis][1], *own_cell_ = family[axis][2],
+                        *own_sign_ = family[axis][3], *across_pos_ = family[axis][4], *across_dir_ = family[axis][5],
+                        *across_first_ = family[axis][6], *across_step_ = family[axis][7];
+            float *begin_ = counter[axis];
+            /* _crossings_until: crossings begin .. stop - 1 lie in this window */
+            float stop_[TILE];
+            int32_t todo[TILE];
+            int steps = 0;
+            const Lanes lanes = {first_, step_, own_cell_, own_sign_, across_pos_, across_dir_, across_first_,
+                                 across_step_, begin_, ceiling, todo, base};
+            for (int t = 0; t < TILE; ++t) {
+                float stop = ceilf((end_f - first_[t]) / step_[t]);
+                stop_[t] = stop < 0.0f ? 0.0f : stop;
+                todo[t] = done[t] || stop_[t] <= begin_[t] ? 0 : (int32_t)(stop_[t] - begin_[t]);
+                if (todo[t] > steps) steps = todo[t];
+            }
+            for (int k = 0; k < steps; ++k) {
+                int32_t units[TILE], hid[TILE], level[TILE];
+                crossing_step(s, &lanes, axis, k, units, hid, level, full, top_row_min);
+                for (int t = 0; t < count; ++t) {
+                    const int64_t key = ((int64_t)units[t] << s->key_depth_shift) | (uint32_t)hid[t];
+                    int64_t *slot = best + t * stride + level[t];
+                    if (key < *slot) *slot = key;
+                }
+            }
+            for (int t = 0; t < TILE; ++t)
+                if (!done[t]) begin_[t] = stop_[t] > begin_[t] ? stop_[t] : begin_[t];
+        }
+        int all_done = 1;
+        for (int t = 0; t < TILE; ++t) {
+            done[t] |= full[t] || top_row_min[t] <= 0.0f;
+            all_done &= done[t];
+        }
+        if (all_done) break;
+        start = end;
+    }
+    /* A row is covered by the first cell whose visible top is at or above it: min over rows below. */
+    for (int t = 0; t < count; ++t)
+        for (int v = 1; v < s->height; ++v)
+            if (best[t * stride + v - 1] < best[t * stride + v]) best[t * stride + v] = best[t * stride + v - 1];
+}
+
+/* torch's addcmul is one fused multiply-add where the CPU has FMA (its vector kernels are built for it). */
+#ifdef __FMA__
+#define ADDCMUL(self, a, b) fmaf((a), (b), (self))
+#else
+#define ADDCMUL(self, a, b) ((self) + (a) * (b))
+#endif
+
+/* Per lane (image column) of a tile, the column's ray: position and direction per metre of z-depth. */
+typedef struct {
+    float px[TILE], py[TILE], dir_x[TILE], dir_y[TILE];
+} TileRays;
+
+/* Renderer._shade for row v of a tile: per lane the depth, pixel state and noise-free colour [3][TILE] of the
+ * pixel whose hit id and entry depth (key units) are hid[t], units[t]. Out of line so that GCC vectorizes it. */
+__attribute__((noinline)) static void shade_row(const Scene *restrict s, const TileRays *restrict r, int v,
+                                                float exposure, const int32_t *restrict hid,
+                                                const int32_t *restrict units, float *restrict depth_out,
+                                                int32_t *restrict state_out, float *restrict colour) {
+    const float inv_row_slope = s->inv_row_slope[v], neg_row_slope = s->neg_row_slope[v];
+    const float top_footprint = s->top_footprint[v], face_footprint = s->face_footprint;
+    const float key_unit = s->key_unit, max_depth = s->max_depth, mount_height = s->mount_height;
+    const float texel_scale = s->texel_scale, depth_falloff = s->depth_falloff;
+    const int32_t texture_mask = (1 << s->texture_bits) - 1, texture_bits = s->texture_bits;
+    const int32_t depth_mask = (int32_t)s->key_depth_mask, max_level = 127 + s->mip_levels - 1;
+#pragma omp simd
+    for (int t = 0; t < TILE; ++t) {
+        const float entry = (float)(units[t] & depth_mask) * key_unit;
+        const int32_t cell = hid[t] >> 1;
+        /* A pixel sees the cell's face where the ray reaches the cell's top plane after the entry depth. */
+        const float plane_depth = s->cell_plane[cell] * inv_row_slope;
+        const int32_t face = entry >= plane_depth;
+        float depth = entry > plane_depth ? entry : plane_depth;
+        depth = depth > max_depth ? max_depth : depth;
+        const float hit_x = ADDCMUL(r->px[t], depth, r->dir_x[t]);
+        const float hit_y = ADDCMUL(r->py[t], depth, r->dir_y[t]);
+        const float hit_z = ADDCMUL(mount_height, depth, neg_row_slope);
+        int32_t state = s->hid_state[hid[t]];
+        const int32_t in_band = face & (hit_z >= s->band_lo[state]) & (hit_z < s->band_hi[state]);
+        state += (face << 1) + in_band;
+        /* Texture coordinates: (x, y) on horizontal surfaces; (x + y, height) on vertical faces. */
+        const float tex_u = ADDCMUL(hit_x, hit_y, (float)face);
+        const float tex_v = face ? hit_z : hit_y;
+        const int32_t texel_u = (int32_t)(tex_u * texel_scale) & texture_mask;
+        const int32_t texel_v = (int32_t)(tex_v * texel_scale) & texture_mask;
+        /* Mip level floor(log2(footprint)) from the float exponent bits. */
+        const float footprint = depth * (face ? face_footprint : top_footprint);
+        union {
+            float f;
+            int32_t i;
+        } bits = {footprint};
+        int32_t level = bits.i >> 23;
+        level = (level < 127 ? 127 : (level > max_level ? max_level : level)) - 127;
+        const int32_t texel = s->mip_offsets[s->state_mip[state] + level] + ((texel_v >> level) << texture_bits) +
+                              (texel_u >> level);
+        const int32_t albedo = s->atlas[texel];
+        const float light = s->cell_light[cell] * s->state_brightness[state];
+        const float brightness = light * exposure / (depth * depth_falloff + 1.0f);
+        colour[t] = (float)(albedo & 0xFF) * brightness;
+        colour[TILE + t] = (float)((albedo >> 8) & 0xFF) * brightness;
+        colour[2 * TILE + t] = (float)((albedo >> 16) & 0xFF) * brightness;
+        depth_out[t] = depth;
+        state_out[t] = state;
+    }
+}
+
+/* Renderer._shade and _output's noise and clamp for a tile of `count` columns from ray `first` (all of one
+ * frame); hid and units [H * TILE] hold each pixel's hit key, row by row. Rows outermost, so the writes of the
+ * images stay contiguous. */
+static void shade(const Scene *s, const Batch *b, int64_t first, int count, const int32_t *hid,
+                  const int32_t *units) {
+    const int64_t frame = first / s->width, u0 = first % s->width;
+    const float *noise = b->noise ? b->noise + b->noise_start[frame] : NULL;
+    TileRays rays;
+    for (int t = 0; t < TILE; ++t) {
+        const int64_t ray = first + (t < count ? t : 0);
+        rays.px[t] = b->px[ray], rays.py[t] = b->py[ray], rays.dir_x[t] = b->dir_x[ray], rays.dir_y[t] = b->dir_y[ray];
+    }
+    float depth[TILE], colour[3 * TILE];
+    int32_t state[TILE];
+    for (int v = 0; v < s->height; ++v) {
+        shade_row(s, &rays, v, b->exposure[frame], hid + v * TILE, units + v * TILE, depth, state, colour);
+        const int64_t row_pixel = (frame * s->height + v) * s->width + u0;
+        const float *row_noise = noise ? noise + ((int64_t)v * s->width + u0) * 3 : NULL;
+        for (int t = 0; t < count; ++t) {
+            const int64_t pixel = row_pixel + t;
+            for (int ch = 0; ch < 3; ++ch) {
+                float c = colour[ch * TILE + t];
+                if (row_noise) c += row_noise[t * 3 + ch];
+                b->rgb[pixel * 3 + ch] = (uint8_t)clampf(c, 0.0f, 255.0f);
+            }
+            b->labels[pixel] = s->state_label[state[t]];
+            b->material[pixel] = s->state_material[state[t]];
+            b->surface[pixel] = s->state_surface[state[t]];
+            b->depth[pixel] = depth[t];
+        }
+    }
+}
+
+/* Renders rays [begin, end) of the batch (each one image column of one frame), a tile of columns at a time. */
+void render_columns(const Scene *s, const Batch *b, int64_t begin, int64_t end) {
+    int64_t keys[(s->height + 1) * TILE];
+    int32_t hid[s->height * TILE], units[s->height * TILE];
+    for (int64_t first = begin; first < end;) {
+        /* A tile never spans two frames. */
+        const int64_t frame_end = (first / s->width + 1) * s->width;
+        int64_t count = end - first < TILE ? end - first : TILE;
+        if (count > frame_end - first) count = frame_end - first;
+        march(s, b, first, (int)count, keys);
+        for (int t = 0; t < TILE; ++t)
+            for (int v = 0; v < s->height; ++v) {
+                const int64_t key = keys[t * (s->height + 1) + v];
+                hid[v * TILE + t] = (int32_t)(key & 0xFFFFFFFF);
+                units[v * TILE + t] = (int32_t)(key >> 32);
+            }
+        shade(s, b, first, (int)count, hid, units);
+        first += count;
+    }
+}
