@@ -7,12 +7,15 @@ and, on CUDA, ``torch.cuda.max_memory_allocated``. Besides wall-clock frames/s i
 second of process CPU time, which other programs loading a shared machine disturb far less.
 ``--quick`` times fewer repetitions.
 
-    python benchmarks/render.py [--quick] [--device cpu] [--threads 1 2] [--compile]
+    python benchmarks/render.py [--quick] [--device cpu] [--threads 1 2] [--compile] [--backends auto torch]
+
+``auto`` is the fused C kernel where it builds (rows say ``native``), ``torch`` the torch-ops path.
 """
 
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import os
 import platform
@@ -26,7 +29,7 @@ import torch
 
 from semantic_exploration.config import CameraConfig
 from semantic_exploration.sim.building import generate_building, split_seed
-from semantic_exploration.sim.render import Renderer
+from semantic_exploration.sim.render import BACKENDS, Renderer
 
 RESULTS = Path(__file__).resolve().parent / "results" / "render.json"
 
@@ -64,8 +67,10 @@ def time_config(
         torch.cuda.reset_peak_memory_stats(device)
     times: list[float] = []
     cpu_times: list[float] = []
-    for i in range(repeats + 1):
-        index, poses = start_poses(buildings, batch, rng)
+    # Poses are drawn before the clock starts: numpy's pose sampling between renders would be timed as
+    # cache misses and as OpenBLAS worker threads still spinning on the second core.
+    inputs = [start_poses(buildings, batch, rng) for _ in range(repeats + 1)]
+    for i, (index, poses) in enumerate(inputs):
         if device.type == "cuda":
             torch.cuda.synchronize(device)
         start, cpu_start = time.perf_counter(), time.process_time()
@@ -97,6 +102,9 @@ def main() -> None:
     parser.add_argument("--device", default="cpu")
     parser.add_argument("--threads", type=int, nargs="+", default=[2], help="torch CPU thread counts to run")
     parser.add_argument("--compile", action="store_true", help="torch.compile the renderer's kernels")
+    parser.add_argument(
+        "--backends", nargs="+", default=["auto", "torch"], choices=BACKENDS, help="renderer backends to time"
+    )
     parser.add_argument("--out", type=Path, default=RESULTS)
     args = parser.parse_args()
     device = torch.device(args.device)
@@ -105,16 +113,19 @@ def main() -> None:
     configs = []
     for threads in args.threads:
         torch.set_num_threads(threads)
-        for size in (128, 257):
+        for backend, size in itertools.product(args.backends, (128, 257)):
             camera = CameraConfig(width=size, height=size)
-            renderer = Renderer(buildings, camera, device, compile_kernels=args.compile)
+            renderer = Renderer(buildings, camera, device, compile_kernels=args.compile, backend=backend)
+            used = "native" if renderer._kernel is not None else "torch"
+            if backend == "auto" and used == "torch" and "torch" in args.backends:
+                continue  # the kernel is unavailable here: the torch rows say it all
             for batch in (1, 64):
                 repeats = (5 if batch > 1 else 20) if args.quick else (20 if batch > 1 else 100)
                 timing = time_config(renderer, buildings, batch, repeats, rng, device)
-                result = {"threads": threads, "width": size, "height": size, **timing}
+                result = {"backend": used, "threads": threads, "width": size, "height": size, **timing}
                 configs.append(result)
                 print(
-                    f"{threads} threads {size}x{size} batch {batch:3d}: {result['fps_median']:8.1f} frames/s "
+                    f"{used:6s} {threads} threads {size}x{size} batch {batch:3d}: {result['fps_median']:8.1f} frames/s "
                     f"(median), {result['fps_best']:8.1f} best, {result['frames_per_cpu_s']:8.1f} per CPU-s, "
                     f"RSS +{result['max_rss_growth_mib']:.0f} MiB"
                 )

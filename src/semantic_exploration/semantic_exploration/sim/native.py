@@ -190,8 +190,10 @@ def pointer(tensor: torch.Tensor, ctype: type) -> ctypes._Pointer:
 
 
 _pool: ThreadPoolExecutor | None = None
-_MIN_CHUNK_RAYS = 32
-"""Fewest image columns given to one task (smaller chunks cost more in dispatch than they gain)."""
+_MIN_CHUNK_PIXELS = 1 << 17
+"""Fewest pixels given to one task: below this a hand-off to another thread (whose core torch's OpenMP
+workers may still be spinning on) costs more than it gains; measured on the 2-core VM, where one frame of
+257x257 still renders faster on one thread."""
 
 
 def render_columns(library: ctypes.CDLL, scene: Scene, batch: Batch) -> None:
@@ -200,7 +202,7 @@ def render_columns(library: ctypes.CDLL, scene: Scene, batch: Batch) -> None:
     global _pool
     threads = max(1, torch.get_num_threads())
     rays = batch.rays
-    chunks = max(1, min(threads * 4, rays // _MIN_CHUNK_RAYS)) if threads > 1 else 1
+    chunks = max(1, min(threads * 4, rays * scene.height // _MIN_CHUNK_PIXELS)) if threads > 1 else 1
     if chunks == 1:
         library.render_columns(ctypes.byref(scene), ctypes.byref(batch), 0, rays)
         return
