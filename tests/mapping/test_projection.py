@@ -130,14 +130,15 @@ def test_single_bright_pixel_lights_cells_at_its_ground_point(pitch_deg: float) 
     np.testing.assert_allclose(lit, tent * frame.observed[0].numpy(), atol=2e-4)
 
 
-def ground_homography(cam: CameraConfig, half_window: int, cell_m: float) -> np.ndarray:
-    """Window cell (col, row) -> pixel (u, v) for a robot at the origin with yaw 0 (col = forward, row = left)."""
+def ground_homography(cam: CameraConfig, first_row: int, first_col: int, cell_m: float) -> np.ndarray:
+    """Window cell (col, row) -> pixel (u, v) for a robot at the origin with yaw 0 (col = forward, row = left),
+    the window's first cell ``first_row``, ``first_col`` cells from the robot's."""
     p = math.radians(cam.pitch_deg)
     h = cam.mount_height_m
     ground_to_camera = np.array(
         [[0.0, -1.0, 0.0], [-math.sin(p), 0.0, h * math.cos(p)], [math.cos(p), 0.0, h * math.sin(p)]]
     )
-    cell_to_ground = np.array([[cell_m, 0.0, -half_window * cell_m], [0.0, cell_m, -half_window * cell_m], [0, 0, 1.0]])
+    cell_to_ground = np.array([[cell_m, 0.0, first_col * cell_m], [0.0, cell_m, first_row * cell_m], [0, 0, 1.0]])
     return cam.intrinsics() @ ground_to_camera @ cell_to_ground
 
 
@@ -150,7 +151,8 @@ def test_free_area_matches_opencv_homography_warp(pitch_deg: float) -> None:
     ours = (frame.confidence[0].numpy() > MAP.free_threshold).sum() * MAP.cell_m**2
 
     k = projector.window_cells
-    homography = ground_homography(cam, projector.half_window, MAP.cell_m)
+    robot_cell = (MAP.size_cells - 1) // 2  # the robot stands at the odom origin
+    homography = ground_homography(cam, int(frame.row0[0]) - robot_cell, int(frame.col0[0]) - robot_cell, MAP.cell_m)
     # Replicated border and the half-pixel rim: a pixel covers [centre - 0.5, centre + 0.5].
     warped = cv2.warpPerspective(
         image, homography, (k, k), flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP, borderMode=cv2.BORDER_REPLICATE
@@ -239,3 +241,41 @@ def test_simulated_floor_lands_where_the_depth_puts_it(pitch_deg: float) -> None
     true_cells = cell(true)[robot, pixel_v, pixel_u] + (MAP.size_cells - 1) // 2  # (col, row) = (x, y)
     lit_near = lit[robot, true_cells[:, 1] - frame.row0[robot], true_cells[:, 0] - frame.col0[robot]]
     assert float(lit_near.float().mean()) > 0.99
+
+
+def _on_full_map(frame, size: int) -> tuple[np.ndarray, np.ndarray]:
+    """The frame's evidence and observed cells pasted into [B, S, S] maps."""
+    batch, k = frame.confidence.shape[0], frame.confidence.shape[-1]
+    evidence, observed = np.zeros((batch, size, size), np.float32), np.zeros((batch, size, size), bool)
+    for b in range(batch):
+        rows = np.arange(k) + int(frame.row0[b])
+        cols = np.arange(k) + int(frame.col0[b])
+        r_in, c_in = (rows >= 0) & (rows < size), (cols >= 0) & (cols < size)
+        window = frame.evidence(size)[b].detach().numpy()[np.ix_(r_in, c_in)]
+        evidence[b][np.ix_(rows[r_in], cols[c_in])] = window
+        observed[b][np.ix_(rows[r_in], cols[c_in])] = frame.observed[b].numpy()[np.ix_(r_in, c_in)]
+    return evidence, observed
+
+
+@pytest.mark.parametrize("width", [64, 33, 80])
+def test_view_fitted_window_projects_exactly_what_the_centred_window_does(width: int) -> None:
+    cam = dataclasses.replace(LITE.camera, width=width, height=48)
+    map_cfg = dataclasses.replace(MAP, size_cells=301)
+    fitted, centred = FloorProjector(cam, map_cfg), FloorProjector(cam, map_cfg, fit_to_view=False)
+    assert fitted.window_cells < 0.8 * centred.window_cells
+    rng = np.random.default_rng(width)
+    yaws = np.concatenate([np.arange(8) * math.pi / 4, rng.uniform(-math.pi, math.pi, 24)])
+    xy = rng.uniform(-6.0, 6.0, (len(yaws), 2))  # some windows reach past the map's border
+    xy[:4] = np.round(xy[:4] / map_cfg.cell_m) * map_cfg.cell_m  # on cell centres
+    poses = torch.tensor(np.column_stack([xy, yaws]), dtype=torch.float32)
+    confidence = torch.rand((len(yaws), cam.height, cam.width), generator=torch.Generator().manual_seed(width))
+    a_evidence, a_observed = _on_full_map(fitted.project(confidence, poses), map_cfg.size_cells)
+    b_evidence, b_observed = _on_full_map(centred.project(confidence, poses), map_cfg.size_cells)
+    assert b_observed.sum() > 1000 * len(yaws)
+    np.testing.assert_array_equal(a_observed, b_observed)
+    np.testing.assert_array_equal(a_evidence, b_evidence)
+
+
+def test_pitched_camera_keeps_the_centred_window() -> None:
+    projector = FloorProjector(camera(20.0), MAP)
+    assert projector.window_cells == 2 * projector.half_window + 1

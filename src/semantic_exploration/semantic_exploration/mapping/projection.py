@@ -9,7 +9,11 @@ cells behind the camera, outside the image or beyond ``projection_range_m`` are 
 reported as a separate mask rather than as zero evidence.
 
 The cells form a square window aligned to the allocentric map (see :mod:`.grid`), so adding a frame into the
-map is plain index arithmetic.
+map is plain index arithmetic. For a level camera the window covers just the bounding box of the view's wedge
+(apex at the robot, the horizontal field of view, ``projection_range_m``): about half the cells of a window
+centred on the robot, with the same observed cells and bit-identical values, since every cell's offset from
+the robot's cell enters the arithmetic exactly as before. A pitched camera sees floor points beyond its
+horizontal field of view near the image's bottom corners, so its window stays centred on the robot.
 """
 
 from __future__ import annotations
@@ -91,17 +95,50 @@ class FloorProjector:
     operations and one ``grid_sample`` over B x K x K cells.
     """
 
-    def __init__(self, camera: CameraConfig, map_cfg: MapConfig) -> None:
+    def __init__(self, camera: CameraConfig, map_cfg: MapConfig, fit_to_view: bool = True) -> None:
+        """``fit_to_view=False`` keeps the window centred on the robot for any camera (the reference the
+        fitted window is tested against)."""
         self.camera = camera
         self.map_cfg = map_cfg
         # Cells up to range + half a cell away can hold a centre within range, whatever the sub-cell pose.
         self.half_window = math.ceil(map_cfg.projection_range_m / map_cfg.cell_m + 0.5)
         self.window_cells = 2 * self.half_window + 1
-        self._offsets_m = torch.arange(-self.half_window, self.half_window + 1, dtype=torch.float32) * map_cfg.cell_m
         self._body_to_image = _normalised_intrinsics(camera) @ ground_to_camera_matrix(camera)
         # A pixel covers [centre - 0.5, centre + 0.5], so the outer half-pixel rim is still inside the image.
         self._rim_u = 1.0 + 1.0 / max(camera.width - 1, 1)
         self._rim_v = 1.0 + 1.0 / max(camera.height - 1, 1)
+        # Half-angle of the horizontal view, rim included: lateral / forward of the outermost pixel edges.
+        widest = max(camera.cx + 0.5, camera.width - 0.5 - camera.cx) / camera.fx
+        self._half_fov = math.atan(widest)
+        self._fitted = False
+        if fit_to_view and camera.pitch_deg == 0.0 and self._half_fov < math.pi / 2:
+            # The wedge's bounding box is at most max(R, 2 R sin(half fov)) on a side at any heading;
+            # two cells of margin on each side absorb the rounding of the cell tests.
+            side_m = map_cfg.projection_range_m * max(1.0, 2.0 * math.sin(self._half_fov))
+            fitted = math.ceil(side_m / map_cfg.cell_m) + 5
+            if fitted < self.window_cells:
+                self.window_cells, self._fitted = fitted, True
+
+    def _window_start(self, yaw: torch.Tensor, to_centre_x: torch.Tensor, to_centre_y: torch.Tensor) -> torch.Tensor:
+        """[B, 2] (row, col) offset in cells of the window's first cell from the robot's cell."""
+        if not self._fitted:
+            return torch.full((len(yaw), 2), -self.half_window, dtype=torch.int64, device=yaw.device)
+        # The wedge's extreme points: the apex, the arc's two ends and the arc's crossings of the axes.
+        radius, half_fov = self.map_cfg.projection_range_m, self._half_fov
+        edges = torch.stack((yaw - half_fov, yaw + half_fov), dim=1)
+        axes = torch.arange(4, dtype=yaw.dtype, device=yaw.device) * (math.pi / 2)
+        off_axis = torch.remainder(axes[None, :] - yaw[:, None] + math.pi, 2 * math.pi) - math.pi
+        on_arc = off_axis.abs() <= half_fov
+        angles = torch.cat((edges, axes.expand(len(yaw), 4)), dim=1)
+        keep = torch.cat((torch.ones_like(edges, dtype=torch.bool), on_arc), dim=1)
+        points_x = torch.where(keep, radius * torch.cos(angles), 0.0)  # dropped points fall back to the apex
+        points_y = torch.where(keep, radius * torch.sin(angles), 0.0)
+        low_x, low_y = points_x.min(dim=1).values.clamp_max(0.0), points_y.min(dim=1).values.clamp_max(0.0)
+        # Offsets k of cell centres (to_centre + k * cell) from the robot, two cells of margin.
+        cell = self.map_cfg.cell_m
+        first_col = torch.floor((low_x - to_centre_x) / cell).long() - 2
+        first_row = torch.floor((low_y - to_centre_y) / cell).long() - 2
+        return torch.stack((first_row, first_col), dim=1)
 
     def project(self, confidence: torch.Tensor, pose: torch.Tensor) -> ProjectedFrame:
         """Project ``confidence`` [B, H, W] (floor probability in [0, 1]) seen from odom ``pose`` [B, 3]."""
@@ -126,11 +163,15 @@ class FloorProjector:
         homography = (self._body_to_image.to(device) @ offset_to_body).float()
 
         # Every quantity is affine in (dx, dy): one broadcast sum of a column term and a row term per cell.
-        offsets = self._offsets_m.to(device)
+        # Offsets are whole cells from the robot's cell, as float32 products k * cell whatever the window.
+        start = self._window_start(yaw, to_centre_x, to_centre_y)
+        cells = torch.arange(self.window_cells, device=device)
+        row_offsets = (start[:, 0, None] + cells).float() * self.map_cfg.cell_m
+        col_offsets = (start[:, 1, None] + cells).float() * self.map_cfg.cell_m
 
         def on_window(coefficients: torch.Tensor) -> torch.Tensor:
-            column_term = coefficients[:, 0, None] * offsets + coefficients[:, 2, None]
-            return (coefficients[:, 1, None] * offsets)[:, :, None] + column_term[:, None, :]
+            column_term = coefficients[:, 0, None] * col_offsets + coefficients[:, 2, None]
+            return (coefficients[:, 1, None] * row_offsets)[:, :, None] + column_term[:, None, :]
 
         depth = on_window(homography[:, 2])
         in_front = depth > _MIN_DEPTH_M
@@ -139,7 +180,7 @@ class FloorProjector:
         grid_u, grid_v = grid[..., 0], grid[..., 1]
         torch.div(on_window(homography[:, 0]), depth, out=grid_u)
         torch.div(on_window(homography[:, 1]), depth, out=grid_v)
-        cell_dx, cell_dy = to_centre_x.float()[:, None] + offsets, to_centre_y.float()[:, None] + offsets
+        cell_dx, cell_dy = to_centre_x.float()[:, None] + col_offsets, to_centre_y.float()[:, None] + row_offsets
         in_range = cell_dy.square()[:, :, None] + cell_dx.square()[:, None, :] <= self.map_cfg.projection_range_m**2
         in_image = (grid_u.abs() <= self._rim_u) & (grid_v.abs() <= self._rim_v)
         observed = in_front & in_range & in_image
@@ -149,6 +190,6 @@ class FloorProjector:
         return ProjectedFrame(
             confidence=torch.where(observed, sampled[:, 0], 0.0),
             observed=observed,
-            row0=centre_row - self.half_window,
-            col0=centre_col - self.half_window,
+            row0=centre_row + start[:, 0],
+            col0=centre_col + start[:, 1],
         )
