@@ -117,14 +117,17 @@ def build_segmenter(cfg: NetworkConfig, generator: torch.Generator | None = None
         )
     else:
         raise ValueError(f"unknown seg_backbone {cfg.seg_backbone!r}; expected 'resnet50' or 'lite'")
-    return SegmentationNet(backbone, cfg.aspp_channels, cfg.aspp_rates, cfg.num_classes, generator)
+    net = SegmentationNet(backbone, cfg.aspp_channels, cfg.aspp_rates, cfg.num_classes, generator)
+    # NHWC, like the RGB frames it reads: oneDNN's CPU convolutions run a quarter to a third faster so.
+    return net.to(memory_format=torch.channels_last)
 
 
 def rgb_to_input(rgb: torch.Tensor) -> torch.Tensor:
-    """uint8 RGB [B, H, W, 3] -> float [B, 3, H, W] in [0, 1]: the one conversion of training and ROS."""
+    """uint8 RGB [B, H, W, 3] -> float [B, 3, H, W] in [0, 1], channels-last in memory (as the segmenter's
+    weights are): the one conversion of training and ROS."""
     if rgb.dtype != torch.uint8 or rgb.dim() != 4 or rgb.shape[-1] != 3:
         raise ValueError(f"expected uint8 [B, H, W, 3], got {rgb.dtype} {tuple(rgb.shape)}")
-    return rgb.permute(0, 3, 1, 2).float().div_(255.0).contiguous()
+    return rgb.permute(0, 3, 1, 2).float().div_(255.0).contiguous(memory_format=torch.channels_last)
 
 
 def floor_confidence(logits: torch.Tensor) -> torch.Tensor:
