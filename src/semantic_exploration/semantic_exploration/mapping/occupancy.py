@@ -61,6 +61,9 @@ def encode_bem(bem: ArrayLike, bumped: ArrayLike) -> ArrayLike:
 
 def decode_bem(codes: ArrayLike) -> tuple[ArrayLike, ArrayLike]:
     """(free, occupied) bool masks of int8 OccupancyGrid values; anything else is unknown."""
+    if not isinstance(codes, torch.Tensor):  # numpy: no copy of a read-only message buffer, 20x faster
+        values = np.asarray(codes)
+        return values == FREE, values == OCCUPIED
     values = _to_tensor(codes)
     return _like(values == FREE, codes), _like(values == OCCUPIED, codes)  # type: ignore[return-value]
 
