@@ -22,7 +22,9 @@ from semantic_exploration.mapping.occupancy import (
     decode_bem,
     encode_aem,
     encode_bem,
+    known_window,
     map_origin_xy,
+    paste_window,
     policy_input,
 )
 
@@ -128,3 +130,14 @@ def test_published_crop_shows_the_map_in_place() -> None:
     xy = grid_cell_xy(origin, map_cfg.cell_m, int(row), int(col))
     assert np.abs(xy - np.array([0.15, 0.30])).max() <= map_cfg.cell_m
     assert torch.equal(crop_to_grid_rows(crop_to_grid_rows(crop)), crop)
+
+
+def test_known_window_is_the_bounding_box_of_known_cells() -> None:
+    free, bumped = np.zeros((41, 41), bool), np.zeros((41, 41), bool)
+    assert known_window(free, bumped) == (slice(20, 21), slice(20, 21))  # nothing known: the start cell
+    free[10:15, 22:30] = True
+    bumped[16, 5] = True
+    rows, cols = known_window(free, bumped)
+    assert (rows, cols) == (slice(10, 17), slice(5, 30))
+    codes = encode_bem(free, bumped)
+    np.testing.assert_array_equal(paste_window(codes[rows, cols], rows.start, cols.start, 41), codes)

@@ -7,6 +7,7 @@ import pytest
 from builtin_interfaces.msg import Time
 
 from semantic_exploration.config import LITE
+from semantic_exploration.mapping.occupancy import window_origin_xy
 from semantic_exploration.ros import convert
 
 HEADER = convert.header(Time(sec=3, nanosec=7), "camera_optical_frame")
@@ -62,6 +63,42 @@ def test_occupancy_grid_round_trip() -> None:
     np.testing.assert_array_equal(convert.array_from_occupancy_grid(msg, (6, 9)), data)
     with pytest.raises(convert.BadMessage, match="expected"):
         convert.array_from_occupancy_grid(msg, (9, 6))
+
+
+@pytest.mark.parametrize(
+    "window", [(slice(0, 641), slice(0, 641)), (slice(300, 341), slice(310, 388)), (slice(5, 6), slice(7, 8))]
+)
+def test_map_window_round_trip(window: tuple[slice, slice]) -> None:
+    map_cfg = LITE.map
+    codes = np.random.default_rng(4).choice(np.array([-1, 0, 100], np.int8), (map_cfg.size_cells,) * 2)
+    rows, cols = window
+    origin = (*window_origin_xy(map_cfg, rows.start, cols.start), 0.0)
+    msg = convert.occupancy_grid_msg(codes[rows, cols], map_cfg.cell_m, origin, HEADER)
+    part, row0, col0 = convert.map_window_from_grid(msg, map_cfg)
+    assert (row0, col0) == (rows.start, cols.start)
+    np.testing.assert_array_equal(part, codes[rows, cols])
+    full = convert.full_map_from_grid(msg, map_cfg)
+    np.testing.assert_array_equal(full[rows, cols], codes[rows, cols])
+    outside = np.ones(full.shape, bool)
+    outside[rows, cols] = False
+    assert (full[outside] == -1).all()
+
+
+@pytest.mark.parametrize(
+    ("resolution", "origin", "shape", "error"),
+    [
+        (0.1, (0.0, 0.0, 0.0), (4, 4), "resolution"),
+        (0.05, (0.0, 0.0, 0.3), (4, 4), "rotated"),
+        (0.05, (0.012, 0.0, 0.0), (4, 4), "corner"),
+        (0.05, (15.0, 0.0, 0.0), (4, 40), "outside"),
+        (0.05, (-17.0, 0.0, 0.0), (4, 4), "outside"),
+    ],
+)
+def test_map_window_rejects_grids_that_are_no_window_of_the_map(resolution, origin, shape, error) -> None:
+    x, y = window_origin_xy(LITE.map, 320, 320)
+    msg = convert.occupancy_grid_msg(np.zeros(shape, np.int8), resolution, (x + origin[0], y, origin[2]), HEADER)
+    with pytest.raises(convert.BadMessage, match=error):
+        convert.map_window_from_grid(msg, LITE.map)
 
 
 def test_camera_info_matches_the_camera() -> None:

@@ -98,7 +98,7 @@ def run_graph(tmp_path: Path) -> tuple[list[int | None], np.ndarray, list[Explor
     bag = tmp_path / "bag"
     actions = [action_from_twist(t.linear.x, t.linear.y, t.angular.z) for t in recorded(bag, "/cmd_vel", Twist)]
     maps = recorded(bag, "/map", OccupancyGrid)
-    free, _ = decode_bem(convert.array_from_occupancy_grid(maps[-1]))
+    free, _ = decode_bem(convert.full_map_from_grid(maps[-1], with_overrides(LITE, OVERRIDES).map))
     return actions, free, recorded(bag, "/exploration/status", ExplorationStatus)
 
 

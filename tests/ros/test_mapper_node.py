@@ -65,10 +65,13 @@ def test_maps_match_the_library_and_bad_input_is_dropped(ros: Harness) -> None:
             expected, _, policy_input = agent.map_step(
                 expected, torch.from_numpy(confidence)[None], torch.from_numpy(pose)[None], move
             )
-        np.testing.assert_array_equal(
-            convert.array_from_occupancy_grid(maps[index]),
-            encode_bem(expected.bem[0].numpy(), expected.bumped[0].numpy()),
-        )
+        expected_codes = encode_bem(expected.bem[0].numpy(), expected.bumped[0].numpy())
+        np.testing.assert_array_equal(convert.full_map_from_grid(maps[index], PRESET.map), expected_codes)
+        # /map carries just the window of known cells: nothing known lies outside it.
+        window, row0, col0 = convert.map_window_from_grid(maps[index], PRESET.map)
+        known = np.argwhere(expected_codes != -1)
+        assert (known.min(0) == (row0, col0)).all()
+        assert (known.max(0) + 1 == np.array([row0, col0]) + window.shape).all()
         np.testing.assert_array_equal(
             convert.array_from_occupancy_grid(aems[index]), encode_aem(expected.aem[0].numpy(), 40.0)
         )

@@ -8,6 +8,7 @@ from ros_harness import TINY, Harness
 from sensor_msgs.msg import CameraInfo, Image
 
 from semantic_exploration.actions import Action, twist_of_action
+from semantic_exploration.mapping.occupancy import known_window, map_origin_xy, window_origin_xy
 from semantic_exploration.ros import convert, qos
 from semantic_exploration.sim.score import score_odom_map
 from sim_node.node import SimNode
@@ -56,10 +57,19 @@ def test_lockstep_episode(ros: Harness) -> None:
     np.testing.assert_allclose(convert.pose_from_odometry(odoms[1])[2], np.pi / 2, atol=1e-9)
 
     # A map for frame 1: scored against ground truth and reported with that frame's stamp.
-    size = sim.preset.map.size_cells
+    map_cfg = sim.preset.map
+    size = map_cfg.size_cells
     grid = np.full((size, size), -1, np.int8)
-    grid[size // 2 - 5 : size // 2 + 5, size // 2 - 5 : size // 2 + 5] = 0
-    map_pub.publish(convert.occupancy_grid_msg(grid, 0.05, (0.0, 0.0, 0.0), feedback[1].header))
+    grid[size // 2 - 5 : size // 2 + 5, size // 2 - 3 : size // 2 + 7] = 0
+    # Off the map's cell corners or at another resolution: not scored, with a warning.
+    map_pub.publish(convert.occupancy_grid_msg(grid, 0.05, (0.01, 0.0, 0.0), feedback[1].header))
+    map_pub.publish(convert.occupancy_grid_msg(grid, 0.1, (*map_origin_xy(map_cfg), 0.0), feedback[1].header))
+    ros.spin_for(0.3)
+    assert not statuses
+    # The known window only, as mapper_node sends it: scored as the whole map would be.
+    rows, cols = known_window(grid == 0, np.zeros_like(grid, bool))
+    origin = (*window_origin_xy(map_cfg, rows.start, cols.start), 0.0)
+    map_pub.publish(convert.occupancy_grid_msg(grid[rows, cols], 0.05, origin, feedback[1].header))
     assert ros.spin_until(lambda: len(statuses) == 1)
     expected = score_odom_map(grid == 0, 0.05, np.asarray(sim.info["start_pose"][0]), sim.env.building_of(0))
     assert statuses[0].step == 1 and statuses[0].score_m2 == np.float32(expected.score_m2)
@@ -72,7 +82,7 @@ def test_lockstep_episode(ros: Harness) -> None:
     assert feedback[2].episode_end and feedback[2].step == 2
     ros.spin_for(0.2)
     assert len(feedback) == 3
-    map_pub.publish(convert.occupancy_grid_msg(grid, 0.05, (0.0, 0.0, 0.0), feedback[2].header))
+    map_pub.publish(convert.occupancy_grid_msg(grid, 0.05, (*map_origin_xy(map_cfg), 0.0), feedback[2].header))
     assert ros.spin_until(lambda: len(feedback) == 4)
     assert feedback[3].episode_start and feedback[3].episode == 1 and feedback[3].step == 0
     assert ros.spin_until(lambda: len(statuses) == 2)

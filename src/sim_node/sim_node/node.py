@@ -229,17 +229,17 @@ class SimNode(Node):
     # -- scoring -------------------------------------------------------------------------------------
     def on_map(self, msg: OccupancyGrid) -> None:
         stamp_ns = convert.stamp_ns(msg.header.stamp)
-        frame = self.frames.pop(stamp_ns, None)
+        frame = self.frames.get(stamp_ns)
         if frame is None:
             return  # a map this sim did not cause (e.g. a latched one from an earlier run)
-        size = self.preset.map.size_cells
         try:
-            grid = convert.array_from_occupancy_grid(msg, (size, size))
+            grid, row0, col0 = convert.map_window_from_grid(msg, self.preset.map)
         except convert.BadMessage as error:
             self.get_logger().warning(f"/map: {error}; not scored")
-            return
+            return  # the frame still waits for a good map
+        del self.frames[stamp_ns]
         free, _ = decode_bem(grid)
-        score = frame.scorer.score(free)
+        score = frame.scorer.score(free, row0, col0)
         status = ExplorationStatus(header=msg.header, episode=frame.episode, step=frame.step)
         status.collisions = self.collisions
         status.explored_free_area_m2 = float(score.correct_m2)

@@ -41,33 +41,35 @@ def map_picture(
     Ground-truth free space is light grey and walls dark; BEM cells that are truly free are green, the
     falsely-free ones red; the trajectory is a blue line from a yellow start dot.
     """
-    size = bem_free.shape[0]
-    rows, cols = np.mgrid[0:size, 0:size]
+    height, width = bem_free.shape
+    # The picture spans the free cells and the trajectory with a margin; ``bem_free`` may be a window of
+    # the map (as /map is), so the picture can reach past it (unknown there).
+    traj_cells = np.floor((trajectory_xy - np.asarray(map_origin_xy)) / cell_m).astype(int)
+    free_rows, free_cols = np.nonzero(bem_free)
+    ys = np.concatenate([free_rows, traj_cells[:, 1]]) if len(free_rows) + len(traj_cells) else np.zeros(1, int)
+    xs = np.concatenate([free_cols, traj_cells[:, 0]]) if len(free_cols) + len(traj_cells) else np.zeros(1, int)
+    pad = int(margin_m / cell_m)
+    r0, r1, c0, c1 = ys.min() - pad, ys.max() + pad + 1, xs.min() - pad, xs.max() + pad + 1
+    rows, cols = np.mgrid[r0:r1, c0:c1]
     centres = np.stack(
         [map_origin_xy[0] + (cols.ravel() + 0.5) * cell_m, map_origin_xy[1] + (rows.ravel() + 0.5) * cell_m], axis=1
     )
-    image = np.empty((size, size, 3), dtype=np.uint8)
-    image[:] = GT_UNKNOWN
-    truly_free = np.zeros(size * size, dtype=bool)
+    crop = np.empty((*rows.shape, 3), dtype=np.uint8)
+    crop[:] = GT_UNKNOWN
+    truly_free = np.zeros(rows.size, dtype=bool)
     if ground_truth is not None:
         data, resolution, origin = ground_truth
-        gt = lookup_grid(data, resolution, origin, centres, outside=-1).reshape(size, size)
-        image[gt == 0] = GT_FREE
-        image[gt == 100] = GT_OCCUPIED
+        gt = lookup_grid(data, resolution, origin, centres, outside=-1).reshape(rows.shape)
+        crop[gt == 0] = GT_FREE
+        crop[gt == 100] = GT_OCCUPIED
         truly_free = (gt == 0).ravel()
-    free = bem_free.ravel()
-    flat = image.reshape(-1, 3)
+    inside = (rows >= 0) & (rows < height) & (cols >= 0) & (cols < width)
+    free = np.zeros(rows.shape, dtype=bool)
+    free[inside] = bem_free[rows[inside], cols[inside]]
+    free = free.ravel()
+    flat = crop.reshape(-1, 3)
     flat[free & truly_free] = CORRECT_FREE
     flat[free & ~truly_free] = FALSE_FREE
-    # Crop to the explored area (and the trajectory), with a margin.
-    interesting = free.reshape(size, size)
-    traj_cells = np.floor((trajectory_xy - np.asarray(map_origin_xy)) / cell_m).astype(int)
-    ys = np.concatenate([np.nonzero(interesting)[0], traj_cells[:, 1]])
-    xs = np.concatenate([np.nonzero(interesting)[1], traj_cells[:, 0]])
-    pad = int(margin_m / cell_m)
-    r0, r1 = max(ys.min() - pad, 0), min(ys.max() + pad + 1, size)
-    c0, c1 = max(xs.min() - pad, 0), min(xs.max() + pad + 1, size)
-    crop = image[r0:r1, c0:c1]
     crop = cv2.resize(crop, None, fx=pixels_per_cell, fy=pixels_per_cell, interpolation=cv2.INTER_NEAREST)
     points = ((traj_cells - [c0, r0]) * pixels_per_cell + pixels_per_cell // 2).astype(np.int32)
     crop = np.ascontiguousarray(crop)

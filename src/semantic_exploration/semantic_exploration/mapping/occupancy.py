@@ -103,6 +103,30 @@ def map_origin_xy(map_cfg: MapConfig) -> tuple[float, float]:
     return corner, corner
 
 
+def known_window(bem: np.ndarray, bumped: np.ndarray) -> tuple[slice, slice]:
+    """(rows, cols) of the smallest window of [S, S] maps that holds every known (free or bumped) cell; the
+    centre cell, where the episode started, while none is known. /map carries only this window."""
+    known = np.asarray(bem, bool) | np.asarray(bumped, bool)
+    rows, cols = np.flatnonzero(known.any(axis=1)), np.flatnonzero(known.any(axis=0))
+    if rows.size == 0:
+        centre_row, centre_col = known.shape[0] // 2, known.shape[1] // 2
+        return slice(centre_row, centre_row + 1), slice(centre_col, centre_col + 1)
+    return slice(int(rows[0]), int(rows[-1]) + 1), slice(int(cols[0]), int(cols[-1]) + 1)
+
+
+def window_origin_xy(map_cfg: MapConfig, row0: int, col0: int) -> tuple[float, float]:
+    """OccupancyGrid origin of the window of the allocentric map whose first cell is [row0, col0]."""
+    corner_x, corner_y = map_origin_xy(map_cfg)
+    return corner_x + col0 * map_cfg.cell_m, corner_y + row0 * map_cfg.cell_m
+
+
+def paste_window(codes: np.ndarray, row0: int, col0: int, size: int) -> np.ndarray:
+    """int8 [S, S] map codes, unknown except for the window ``codes`` placed at [row0, col0]."""
+    full = np.full((size, size), UNKNOWN, dtype=np.int8)
+    full[row0 : row0 + codes.shape[0], col0 : col0 + codes.shape[1]] = codes
+    return full
+
+
 def crop_grid_geometry(
     pose: tuple[float, float, float] | np.ndarray, crop_cells: int, scale: int, cell_m: float
 ) -> tuple[float, float, float]:

@@ -15,7 +15,8 @@ from nav_msgs.msg import OccupancyGrid, Odometry
 from sensor_msgs.msg import CameraInfo, Image
 from std_msgs.msg import Header
 
-from semantic_exploration.config import CameraConfig
+from semantic_exploration.config import CameraConfig, MapConfig
+from semantic_exploration.mapping.occupancy import map_origin_xy, paste_window
 
 
 class BadMessage(ValueError):
@@ -147,6 +148,36 @@ def array_from_occupancy_grid(msg: OccupancyGrid, shape: tuple[int, int] | None 
     raw = msg.data
     buffer = raw.tobytes() if hasattr(raw, "tobytes") else bytes(np.asarray(raw, dtype=np.int8))
     return np.frombuffer(buffer, dtype=np.int8).reshape(rows, cols)
+
+
+def map_window_from_grid(msg: OccupancyGrid, map_cfg: MapConfig) -> tuple[np.ndarray, int, int]:
+    """(int8 codes [rows, cols], row0, col0) of an OccupancyGrid that shows a window of the allocentric map
+    (as /map does): the grid must be axis-aligned, of the map's resolution, on its cell boundaries and inside
+    it (the whole map is the window at [0, 0])."""
+    size, cell_m, map_origin = map_cfg.size_cells, map_cfg.cell_m, map_origin_xy(map_cfg)
+    info = msg.info
+    if not math.isclose(info.resolution, cell_m, rel_tol=1e-6):
+        raise BadMessage(f"grid resolution is {info.resolution} m, expected {cell_m} m")
+    yaw = yaw_of_quaternion(info.origin.orientation)
+    if abs(yaw) > 1e-6:
+        raise BadMessage(f"grid is rotated by {yaw:.4f} rad; the map's grids are axis-aligned")
+    col = (info.origin.position.x - map_origin[0]) / cell_m
+    row = (info.origin.position.y - map_origin[1]) / cell_m
+    col0, row0 = round(col), round(row)
+    if abs(col - col0) > 1e-3 or abs(row - row0) > 1e-3:
+        origin = (info.origin.position.x, info.origin.position.y)
+        raise BadMessage(f"grid origin {origin} is not on a corner of the map's cells")
+    if row0 < 0 or col0 < 0 or row0 + info.height > size or col0 + info.width > size:
+        raise BadMessage(
+            f"grid of {info.width}x{info.height} cells at cell ({row0}, {col0}) reaches outside the {size}x{size} map"
+        )
+    return array_from_occupancy_grid(msg), row0, col0
+
+
+def full_map_from_grid(msg: OccupancyGrid, map_cfg: MapConfig) -> np.ndarray:
+    """int8 codes [S, S] of the whole map, from an OccupancyGrid of a window of it (unknown elsewhere)."""
+    codes, row0, col0 = map_window_from_grid(msg, map_cfg)
+    return paste_window(codes, row0, col0, map_cfg.size_cells)
 
 
 def pose_stamped(pose_xyyaw: np.ndarray, msg_header: Header) -> PoseStamped:

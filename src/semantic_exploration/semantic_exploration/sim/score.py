@@ -62,12 +62,18 @@ class OdomMapScorer:
         self.truly_free = gt_free_at(building, world).reshape(size, size)
         self.cell_area_m2 = cell_m * cell_m
 
-    def score(self, free: np.ndarray) -> ScoreResult:
-        """Score a bool [S, S] odom-frame map of free cells."""
+    def score(self, free: np.ndarray, row0: int = 0, col0: int = 0) -> ScoreResult:
+        """Score a bool odom-frame map of free cells: the whole [S, S] map, or the window of it whose first
+        cell is [row0, col0] (every cell outside it unknown)."""
         free = np.asarray(free, dtype=bool)
-        if free.shape != self.truly_free.shape:
-            raise ValueError(f"the map must be {list(self.truly_free.shape)}, got {list(free.shape)}")
-        correct_cells = int(np.count_nonzero(free & self.truly_free))
+        rows, cols = free.shape
+        size_rows, size_cols = self.truly_free.shape
+        if row0 < 0 or col0 < 0 or row0 + rows > size_rows or col0 + cols > size_cols:
+            raise ValueError(
+                f"a {rows}x{cols} window at [{row0}, {col0}] does not fit the {size_rows}x{size_cols} map"
+            )
+        truly_free = self.truly_free[row0 : row0 + rows, col0 : col0 + cols]
+        correct_cells = int(np.count_nonzero(free & truly_free))
         correct = correct_cells * self.cell_area_m2
         false = (int(np.count_nonzero(free)) - correct_cells) * self.cell_area_m2
         return ScoreResult(correct, false, correct - false)
