@@ -95,11 +95,14 @@ def backward_profile(threads: int, num_envs: int) -> dict[str, float]:
 
 
 def mapping_breakdown(threads: int, num_envs: int, repeats: int = 5) -> dict[str, float]:
-    """ms per env step of each part of the ``projection_maps`` stage for lite, forward and forward + backward."""
-    from semantic_exploration.agent import build_agent
+    """ms per env step of each part of the ``projection_maps`` stage for lite, as ``ExplorationAgent.map_step``
+    runs them in training (maps updated in place without autograd, the gradient through this frame's window
+    crops), forward and, for the differentiable parts, forward + backward."""
+    from semantic_exploration.agent import MoveReport, build_agent
     from semantic_exploration.config import LITE
     from semantic_exploration.mapping.crops import egocentric_crops
-    from semantic_exploration.mapping.maps import MapState, reset_maps, update_maps
+    from semantic_exploration.mapping.maps import update_maps
+    from semantic_exploration.mapping.occupancy import policy_input
 
     torch.set_num_threads(threads)
     agent = build_agent(LITE)
@@ -108,27 +111,38 @@ def mapping_breakdown(threads: int, num_envs: int, repeats: int = 5) -> dict[str
     poses[:, 0] = torch.arange(num_envs) * LITE.robot.step_m
     poses[:, 2] = (torch.arange(num_envs) % 4) * LITE.robot.turn_rad
     no = torch.zeros(num_envs, dtype=torch.bool)
+    move = MoveReport(torch.zeros(num_envs, dtype=torch.long), no, no)
     maps = agent.init_maps(num_envs)
-    aem = maps.aem.clone().requires_grad_()
+    frame = agent.projector.project(confidence, poses)
 
-    def project() -> torch.Tensor:
-        return agent.projector.project(confidence, poses).confidence
+    def update() -> None:
+        with torch.no_grad():
+            update_maps(maps, frame.detached(), poses, no, no, poses, LITE.robot, LITE.map, in_place=True)
 
-    def update() -> torch.Tensor:
-        frame = agent.projector.project(confidence.detach(), poses)
-        return update_maps(MapState(aem, maps.bem, maps.bumped), frame, poses, no, no, poses, LITE.robot, LITE.map)[
-            0
-        ].aem
+    def window_crops() -> torch.Tensor:
+        evidence = frame.evidence(LITE.map.size_cells)
+        return egocentric_crops(evidence, poses, LITE.map, origin=(frame.row0, frame.col0))
+
+    crops = window_crops().detach()
+
+    def aem_crops() -> None:
+        with torch.no_grad():
+            egocentric_crops(maps.aem, poses, LITE.map)
 
     parts = {
-        "project": project,
-        "reset_maps (no robot resetting)": lambda: reset_maps(MapState(aem, maps.bem, maps.bumped), no).aem,
-        "update_maps": update,
-        "egocentric_crops": lambda: egocentric_crops(aem, poses, LITE.map),
+        "project": (lambda: agent.projector.project(confidence, poses).confidence, True),
+        "update_maps (in place)": (update, False),
+        "egocentric_crops of the AEM": (aem_crops, False),
+        "window crops of the frame": (window_crops, True),
+        "policy_input": (lambda: policy_input(crops, LITE.map.aem_saturation), False),
+        "map_step (all of the stage)": (lambda: agent.map_step(maps, confidence, poses, move)[2], True),
     }
     result = {}
-    for name, part in parts.items():
-        for label, run in (("forward", part), ("forward+backward", lambda p=part: p().sum().backward())):
+    for name, (part, differentiable) in parts.items():
+        runs = [("forward", part)]
+        if differentiable:
+            runs.append(("forward+backward", lambda p=part: p().sum().backward()))
+        for label, run in runs:
             run()
             started = time.perf_counter()
             for _ in range(repeats):

@@ -143,3 +143,30 @@ def test_lattice_poses_take_the_sliced_path_and_agree_with_sampling(quarter_turn
     with mock.patch.object(crops_module, "_grid_aligned", lambda *args: None):
         sampled = egocentric_crops(aem, pose, MAP)
     torch.testing.assert_close(sliced, sampled, rtol=0, atol=1e-5)
+
+
+@pytest.mark.parametrize("scale", [1, 3, 5])
+def test_crops_of_a_window_equal_crops_of_the_map_it_is_pasted_into(scale: int) -> None:
+    map_cfg = dataclasses.replace(MAP, crop_scales=(scale,))
+    window = 47
+    generator = torch.Generator().manual_seed(scale)
+    evidence = torch.rand((4, window, window), generator=generator)
+    # Windows ahead of, around and beside the robots, one reaching past the map's edge.
+    row0 = torch.tensor([CENTRE - 5, CENTRE - 23, 150, -20])
+    col0 = torch.tensor([CENTRE + 1, CENTRE - 23, CENTRE - 60, 3])
+    cells = [(CENTRE, CENTRE), (CENTRE + 2, CENTRE - 7), (CENTRE + 30, CENTRE - 40), (5, 8)]
+    pose = torch.tensor(
+        [[(c - CENTRE) * MAP.cell_m, (r - CENTRE) * MAP.cell_m, k * math.pi / 2] for k, (r, c) in enumerate(cells)]
+    )
+    full = torch.zeros((4, MAP.size_cells, MAP.size_cells))
+    for b in range(4):
+        for i in range(window):
+            for j in range(window):
+                r, c = int(row0[b]) + i, int(col0[b]) + j
+                if 0 <= r < MAP.size_cells and 0 <= c < MAP.size_cells:
+                    full[b, r, c] = evidence[b, i, j]
+                else:  # as ProjectedFrame.evidence: nothing outside the map
+                    evidence[b, i, j] = 0.0
+    of_window = egocentric_crops(evidence, pose, map_cfg, origin=(row0, col0))
+    assert torch.equal(of_window, egocentric_crops(full, pose, map_cfg))
+    assert of_window.abs().sum() > 0

@@ -99,6 +99,14 @@ def _grid_aligned(
     return rows, cols, [t % 4 for t in quarter_turns]
 
 
+def _blocks_inside(start: int, size: int, crop_cells: int, scale: int) -> tuple[int, int]:
+    """The crop's blocks [lo, hi) along one axis that overlap map cells 0 .. size - 1, for a crop whose first
+    cell is ``start`` (blocks of ``scale`` cells)."""
+    lo = min(max(-start, 0) // scale, crop_cells)
+    hi = max(min(-(-(size - start) // scale), crop_cells), lo)
+    return lo, hi
+
+
 def _aligned_crops(
     maps: torch.Tensor, rows: list[int], cols: list[int], quarter_turns: list[int], crop_cells: int, scale: int
 ) -> torch.Tensor:
@@ -113,15 +121,26 @@ def _aligned_crops(
     # batch of maps, so a rollout's backward grew with the square of the batch.
     for robot_map, row, col, turns in zip(maps.unbind(0), rows, cols, quarter_turns, strict=True):
         top, left = row - half, col - half
-        bottom, right = top + 2 * half + 1, left + 2 * half + 1
-        row_lo, col_lo = min(max(top, 0), size_rows), min(max(left, 0), size_cols)
-        row_hi, col_hi = max(min(bottom, size_rows), row_lo), max(min(right, size_cols), col_lo)
-        window = robot_map[row_lo:row_hi, col_lo:col_hi]
-        if window.numel() == 0:  # entirely off the map
-            window = maps.new_zeros((2 * half + 1, 2 * half + 1))
-        elif window.shape != (2 * half + 1, 2 * half + 1):  # reaches past the map: outside reads as 0
-            window = F.pad(window, (col_lo - left, right - col_hi, row_lo - top, bottom - row_hi))
-        pooled = F.avg_pool2d(window[None, None], scale)[0, 0] if scale > 1 else window
+        row_lo, row_hi = _blocks_inside(top, size_rows, crop_cells, scale)
+        col_lo, col_hi = _blocks_inside(left, size_cols, crop_cells, scale)
+        if row_lo == row_hi or col_lo == col_hi:  # entirely off the map
+            pooled = maps.new_zeros((crop_cells, crop_cells))
+        else:
+            # Pool only the blocks that overlap the map (outside reads as 0): for a window of one frame's
+            # evidence a fraction of the crop. Every block sums its cells in the same order as when pooling
+            # the zero-padded crop, so the values are the same bits.
+            first_row, last_row = top + row_lo * scale, top + row_hi * scale
+            first_col, last_col = left + col_lo * scale, left + col_hi * scale
+            rows_in = slice(max(first_row, 0), min(last_row, size_rows))
+            window = robot_map[rows_in, max(first_col, 0) : min(last_col, size_cols)]
+            margins = (
+                max(-first_col, 0), max(last_col - size_cols, 0), max(-first_row, 0), max(last_row - size_rows, 0)
+            )
+            if any(margins):
+                window = F.pad(window, margins)
+            pooled = F.avg_pool2d(window[None, None], scale)[0, 0] if scale > 1 else window
+            if pooled.shape != (crop_cells, crop_cells):
+                pooled = F.pad(pooled, (col_lo, crop_cells - col_hi, row_lo, crop_cells - row_hi))
         # pooled is indexed [north, east]: transposed it is [east, north], i.e. [ahead, left] at yaw 0 with
         # ahead growing downwards; half a turn puts ahead at row 0 and left at column 0, each quarter turn
         # of the robot takes one quarter turn back.
