@@ -186,3 +186,25 @@ def test_mapped_crops_follow_lattice_turns_exactly() -> None:
     after = egocentric_crops(state.aem, pose + torch.tensor([[0.0, 0.0, math.pi / 2]]), MAP)
     assert torch.equal(after, torch.rot90(before, k=-1, dims=(-2, -1)))
     assert float(before[0, 0, 16, 16]) >= MAP.visit_bonus  # the robot's own cell carries its visit bonus
+
+
+def test_in_place_update_gives_the_out_of_place_maps() -> None:
+    projector = FloorProjector(CAMERA, MAP)
+    generator = torch.Generator().manual_seed(11)
+    batch = 5
+    copy, shared = init_maps(batch, MAP), init_maps(batch, MAP)
+    for t in range(6):
+        # Robots wander, one towards the map's edge so its window reaches past it.
+        pose = torch.rand((batch, 3), generator=generator) * torch.tensor([3.0, 3.0, 2 * math.pi]) - 1.5
+        pose[0, :2] = torch.tensor([4.6, -4.7]) + 0.1 * t
+        frame = projector.project(torch.rand((batch, CAMERA.height, CAMERA.width), generator=generator), pose)
+        moved = torch.rand(batch, generator=generator) < 0.5
+        collided = ~moved & (torch.rand(batch, generator=generator) < 0.7)
+        attempted = pose + torch.tensor([0.4, 0.0, 0.0])
+        args = (frame, pose, moved, collided, attempted, ROBOT, MAP)
+        copy, newly_copy = update_maps(copy, *args)
+        shared, newly_shared = update_maps(shared, *args, in_place=True)
+        assert torch.equal(newly_copy, newly_shared)
+        for name in ("aem", "bem", "bumped"):
+            assert torch.equal(getattr(copy, name), getattr(shared, name)), name
+    assert copy.bem.sum() > 100 and copy.bumped.any()

@@ -152,13 +152,14 @@ def update_maps(
     not_reached = ~_within(target, xy, robot_cfg.radius_m, map_cfg)
     hit = under_target & not_reached & target.in_map & collided.to(device)[:, None]
 
+    if in_place:
+        return _update_in_place(
+            state, frame, evidence.view_as(frame.confidence), valid, here, visited, target, hit, map_cfg
+        )
     # Out of place for the frame (autograd may hold the old map); the footprint stencils then go into the
     # fresh copy in place, which saves concatenating them with the big window.
     flat_aem = state.aem.reshape(-1)
-    if in_place:
-        aem = flat_aem.index_add_(0, seen.flat.reshape(-1), evidence.reshape(-1).to(flat_aem.dtype))
-    else:
-        aem = flat_aem.index_add(0, seen.flat.reshape(-1), evidence.reshape(-1))
+    aem = flat_aem.index_add(0, seen.flat.reshape(-1), evidence.reshape(-1))
     stencil_cells = torch.cat((here.flat, target.flat), dim=1).reshape(-1)
     stencil_values = torch.cat((visited * map_cfg.visit_bonus, hit * -map_cfg.bump_penalty), dim=1).reshape(-1)
     aem.index_add_(0, stencil_cells, stencil_values.to(aem.dtype))
@@ -166,11 +167,48 @@ def update_maps(
     free_now = valid & (confidence.detach() > map_cfg.free_threshold)
     old_bem = state.bem.reshape(-1)
     newly_free = (free_now & ~old_bem[seen.flat]).sum(dim=1)
-    bem = old_bem if in_place else old_bem.clone()
+    bem = old_bem.clone()
     bem[seen.flat[free_now]] = True
     bumped = state.bumped
     if bool(hit.any()):  # refused moves are rare: copy the map only when one happened
-        bumped = bumped.reshape(-1) if in_place else bumped.reshape(-1).clone()
+        bumped = bumped.reshape(-1).clone()
         bumped[target.flat[hit]] = True
     new_state = MapState(aem=aem.view_as(state.aem), bem=bem.view_as(state.bem), bumped=bumped.view_as(state.bumped))
     return new_state, newly_free
+
+
+def _update_in_place(
+    state: MapState,
+    frame: ProjectedFrame,
+    evidence: torch.Tensor,
+    valid: torch.Tensor,
+    here: _Cells,
+    visited: torch.Tensor,
+    target: _Cells,
+    hit: torch.Tensor,
+    map_cfg: MapConfig,
+) -> tuple[MapState, torch.Tensor]:
+    """``update_maps(in_place=True)``: each robot's window added to its maps through slices, not flat
+    indices (a few small ops per robot instead of gathers and scatters over the batch). Same bits: every
+    map cell receives at most one value per step either way."""
+    size = map_cfg.size_cells
+    window = evidence.shape[-1]
+    free_now = (valid.view_as(evidence)) & (evidence > map_cfg.free_threshold)
+    newly_free = torch.zeros(len(evidence), dtype=torch.int64, device=evidence.device)
+    for robot, (row0, col0) in enumerate(zip(frame.row0.tolist(), frame.col0.tolist(), strict=True)):
+        rows = slice(max(row0, 0), min(row0 + window, size))
+        cols = slice(max(col0, 0), min(col0 + window, size))
+        if rows.start >= rows.stop or cols.start >= cols.stop:
+            continue
+        inner = (slice(rows.start - row0, rows.stop - row0), slice(cols.start - col0, cols.stop - col0))
+        state.aem[robot, rows, cols] += evidence[robot][inner]
+        seen_free, bem = free_now[robot][inner], state.bem[robot, rows, cols]
+        newly_free[robot] = (seen_free & ~bem).sum()
+        bem |= seen_free
+    aem = state.aem.view(-1)
+    stencil_cells = torch.cat((here.flat, target.flat), dim=1).reshape(-1)
+    stencil_values = torch.cat((visited * map_cfg.visit_bonus, hit * -map_cfg.bump_penalty), dim=1).reshape(-1)
+    aem.index_add_(0, stencil_cells, stencil_values.to(aem.dtype))
+    if bool(hit.any()):
+        state.bumped.view(-1)[target.flat[hit]] = True
+    return state, newly_free
