@@ -66,5 +66,10 @@ def test_episode_scorer_matches_the_per_map_score():
         free = rng.random((101, 101)) < density
         expected = score_odom_map(free, CELL, pose, ROOM)
         assert scorer.score(free) == expected
-    with pytest.raises(ValueError, match="101, 101"):
-        scorer.score(np.zeros((99, 99), bool))
+    # A window of the map (as /map carries) scores as the whole map with only that window known.
+    window = rng.random((23, 40)) < 0.5
+    whole = np.zeros((101, 101), bool)
+    whole[30:53, 50:90] = window
+    assert scorer.score(window, 30, 50) == score_odom_map(whole, CELL, pose, ROOM)
+    with pytest.raises(ValueError, match="does not fit the 101x101 map"):
+        scorer.score(np.zeros((99, 99), bool), 5, 0)
