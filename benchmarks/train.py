@@ -103,6 +103,7 @@ def mapping_breakdown(threads: int, num_envs: int, repeats: int = 5) -> dict[str
     from semantic_exploration.mapping.crops import egocentric_crops
     from semantic_exploration.mapping.maps import update_maps
     from semantic_exploration.mapping.occupancy import policy_input
+    from semantic_exploration.mapping.projection import ProjectedFrame
 
     torch.set_num_threads(threads)
     agent = build_agent(LITE)
@@ -113,7 +114,9 @@ def mapping_breakdown(threads: int, num_envs: int, repeats: int = 5) -> dict[str
     no = torch.zeros(num_envs, dtype=torch.bool)
     move = MoveReport(torch.zeros(num_envs, dtype=torch.long), no, no)
     maps = agent.init_maps(num_envs)
-    frame = agent.projector.project(confidence, poses)
+    projected = agent.projector.project(confidence.detach(), poses)
+    # A leaf of its own, so that the window crops' backward can run again and again.
+    frame = ProjectedFrame(projected.confidence.requires_grad_(), projected.observed, projected.row0, projected.col0)
 
     def update() -> None:
         with torch.no_grad():

@@ -1,11 +1,12 @@
-/* Fused CPU kernel of the level-camera renderer (sim/render.py): marches one image column and shades its
- * pixels in a single pass, with no per-crossing or per-pixel temporaries.
+/* Fused CPU kernel of the level-camera renderer (sim/render.py). It takes a tile of TILE neighbouring image
+ * columns at a time: marches their rays together through the grid, one crossing of every ray per step in SIMD
+ * lanes, then shades the tile row by row (lanes = columns), with no per-crossing or per-pixel temporaries.
  *
  * It computes exactly what Renderer._march and Renderer._shade compute with torch ops, in the same float32
- * operations and order (torch's addcmul is one fused multiply-add on CPUs with FMA, hence fmaf), so both
- * paths give identical images; tests/sim/test_render_native.py holds them to that. Comments name the torch
- * lines each block mirrors. Built by sim/native.py with the system C compiler and called through ctypes
- * (which drops the GIL, so Python threads render disjoint column ranges in parallel).
+ * operations and order (torch's addcmul is one fused multiply-add on CPUs with FMA, hence ADDCMUL), so both
+ * paths give identical images; tests/sim/test_render_native.py holds them to that. Functions name the torch
+ * methods they mirror. Built by sim/native.py with the system C compiler and called through ctypes (which
+ * drops the GIL, so Python threads render disjoint column ranges in parallel).
  */
 #include <math.h>
 #include <stdint.h>
@@ -48,15 +49,17 @@ typedef struct {
 
 static inline float clampf(float x, float lo, float hi) { return x < lo ? lo : (x > hi ? hi : x); }
 
-/* One crossing of every ray of a tile (Renderer._events): per lane the entered cell's hit id, entry depth in key
- * units and covered row (the overflow row where the lane has no crossing left); accumulates the lanes' full-
- * height flags and highest visible rows. Kept out of line: inlined into march, GCC no longer vectorizes it. */
+/* Per lane (ray) of a tile: its grid-line family's marching constants (the torch path's family columns), its
+ * first crossing of this window, the building's ceiling, crossings left in this window and building offset. */
 typedef struct {
     const float *first, *step, *own_cell, *own_sign, *across_pos, *across_dir, *across_first, *across_step;
     const float *begin, *ceiling;
     const int32_t *todo, *base;
 } Lanes;
 
+/* One crossing of every ray of a tile (Renderer._events): per lane the entered cell's hit id, entry depth in key
+ * units and covered row (the overflow row where the lane has no crossing left); accumulates the lanes' full-
+ * height flags and highest visible rows. Kept out of line: inlined into march, GCC no longer vectorizes it. */
 __attribute__((noinline)) static void crossing_step(const Scene *restrict s, const Lanes *restrict l, int axis, int k,
                                                     int32_t *restrict units, int32_t *restrict hid,
                                                     int32_t *restrict level, int32_t *restrict full,
