@@ -129,3 +129,4 @@ def test_a_compile_error_is_reported(tmp_path, monkeypatch, caplog):
         assert native.load() is None
     assert "boom: bad flag" in caplog.text
     assert not list((tmp_path / "cache").glob("*"))
+

@@ -189,7 +189,8 @@ def pointer(tensor: torch.Tensor, ctype: type) -> ctypes._Pointer:
     return ctypes.cast(tensor.data_ptr(), ctypes.POINTER(ctype))
 
 
-_pool: ThreadPoolExecutor | None = None
+_pool: tuple[tuple[int, int], ThreadPoolExecutor] | None = None
+"""The render threads and the (thread count, process id) they were made for."""
 _MIN_CHUNK_PIXELS = 1 << 17
 """Fewest pixels given to one task: below this a hand-off to another thread (whose core torch's OpenMP
 workers may still be spinning on) costs more than it gains; measured on the 2-core VM, where one frame of
@@ -206,11 +207,13 @@ def render_columns(library: ctypes.CDLL, scene: Scene, batch: Batch) -> None:
     if chunks == 1:
         library.render_columns(ctypes.byref(scene), ctypes.byref(batch), 0, rays)
         return
-    if _pool is None or _pool._max_workers != threads:
-        _pool = ThreadPoolExecutor(threads, thread_name_prefix="render")
+    if _pool is None or _pool[0] != (threads, os.getpid()):  # a forked child has none of the parent's threads
+        if _pool is not None and _pool[0][1] == os.getpid():
+            _pool[1].shutdown(wait=False)
+        _pool = ((threads, os.getpid()), ThreadPoolExecutor(threads, thread_name_prefix="render"))
     size = math.ceil(rays / chunks)
     jobs = [
-        _pool.submit(library.render_columns, ctypes.byref(scene), ctypes.byref(batch), lo, min(lo + size, rays))
+        _pool[1].submit(library.render_columns, ctypes.byref(scene), ctypes.byref(batch), lo, min(lo + size, rays))
         for lo in range(0, rays, size)
     ]
     for job in jobs:
