@@ -26,6 +26,7 @@ import argparse
 import json
 import os
 import statistics
+import subprocess
 import sys
 import tempfile
 import time
@@ -53,14 +54,26 @@ VARIANTS: dict[str, list[str]] = {
 """Configurations measured: name -> preset overrides."""
 
 
-def measure(name: str, overrides: list[str], updates: int, threads: int, num_envs: int) -> dict[str, object]:
-    """Steady-state steps/s and seconds per env step of each section, for ``updates`` updates (+1 warm-up)."""
+def measure(
+    name: str, overrides: list[str], updates: int, threads: int, num_envs: int, processes: int = 1
+) -> dict[str, object]:
+    """Steady-state steps/s and seconds per env step of each section, for ``updates`` updates (+1 warm-up).
+
+    ``processes`` > 1 trains with that many DDP ranks (torchrun, gloo) of ``num_envs / processes`` robots
+    each, so the update still spans ``num_envs`` robots; sections are rank 0's."""
     steps_per_update = 20 * num_envs
     with tempfile.TemporaryDirectory() as run_dir:
-        args = Args(override=overrides, total_steps=(updates + 1) * steps_per_update, num_envs=num_envs,
+        args = Args(override=overrides, total_steps=(updates + 1) * steps_per_update, num_envs=num_envs // processes,
                     building_pool=2, run_dir=run_dir, eval_envs=0, threads=threads, progress=False)
         started = time.perf_counter()
-        train(args)
+        if processes == 1:
+            train(args)
+        else:
+            flags = [f"--{field.replace('_', '-')}={getattr(args, field)}" for field in
+                     ("total_steps", "num_envs", "building_pool", "run_dir", "eval_envs", "threads")]
+            torchrun = [str(Path(sys.executable).parent / "torchrun"), "--standalone", f"--nproc_per_node={processes}"]
+            subprocess.run([*torchrun, "-m", "semantic_exploration.training.a2c", "--preset=lite", *flags,
+                            "--no-progress"], check=True, capture_output=True)
         wall = time.perf_counter() - started
         records = [r for r in read_jsonl(Path(run_dir) / "train.jsonl") if r["kind"] == "update"][1:]
     steps = steps_per_update * len(records)
@@ -75,6 +88,7 @@ def measure(name: str, overrides: list[str], updates: int, threads: int, num_env
         "overrides": overrides,
         "num_envs": num_envs,
         "threads": threads,
+        "processes": processes,
         "measured_updates": len(records),
         "steps_per_s": steps / seconds,
         "steps_per_s_median_update": statistics.median(r["steps_per_s"] for r in records),
@@ -168,6 +182,8 @@ def main() -> None:
     if not args.quick:
         runs += [measure(name, overrides, updates, best_threads, args.num_envs)
                  for name, overrides in VARIANTS.items() if overrides]
+        # Both cores as two DDP processes of one thread each: no intra-op thread hand-offs.
+        runs.append(measure("lite, 2 DDP processes x 1 thread", [], updates, 1, args.num_envs, processes=2))
     result: dict[str, object] = {
         "benchmark": "train",
         "machine": machine_info(),
