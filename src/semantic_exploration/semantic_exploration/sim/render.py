@@ -21,6 +21,10 @@ first one. Rays that rise leave through the ceiling plane; the floor is the top 
 pixels' hit keys are shaded by the same code as the level path's (the per-row tables generalise: a row's
 slope becomes its ray's descent per metre of z-depth), so both paths agree exactly at pitch 0. It is 10-30
 times slower than the level path.
+
+Backends: on the CPU the level path runs as one fused C kernel (``level_kernel.c``, built and loaded by
+``sim.native``) that repeats the torch operations below in the same float32 order, so both backends render
+identical images; the torch operations serve CUDA, pitched cameras and machines without a C compiler.
 """
 
 from __future__ import annotations
