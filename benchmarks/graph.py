@@ -8,6 +8,9 @@
    arrival times split the step into sim, sem_seg, mapper and policy; the in-process stages are timed
    with and without 5 ms of idle before each, as every graph stage starts in a process just woken up.
 2. A 257x257 rgb8 Image goes from one process to another N times; latency = receive time - send stamp.
+3. An empty ring: four processes pass lite-sized messages round in lock-step (image 12 kB -> confidence
+   16 kB -> crops 8.4 kB -> command) and do nothing else. Its round trip is the least any four-process
+   lock-step graph adds to the in-process step on this machine, so it bounds the reachable ratio.
 Writes benchmarks/results/graph.json.  Usage: python benchmarks/graph.py [--quick]
 """
 
@@ -17,6 +20,7 @@ import argparse
 import itertools
 import json
 import os
+import signal
 import subprocess
 import sys
 import tempfile
@@ -32,6 +36,8 @@ from machine import machine_info  # noqa: E402
 
 RESULTS = Path(__file__).parent / "results" / "graph.json"
 HOP_TOPIC = "/bench/image"
+RING_BYTES = (64 * 64 * 3, 64 * 64 * 4, 2 * 65 * 65, 48)
+"""Payload of each hop of the empty ring, as lite's graph sends them: image, confidence, crops, command."""
 
 
 STAGE_TOPICS = ("/cmd_vel", "/camera/image_raw", "/floor_confidence", "/policy/crop_s5")
@@ -251,6 +257,86 @@ def hop_latency_ms(count: int) -> dict[str, float]:
             "p99_ms": float(np.percentile(values, 99)), "min_ms": float(values[0])}  # fmt: skip
 
 
+def _ring_topic(hop: int) -> str:
+    return f"/bench/ring_{hop}"
+
+
+def ring_peer(hop: int) -> None:
+    """A relay of the empty ring (its own process): answers each message of hop ``hop`` with one of the
+    next hop's size and the same stamp, as a node answers its input."""
+    import rclpy
+    from sensor_msgs.msg import Image
+
+    from semantic_exploration.ros import qos
+    from semantic_exploration.ros.node_main import spin
+
+    rclpy.init()
+    node = rclpy.create_node(f"ring_relay_{hop}")
+    publisher = node.create_publisher(Image, _ring_topic(hop + 1), qos.LOCKSTEP)
+    payload = bytes(RING_BYTES[hop])
+
+    def relay(msg: Image) -> None:
+        out = Image(header=msg.header, height=1, width=len(payload), encoding="mono8", step=len(payload))
+        out.data = payload
+        publisher.publish(out)
+
+    node.create_subscription(Image, _ring_topic(hop), relay, qos.LOCKSTEP)
+    spin(node)  # as the nodes spin, until the ring's head interrupts it
+
+
+def empty_ring(count: int) -> dict[str, float]:
+    """Lock-step round trips per second through three relay processes and back, no work done."""
+    import rclpy
+    from sensor_msgs.msg import Image
+
+    from semantic_exploration.ros import convert, qos
+    from semantic_exploration.ros.node_main import make_executor
+
+    rclpy.init()
+    node = rclpy.create_node("ring_head")
+    publisher = node.create_publisher(Image, _ring_topic(0), qos.LOCKSTEP)
+    answered: list[int] = []
+    node.create_subscription(Image, _ring_topic(3), lambda m: answered.append(convert.stamp_ns(m.header.stamp)),
+                             qos.LOCKSTEP)  # fmt: skip
+    executor = make_executor()
+    executor.add_node(node)
+    relays = [subprocess.Popen([sys.executable, __file__, "--ring-peer", str(hop)]) for hop in (0, 1, 2)]
+    payload = bytes(RING_BYTES[3])
+
+    def round_trip(stamp: int, timeout_s: float) -> bool:
+        msg = Image(header=convert.header(convert.stamp_of_ns(stamp), "bench"), height=1, width=len(payload))
+        msg.encoding, msg.step, msg.data = "mono8", len(payload), payload
+        publisher.publish(msg)
+        deadline = time.monotonic() + timeout_s
+        while stamp not in answered[-1:] and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=timeout_s)
+        return stamp in answered[-1:]
+
+    try:
+        # Until every relay has matched its neighbours, a message can be lost: keep knocking.
+        warm = next((s for s in range(1, 600) if round_trip(s, 0.1)), None)
+        if warm is None:
+            raise RuntimeError("the empty ring never closed")
+        for stamp in range(warm + 1, warm + 21):
+            round_trip(stamp, 5.0)
+        started = time.perf_counter()
+        done = sum(round_trip(warm + 100 + i, 5.0) for i in range(count))
+        elapsed = time.perf_counter() - started
+    finally:
+        for relay in relays:
+            relay.send_signal(signal.SIGINT)
+        for relay in relays:
+            try:
+                relay.wait(10)
+            except subprocess.TimeoutExpired:
+                relay.kill()
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return {"round_trips": done, "seconds": elapsed, "round_trips_per_s": done / elapsed,
+            "ms_per_round_trip": 1e3 * elapsed / done}  # fmt: skip
+
+
 def _median_run(runs: list[dict[str, float]]) -> dict[str, float]:
     return sorted(runs, key=lambda run: run["steps_per_s"])[len(runs) // 2]
 
@@ -259,10 +345,14 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--quick", action="store_true")
     parser.add_argument("--hop-peer", type=int, default=0, help=argparse.SUPPRESS)
+    parser.add_argument("--ring-peer", type=int, default=-1, help=argparse.SUPPRESS)
     args = parser.parse_args()
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     if args.hop_peer:
         hop_peer(args.hop_peer)
+        return
+    if args.ring_peer >= 0:
+        ring_peer(args.ring_peer)
         return
     steps, seed, repeats = (50 if args.quick else 200), 0, (1 if args.quick else 3)
     # This VM's speed drifts by tens of percent within minutes: alternate the two loops and compare medians.
@@ -277,6 +367,8 @@ def main() -> None:
     for idle_ms in (0, 5):
         stages[f"in_process_idle_{idle_ms}ms"] = in_process_stage_ms(steps, seed, idle_ms / 1e3)
     hop = hop_latency_ms(100 if args.quick else 500)
+    ring = empty_ring(100 if args.quick else 500)
+    in_process_ms = 1e3 / in_process["steps_per_s"]
     payload = {
         "machine": machine_info(),
         "preset": "lite",
@@ -290,12 +382,19 @@ def main() -> None:
         "ratio_goal": 0.9,
         "stage_ms_median": stages,
         "hop_257x257_rgb8": hop,
+        "empty_ring": ring,
+        # The graph's step is at least the in-process step plus the empty ring's round trip.
+        "ratio_bound_from_empty_ring": in_process_ms / (in_process_ms + ring["ms_per_round_trip"]),
     }
     RESULTS.parent.mkdir(parents=True, exist_ok=True)
     RESULTS.write_text(json.dumps(payload, indent=2) + "\n")
     print(
         f"graph {graph['steps_per_s']:.1f} steps/s, in-process {in_process['steps_per_s']:.1f} steps/s, "
         f"ratio {payload['ratio']:.2f}; image hop median {hop['median_ms']:.2f} ms, p99 {hop['p99_ms']:.2f} ms"
+    )
+    print(
+        f"empty ring: {ring['ms_per_round_trip']:.2f} ms per round trip; ratio bound "
+        f"{payload['ratio_bound_from_empty_ring']:.2f}"
     )
     print(f"stage medians (ms): {json.dumps(stages)}")
     print(f"wrote {RESULTS}")
