@@ -6,6 +6,7 @@ import dataclasses
 
 import pytest
 import torch
+import torch.nn.functional as F
 
 from semantic_exploration.config import LITE, PAPER, Preset
 from semantic_exploration.perception import (
@@ -16,6 +17,7 @@ from semantic_exploration.perception import (
     predicted_floor,
     rgb_to_input,
 )
+from semantic_exploration.perception.segmentation import upsample_bilinear
 
 
 @pytest.mark.parametrize(("preset", "size"), [(LITE, 64), (LITE, 65), (PAPER, 65)])
@@ -99,3 +101,19 @@ def test_rgb_to_input_scales_and_moves_channels_first() -> None:
     torch.testing.assert_close(images.flatten(), torch.tensor([0.0, 128 / 255, 1.0]))
     with pytest.raises(ValueError):
         rgb_to_input(rgb.float())
+
+
+@pytest.mark.parametrize(
+    ("shape", "size", "align_corners"),
+    [((4, 4, 8, 8), (64, 64), False), ((2, 4, 33, 33), (257, 257), True), ((3, 2, 9, 7), (65, 50), False),
+     ((1, 4, 5, 5), (33, 33), True), ((2, 3, 8, 8), (8, 8), False), ((1, 1, 1, 1), (5, 5), False)],
+)  # fmt: skip
+def test_upsampling_by_matrices_is_torchs_bilinear_interpolation(shape, size, align_corners) -> None:
+    maps = torch.randn(shape, generator=torch.Generator().manual_seed(3), requires_grad=True)
+    ours = upsample_bilinear(maps.contiguous(memory_format=torch.channels_last), size, align_corners)
+    reference = F.interpolate(maps, size=size, mode="bilinear", align_corners=align_corners)
+    torch.testing.assert_close(ours, reference, rtol=0, atol=1e-5)
+    upstream = torch.randn(reference.shape, generator=torch.Generator().manual_seed(4))
+    (ours_grad,) = torch.autograd.grad(ours, maps, upstream)
+    (reference_grad,) = torch.autograd.grad(reference, maps, upstream)
+    torch.testing.assert_close(ours_grad, reference_grad, rtol=0, atol=1e-4)

@@ -19,7 +19,6 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import torch
-import torch.nn.functional as F
 from torch import nn
 
 from semantic_exploration.config import NetworkConfig
@@ -48,6 +47,9 @@ class ASPP(nn.Module):
     def forward(self, features: torch.Tensor) -> torch.Tensor:
         """[B, in_channels, h, w] -> [B, channels, h, w]."""
         pooled = self.image_pooling(features).expand(-1, -1, features.shape[-2], features.shape[-1])
+        if features.is_contiguous(memory_format=torch.channels_last):
+            # Else the broadcast branch makes the concatenation NCHW, and the next conv transposes it back.
+            pooled = pooled.contiguous(memory_format=torch.channels_last)
         return self.project(torch.cat([branch(features) for branch in self.branches] + [pooled], dim=1))
 
 
@@ -93,7 +95,43 @@ class SegmentationNet(nn.Module):
         # align_corners=True maps the cells exactly onto those pixels; for other sizes align_corners=False
         # is off by a constant (stride - 1) / 2 pixels, less than the growing error of align_corners=True.
         exact_corners = (height - 1) % stride == 0 and (width - 1) % stride == 0
-        return F.interpolate(logits, size=(height, width), mode="bilinear", align_corners=exact_corners)
+        return upsample_bilinear(logits, (height, width), exact_corners)
+
+
+def bilinear_weights(in_size: int, out_size: int, align_corners: bool) -> torch.Tensor:
+    """[out_size, in_size] float32 weights of 1-D bilinear resampling, as ``F.interpolate`` computes them
+    (source index (i + 0.5) * in / out - 0.5 clamped at 0, or i * (in - 1) / (out - 1) with aligned corners)."""
+    out_index = torch.arange(out_size, dtype=torch.float64)
+    if align_corners:
+        source = out_index * ((in_size - 1) / (out_size - 1) if out_size > 1 else 0.0)
+    else:
+        source = ((out_index + 0.5) * (in_size / out_size) - 0.5).clamp_min(0.0)
+    low = source.floor().long().clamp_max(in_size - 1)
+    high = (low + 1).clamp_max(in_size - 1)
+    frac = source - low
+    weights = torch.zeros((out_size, in_size), dtype=torch.float64)
+    weights[torch.arange(out_size), low] += 1.0 - frac
+    weights[torch.arange(out_size), high] += frac
+    return weights.float()
+
+
+_WEIGHTS: dict[tuple[int, int, bool, torch.device], torch.Tensor] = {}
+
+
+def upsample_bilinear(maps: torch.Tensor, size: tuple[int, int], align_corners: bool) -> torch.Tensor:
+    """``F.interpolate(maps, size, mode="bilinear")`` as two matrix products with fixed weights: the same
+    values up to float rounding, and on the CPU several times faster, backward above all (torch's
+    upsample backward took 2.8 ms per step of 16 lite frames, 3% of a training update). NCHW output."""
+    rows = _weights(maps.shape[-2], size[0], align_corners, maps.device)
+    cols = _weights(maps.shape[-1], size[1], align_corners, maps.device)
+    return rows @ (maps.contiguous() @ cols.T)
+
+
+def _weights(in_size: int, out_size: int, align_corners: bool, device: torch.device) -> torch.Tensor:
+    key = (in_size, out_size, align_corners, device)
+    if key not in _WEIGHTS:
+        _WEIGHTS[key] = bilinear_weights(in_size, out_size, align_corners).to(device)
+    return _WEIGHTS[key]
 
 
 def build_segmenter(cfg: NetworkConfig, generator: torch.Generator | None = None) -> SegmentationNet:
