@@ -10,7 +10,7 @@ import torch
 from torch.nn.functional import avg_pool2d, pad
 
 from semantic_exploration.config import LITE
-from semantic_exploration.mapping.crops import egocentric_crops
+from semantic_exploration.mapping.crops import egocentric_crops, window_crop_gradient
 
 MAP = dataclasses.replace(LITE.map, size_cells=161, crop_cells=33, crop_scales=(1, 3, 5))
 CENTRE = (MAP.size_cells - 1) // 2
@@ -170,3 +170,26 @@ def test_crops_of_a_window_equal_crops_of_the_map_it_is_pasted_into(scale: int) 
     of_window = egocentric_crops(evidence, pose, map_cfg, origin=(row0, col0))
     assert torch.equal(of_window, egocentric_crops(full, pose, map_cfg))
     assert of_window.abs().sum() > 0
+
+
+@pytest.mark.parametrize("lattice", [True, False])
+def test_window_crop_gradient_is_zero_with_the_crops_gradient(lattice: bool) -> None:
+    window = 47
+    generator = torch.Generator().manual_seed(9)
+    evidence = torch.rand((5, window, window), generator=generator, requires_grad=True)
+    row0 = torch.tensor([CENTRE - 5, CENTRE - 23, CENTRE - 46, 150, CENTRE + 2])
+    col0 = torch.tensor([CENTRE + 1, CENTRE - 23, CENTRE - 3, 3, CENTRE - 60])
+    cells = [(CENTRE, CENTRE), (CENTRE + 2, CENTRE - 7), (CENTRE - 4, CENTRE + 9), (158, 8), (CENTRE, CENTRE - 50)]
+    yaw = [k * math.pi / 2 for k in range(5)] if lattice else [0.3, 1.0, 2.0, -1.2, 2.9]
+    pose = torch.tensor(
+        [[(c - CENTRE) * MAP.cell_m, (r - CENTRE) * MAP.cell_m, y] for (r, c), y in zip(cells, yaw, strict=True)]
+    )
+    origin = (row0, col0)
+    path = window_crop_gradient(evidence, pose, MAP, origin)
+    crops = egocentric_crops(evidence, pose, MAP, origin)
+    assert path.shape == crops.shape and not path.detach().any()
+    upstream = torch.randn(crops.shape, generator=generator)
+    (ours,) = torch.autograd.grad(path, evidence, upstream)
+    (reference,) = torch.autograd.grad(crops, evidence, upstream)
+    assert reference.abs().sum() > 0
+    torch.testing.assert_close(ours, reference, rtol=1e-5, atol=1e-6)  # summed in another order

@@ -17,7 +17,7 @@ from torch import nn
 
 from semantic_exploration.actions import ACTION_UNIT_DELTAS, Action
 from semantic_exploration.config import Preset
-from semantic_exploration.mapping.crops import egocentric_crops
+from semantic_exploration.mapping.crops import egocentric_crops, window_crop_gradient
 from semantic_exploration.mapping.maps import MapState, init_maps, reset_maps, update_maps
 from semantic_exploration.mapping.occupancy import policy_input
 from semantic_exploration.mapping.projection import FloorProjector
@@ -126,9 +126,9 @@ class ExplorationAgent(nn.Module):
             crops = egocentric_crops(maps.aem, poses, map_cfg)
         if frame.confidence.requires_grad:
             evidence = frame.evidence(map_cfg.size_cells)
-            window_crops = egocentric_crops(evidence, poses, map_cfg, origin=(frame.row0, frame.col0))
-            # The value stays exactly crop(A_t); only the gradient flows, scaled as configured.
-            crops = crops + self.preset.train.segmenter_policy_grad * (window_crops - window_crops.detach())
+            gradient_path = window_crop_gradient(evidence, poses, map_cfg, origin=(frame.row0, frame.col0))
+            # The value stays exactly crop(A_t); only the gradient of crop(M_t) flows, scaled as configured.
+            crops = crops + self.preset.train.segmenter_policy_grad * gradient_path
         return maps, newly_free, policy_input(crops, map_cfg.aem_saturation)
 
     def act(self, policy_input_crops: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:

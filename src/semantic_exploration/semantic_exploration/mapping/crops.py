@@ -134,7 +134,10 @@ def _aligned_crops(
             rows_in = slice(max(first_row, 0), min(last_row, size_rows))
             window = robot_map[rows_in, max(first_col, 0) : min(last_col, size_cols)]
             margins = (
-                max(-first_col, 0), max(last_col - size_cols, 0), max(-first_row, 0), max(last_row - size_rows, 0)
+                max(-first_col, 0),
+                max(last_col - size_cols, 0),
+                max(-first_row, 0),
+                max(last_row - size_rows, 0),
             )
             if any(margins):
                 window = F.pad(window, margins)
@@ -180,3 +183,81 @@ def egocentric_crops(
             col = col - origin[1].to(col)[:, None]
         crops.append(_block_means(maps, _snap(row), _snap(col), scale).view(batch, crop_cells, crop_cells))
     return torch.stack(crops, dim=1)
+
+
+def window_crop_gradient(
+    window: torch.Tensor, pose: torch.Tensor, map_cfg: MapConfig, origin: tuple[torch.Tensor, torch.Tensor]
+) -> torch.Tensor:
+    """Zeros [B, n_scales, C, C] whose gradient wrt ``window`` [B, K, K] (at map cell ``origin``, as in
+    :func:`egocentric_crops`) is that of ``egocentric_crops(window, pose, map_cfg, origin)``.
+
+    The policy input takes the gradient of the current frame's crops but not their values (see
+    ``ExplorationAgent.map_step``). For lattice poses the crops are linear index maps of the window (each
+    window cell lies in at most one crop cell per scale), so the backward is a gather of the crops'
+    gradient and the forward computes nothing; other poses take ``crops - crops.detach()``."""
+    aligned = _grid_aligned(pose.to(device=window.device, dtype=torch.float64), map_cfg, origin)
+    if aligned is None:
+        crops = egocentric_crops(window, pose, map_cfg, origin)
+        return crops - crops.detach()
+    terms = _crop_cell_of_window_cell(aligned, window.shape[-1], map_cfg, window.device)
+    return _CropGradient.apply(window, terms, map_cfg.crop_cells, map_cfg.crop_scales)
+
+
+def _crop_cell_of_window_cell(
+    aligned: tuple[list[int], list[int], list[int]], window_cells: int, map_cfg: MapConfig, device: torch.device
+) -> list[tuple[torch.Tensor, ...]]:
+    """Per scale, which crop cell each window cell falls in, for robots at window cells ``aligned`` = (rows,
+    cols, turns): (row term, rows inside, column term, columns inside), each [B, K]. Window cell (i, j) falls
+    in the cell ``row_term[i] + col_term[j]`` of the flattened [n_scales * C * C] crops if it is inside."""
+    rows, cols, quarter_turns = (torch.tensor(v, device=device)[:, None] for v in aligned)
+    crop_cells = map_cfg.crop_cells
+    cells = torch.arange(window_cells, device=device)[None, :]
+    # _aligned_crops: block (bi, bj) of the region around the robot is pooled and transposed to (bj, bi),
+    # then turned k = (2 - turns) % 4 times by rot90, which takes (p, q) to (C - 1 - q, p). Every turn keeps
+    # a crop row a function of one window axis and the crop column of the other, so the index separates.
+    turns = (2 - quarter_turns) % 4
+    last = crop_cells - 1
+    terms = []
+    for scale_index, scale in enumerate(map_cfg.crop_scales):
+        half = (crop_cells * scale - 1) // 2
+        block_row = torch.div(cells - (rows - half), scale, rounding_mode="floor")  # by window row
+        block_col = torch.div(cells - (cols - half), scale, rounding_mode="floor")  # by window column
+        # Flat crop cell r * C + c split into a term of the window row and one of the window column, for
+        # k = 0 .. 3 turns: (r, c) = (p, q), (C-1-q, p), (C-1-p, C-1-q), (q, C-1-p).
+        q, p, size = block_row, block_col, crop_cells
+        row_options = torch.stack((q, (last - q) * size, last - q, q * size))
+        col_options = torch.stack((p * size, p, (last - p) * size, last - p))
+        pick = turns.expand_as(block_row)[None]
+        row_term, col_term = row_options.gather(0, pick)[0], col_options.gather(0, pick)[0]
+        rows_in, cols_in = (block_row >= 0) & (block_row < crop_cells), (block_col >= 0) & (block_col < crop_cells)
+        terms.append((row_term + scale_index * crop_cells * crop_cells, rows_in, col_term, cols_in))
+    return terms
+
+
+class _CropGradient(torch.autograd.Function):
+    """Zero crops forward; backward, each window cell's share of its crop cells' gradients."""
+
+    @staticmethod
+    def forward(  # type: ignore[override]
+        ctx: torch.autograd.function.FunctionCtx,
+        window: torch.Tensor,
+        terms: list[tuple[torch.Tensor, ...]],
+        crop_cells: int,
+        scales: tuple[int, ...],
+    ) -> torch.Tensor:
+        ctx.terms, ctx.window_shape, ctx.scales = terms, window.shape, scales
+        return window.new_zeros((window.shape[0], len(scales), crop_cells, crop_cells))
+
+    @staticmethod
+    def backward(ctx: torch.autograd.function.FunctionCtx, grad: torch.Tensor) -> tuple[torch.Tensor | None, ...]:
+        batch = grad.shape[0]
+        flat = torch.cat((grad.reshape(batch, -1), grad.new_zeros((batch, 1))), dim=1)
+        outside = flat.shape[1] - 1  # the zero column
+        window_grad = None
+        for (row_term, row_in, col_term, col_in), scale in zip(ctx.terms, ctx.scales, strict=True):
+            inside = row_in[:, :, None] & col_in[:, None, :]
+            index = torch.where(inside, row_term[:, :, None] + col_term[:, None, :], outside).view(batch, -1)
+            # A block mean's gradient: the crop cell's gradient over the block's s * s cells.
+            share = flat.gather(1, index) / float(scale * scale)
+            window_grad = share if window_grad is None else window_grad + share
+        return window_grad.view(ctx.window_shape), None, None, None
