@@ -199,39 +199,37 @@ def window_crop_gradient(
     if aligned is None:
         crops = egocentric_crops(window, pose, map_cfg, origin)
         return crops - crops.detach()
-    terms = _crop_cell_of_window_cell(aligned, window.shape[-1], map_cfg, window.device)
-    return _CropGradient.apply(window, terms, map_cfg.crop_cells, map_cfg.crop_scales)
+    maps = _crop_cell_of_window_cell(aligned, window.shape[-1], map_cfg, window.device)
+    return _CropGradient.apply(window, maps, map_cfg.crop_cells, map_cfg.crop_scales)
 
 
 def _crop_cell_of_window_cell(
     aligned: tuple[list[int], list[int], list[int]], window_cells: int, map_cfg: MapConfig, device: torch.device
-) -> list[tuple[torch.Tensor, ...]]:
+) -> list[tuple[torch.Tensor, torch.Tensor, torch.Tensor]]:
     """Per scale, which crop cell each window cell falls in, for robots at window cells ``aligned`` = (rows,
-    cols, turns): (row term, rows inside, column term, columns inside), each [B, K]. Window cell (i, j) falls
-    in the cell ``row_term[i] + col_term[j]`` of the flattened [n_scales * C * C] crops if it is inside."""
-    rows, cols, quarter_turns = (torch.tensor(v, device=device)[:, None] for v in aligned)
+    cols, turns): (by_row [B, K], by_col [B, K], transposed [B]). Window cell (i, j) of robot b falls in crop
+    cell [by_row[b, i], by_col[b, j]] of the crop, transposed where ``transposed[b]``; index C (one past the
+    crop) where it falls in none."""
+    rows, cols, quarter_turns = (torch.tensor(v, device=device) for v in aligned)
     crop_cells = map_cfg.crop_cells
     cells = torch.arange(window_cells, device=device)[None, :]
-    # _aligned_crops: block (bi, bj) of the region around the robot is pooled and transposed to (bj, bi),
-    # then turned k = (2 - turns) % 4 times by rot90, which takes (p, q) to (C - 1 - q, p). Every turn keeps
-    # a crop row a function of one window axis and the crop column of the other, so the index separates.
-    turns = (2 - quarter_turns) % 4
+    # _aligned_crops: block (q, p) of the region around the robot (q by window row, p by window column) is
+    # pooled, transposed to (p, q) and turned k = (2 - turns) % 4 times by rot90, which takes (r, c) to
+    # (C - 1 - c, r). So crop cell (r, c) is (p, q), (C-1-q, p), (C-1-p, C-1-q), (q, C-1-p) for k = 0 .. 3:
+    # a window row decides r for odd k and c (of the crop transposed back) for even k.
+    turns = ((2 - quarter_turns) % 4)[:, None]
     last = crop_cells - 1
-    terms = []
-    for scale_index, scale in enumerate(map_cfg.crop_scales):
+    maps = []
+    for scale in map_cfg.crop_scales:
         half = (crop_cells * scale - 1) // 2
-        block_row = torch.div(cells - (rows - half), scale, rounding_mode="floor")  # by window row
-        block_col = torch.div(cells - (cols - half), scale, rounding_mode="floor")  # by window column
-        # Flat crop cell r * C + c split into a term of the window row and one of the window column, for
-        # k = 0 .. 3 turns: (r, c) = (p, q), (C-1-q, p), (C-1-p, C-1-q), (q, C-1-p).
-        q, p, size = block_row, block_col, crop_cells
-        row_options = torch.stack((q, (last - q) * size, last - q, q * size))
-        col_options = torch.stack((p * size, p, (last - p) * size, last - p))
-        pick = turns.expand_as(block_row)[None]
-        row_term, col_term = row_options.gather(0, pick)[0], col_options.gather(0, pick)[0]
-        rows_in, cols_in = (block_row >= 0) & (block_row < crop_cells), (block_col >= 0) & (block_col < crop_cells)
-        terms.append((row_term + scale_index * crop_cells * crop_cells, rows_in, col_term, cols_in))
-    return terms
+        q = torch.div(cells - (rows[:, None] - half), scale, rounding_mode="floor")
+        p = torch.div(cells - (cols[:, None] - half), scale, rounding_mode="floor")
+        by_row = torch.where((turns == 0) | (turns == 3), q, last - q)
+        by_col = torch.where((turns == 0) | (turns == 1), p, last - p)
+        by_row = torch.where((q >= 0) & (q < crop_cells), by_row, crop_cells)
+        by_col = torch.where((p >= 0) & (p < crop_cells), by_col, crop_cells)
+        maps.append((by_row, by_col, turns[:, 0] % 2 == 0))
+    return maps
 
 
 class _CropGradient(torch.autograd.Function):
@@ -241,23 +239,23 @@ class _CropGradient(torch.autograd.Function):
     def forward(  # type: ignore[override]
         ctx: torch.autograd.function.FunctionCtx,
         window: torch.Tensor,
-        terms: list[tuple[torch.Tensor, ...]],
+        maps: list[tuple[torch.Tensor, torch.Tensor, torch.Tensor]],
         crop_cells: int,
         scales: tuple[int, ...],
     ) -> torch.Tensor:
-        ctx.terms, ctx.window_shape, ctx.scales = terms, window.shape, scales
+        ctx.maps, ctx.scales = maps, scales
         return window.new_zeros((window.shape[0], len(scales), crop_cells, crop_cells))
 
     @staticmethod
     def backward(ctx: torch.autograd.function.FunctionCtx, grad: torch.Tensor) -> tuple[torch.Tensor | None, ...]:
-        batch = grad.shape[0]
-        flat = torch.cat((grad.reshape(batch, -1), grad.new_zeros((batch, 1))), dim=1)
-        outside = flat.shape[1] - 1  # the zero column
         window_grad = None
-        for (row_term, row_in, col_term, col_in), scale in zip(ctx.terms, ctx.scales, strict=True):
-            inside = row_in[:, :, None] & col_in[:, None, :]
-            index = torch.where(inside, row_term[:, :, None] + col_term[:, None, :], outside).view(batch, -1)
+        for scale_index, ((by_row, by_col, transposed), scale) in enumerate(zip(ctx.maps, ctx.scales, strict=True)):
             # A block mean's gradient: the crop cell's gradient over the block's s * s cells.
-            share = flat.gather(1, index) / float(scale * scale)
+            crop_grad = grad[:, scale_index] / float(scale * scale)
+            crop_grad = torch.where(transposed[:, None, None], crop_grad.transpose(1, 2), crop_grad)
+            crop_grad = F.pad(crop_grad, (0, 1, 0, 1))  # index C reads 0
+            # Separable: pick the window's rows of the small crop first, then its columns.
+            picked_rows = crop_grad.gather(1, by_row[:, :, None].expand(-1, -1, crop_grad.shape[-1]))
+            share = picked_rows.gather(2, by_col[:, None, :].expand(-1, by_row.shape[1], -1))
             window_grad = share if window_grad is None else window_grad + share
-        return window_grad.view(ctx.window_shape), None, None, None
+        return window_grad, None, None, None
