@@ -8,6 +8,7 @@ builds it ahead (``python -m semantic_exploration.sim.native``) so no test or no
 from __future__ import annotations
 
 import ctypes
+import functools
 import hashlib
 import logging
 import math
@@ -116,11 +117,14 @@ def _compiler() -> str | None:
     return None
 
 
+@functools.lru_cache(maxsize=8)
 def _version(compiler: str) -> str:
+    """The compiler's first --version line (asked once per process: every renderer looks its kernel up)."""
     run = subprocess.run([compiler, "--version"], capture_output=True, text=True, timeout=60)
     return run.stdout.splitlines()[0] if run.stdout else compiler
 
 
+@functools.lru_cache(maxsize=1)
 def _cpu() -> str:
     """The CPU's model and feature flags (what -march=native compiles for)."""
     try:
