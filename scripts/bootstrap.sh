@@ -244,16 +244,17 @@ PY
   rm -f "$VENV/.stamp-verify"
 fi
 
-# ---------------------------------------------------------------- 5b. the renderer's fused C kernel
-# Compiled once per kernel version into the user's cache (sim/native.py); without a compiler the renderer keeps
-# its torch path, so a failure here is reported and not fatal.
-KERNEL_HASH="$(hash_str "$EDIT_HASH" "$(hash_files src/semantic_exploration/semantic_exploration/sim/level_kernel.c \
-  src/semantic_exploration/semantic_exploration/sim/native.py)")"
+# ---------------------------------------------------------------- 5b. the fused C kernels
+# The renderer's and the projection's kernels, compiled once per version into the user's cache (native.py);
+# without a compiler their callers keep their torch paths, so a failure here is reported and not fatal.
+KERNEL_HASH="$(hash_str "$EDIT_HASH" "$(hash_files src/semantic_exploration/semantic_exploration/native.py \
+  src/semantic_exploration/semantic_exploration/sim/level_kernel.c \
+  src/semantic_exploration/semantic_exploration/mapping/projection_kernel.c)")"
 if stamp_ok kernel "$KERNEL_HASH"; then
-  say "render kernel: up to date"
+  say "C kernels: up to date"
 else
-  say "render kernel: compiling sim/level_kernel.c"
-  vpy_clean -m semantic_exploration.sim.native
+  say "C kernels: compiling sim/level_kernel.c and mapping/projection_kernel.c"
+  vpy_clean -m semantic_exploration.native
   stamp_write kernel "$KERNEL_HASH"
 fi
 

@@ -11,6 +11,7 @@ import pytest
 import torch
 from torch.nn.functional import max_pool2d
 
+from semantic_exploration import native
 from semantic_exploration.config import LITE, CameraConfig, MapConfig
 from semantic_exploration.mapping.projection import FloorProjector, ground_to_camera_matrix
 
@@ -279,3 +280,23 @@ def test_view_fitted_window_projects_exactly_what_the_centred_window_does(width:
 def test_pitched_camera_keeps_the_centred_window() -> None:
     projector = FloorProjector(camera(20.0), MAP)
     assert projector.window_cells == 2 * projector.half_window + 1
+
+
+@pytest.mark.skipif(native.load() is None, reason="no C compiler: the projection kernel cannot be built")
+@pytest.mark.parametrize(("pitch_deg", "fit_to_view"), [(0.0, True), (0.0, False), (20.0, True)])
+def test_projection_kernel_gives_the_torch_geometry(pitch_deg: float, fit_to_view: bool) -> None:
+    cam = camera(pitch_deg)
+    rng = np.random.default_rng(5)
+    yaws = np.concatenate([np.arange(4) * math.pi / 2, rng.uniform(-math.pi, math.pi, 12)])
+    xy = rng.uniform(-15.0, 15.0, (len(yaws), 2))  # some windows past the map's border
+    xy[:4] = np.round(xy[:4] / 0.4) * 0.4  # lattice poses
+    poses = torch.tensor(np.column_stack([xy, yaws]), dtype=torch.float32)
+    confidence = torch.rand((len(yaws), cam.height, cam.width), generator=torch.Generator().manual_seed(2))
+    fast = FloorProjector(cam, MAP, fit_to_view=fit_to_view)
+    assert fast._kernel is not None
+    reference = FloorProjector(cam, MAP, fit_to_view=fit_to_view, use_kernel=False)
+    a, b = fast.project(confidence, poses), reference.project(confidence, poses)
+    assert b.observed.sum() > 1000
+    assert torch.equal(a.observed, b.observed)
+    assert torch.equal(a.confidence, b.confidence)
+    assert torch.equal(a.row0, b.row0) and torch.equal(a.col0, b.col0)

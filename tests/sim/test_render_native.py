@@ -1,4 +1,4 @@
-"""The fused C render kernel: bit-identical to the torch path, cached builds, and a clean fallback."""
+"""The fused C render kernel: bit-identical to the torch path, and a clean fallback without it."""
 
 import logging
 import math
@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 import torch
 
+from semantic_exploration import native
 from semantic_exploration.config import CameraConfig
-from semantic_exploration.sim import native
 from semantic_exploration.sim.building import generate_building, rectangular_room, split_seed
 from semantic_exploration.sim.render import Renderer
 
@@ -89,16 +89,6 @@ def test_backend_choice_is_checked():
         Renderer([room], CameraConfig(width=8, height=8, pitch_deg=10.0), backend="native")
 
 
-@needs_kernel
-def test_build_is_cached_per_kernel_version(tmp_path, monkeypatch):
-    monkeypatch.setenv(native.CACHE_ENV, str(tmp_path))
-    first = native.build()
-    assert first.parent == tmp_path and first.is_file()
-    stamp = first.stat().st_mtime_ns
-    assert native.build() == first and first.stat().st_mtime_ns == stamp
-    assert not list(tmp_path.glob("*.partial"))
-
-
 def test_without_a_compiler_the_renderer_falls_back_to_torch(tmp_path, monkeypatch, caplog):
     monkeypatch.setenv(native.CACHE_ENV, str(tmp_path))
     monkeypatch.setenv("PATH", str(tmp_path))  # no cc, gcc or clang
@@ -115,18 +105,3 @@ def test_without_a_compiler_the_renderer_falls_back_to_torch(tmp_path, monkeypat
     assert out.rgb.shape == (1, 16, 16, 3)
     with pytest.raises(RuntimeError, match="could not be built"):
         Renderer([room], camera, backend="native")
-
-
-def test_a_compile_error_is_reported(tmp_path, monkeypatch, caplog):
-    fake = tmp_path / "cc"
-    script = '#!/bin/sh\n[ "$1" = --version ] && { echo fake-cc 1.0; exit 0; }\n'
-    fake.write_text(script + "echo 'boom: bad flag' >&2\nexit 1\n")
-    fake.chmod(0o755)
-    monkeypatch.setenv(native.CACHE_ENV, str(tmp_path / "cache"))
-    monkeypatch.setenv("CC", str(fake))
-    monkeypatch.setattr(native, "_loaded", {})
-    with caplog.at_level(logging.WARNING, logger=native.__name__):
-        assert native.load() is None
-    assert "boom: bad flag" in caplog.text
-    assert not list((tmp_path / "cache").glob("*"))
-

@@ -18,18 +18,37 @@ horizontal field of view near the image's bottom corners, so its window stays ce
 
 from __future__ import annotations
 
+import ctypes
 import math
 from dataclasses import dataclass
 
+import numpy as np
 import torch
 from torch.nn.functional import grid_sample
 
+from semantic_exploration import native
 from semantic_exploration.config import CameraConfig, MapConfig
 from semantic_exploration.mapping.grid import cell_centre_xy, nearest_cell
 
 # A cell centre must be at least this far in front of the optical centre (m) to be projected; it only keeps
 # the perspective division away from zero (the floor near the camera is out of view long before this).
 _MIN_DEPTH_M = 1e-3
+_MIN_CHUNK_CELLS = 1 << 18
+"""Fewest window cells the C kernel gives one thread (smaller hand-offs cost more than they gain)."""
+_PROJECTION_INPUTS = ("homography", "row_offsets", "col_offsets", "to_centre_x", "to_centre_y")
+
+
+class _Projection(ctypes.Structure):
+    """Mirror of ``projection_kernel.c``'s ``Projection``."""
+
+    _fields_ = [
+        ("robots", ctypes.c_int64),
+        ("cells", ctypes.c_int64),
+        *((name, ctypes.POINTER(ctypes.c_float)) for name in _PROJECTION_INPUTS),
+        *((name, ctypes.c_float) for name in ("min_depth", "range_sq", "rim_u", "rim_v")),
+        ("grid", ctypes.POINTER(ctypes.c_float)),
+        ("observed", ctypes.POINTER(ctypes.c_uint8)),
+    ]
 
 
 @dataclass(frozen=True)
@@ -95,9 +114,12 @@ class FloorProjector:
     operations and one ``grid_sample`` over B x K x K cells.
     """
 
-    def __init__(self, camera: CameraConfig, map_cfg: MapConfig, fit_to_view: bool = True) -> None:
+    def __init__(
+        self, camera: CameraConfig, map_cfg: MapConfig, fit_to_view: bool = True, use_kernel: bool = True
+    ) -> None:
         """``fit_to_view=False`` keeps the window centred on the robot for any camera (the reference the
-        fitted window is tested against)."""
+        fitted window is tested against); ``use_kernel=False`` computes the window's geometry with torch ops
+        on the CPU too (the C kernel gives the same bits, faster)."""
         self.camera = camera
         self.map_cfg = map_cfg
         # Cells up to range + half a cell away can hold a centre within range, whatever the sub-cell pose.
@@ -118,6 +140,10 @@ class FloorProjector:
             fitted = math.ceil(side_m / map_cfg.cell_m) + 5
             if fitted < self.window_cells:
                 self.window_cells, self._fitted = fitted, True
+        self._kernel = native.load() if use_kernel else None
+        if self._kernel is not None:
+            self._kernel.project_window.argtypes = [ctypes.POINTER(_Projection), ctypes.c_int64, ctypes.c_int64]
+            self._kernel.project_window.restype = None
 
     def _window_start(self, yaw: torch.Tensor, to_centre_x: torch.Tensor, to_centre_y: torch.Tensor) -> torch.Tensor:
         """[B, 2] (row, col) offset in cells of the window's first cell from the robot's cell."""
@@ -139,6 +165,64 @@ class FloorProjector:
         first_col = torch.floor((low_x - to_centre_x) / cell).long() - 2
         first_row = torch.floor((low_y - to_centre_y) / cell).long() - 2
         return torch.stack((first_row, first_col), dim=1)
+
+    def _geometry(
+        self,
+        homography: torch.Tensor,
+        row_offsets: torch.Tensor,
+        col_offsets: torch.Tensor,
+        to_centre: tuple[torch.Tensor, torch.Tensor],
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """grid_sample coordinates [B, K, K, 2] of the window's cell centres and whether each is observed."""
+
+        def on_window(coefficients: torch.Tensor) -> torch.Tensor:
+            column_term = coefficients[:, 0, None] * col_offsets + coefficients[:, 2, None]
+            return (coefficients[:, 1, None] * row_offsets)[:, :, None] + column_term[:, None, :]
+
+        depth = on_window(homography[:, 2])
+        in_front = depth > _MIN_DEPTH_M
+        depth = torch.where(in_front, depth, 1.0)
+        grid = torch.empty((*depth.shape, 2), dtype=torch.float32, device=depth.device)
+        grid_u, grid_v = grid[..., 0], grid[..., 1]
+        torch.div(on_window(homography[:, 0]), depth, out=grid_u)
+        torch.div(on_window(homography[:, 1]), depth, out=grid_v)
+        cell_dx, cell_dy = to_centre[0][:, None] + col_offsets, to_centre[1][:, None] + row_offsets
+        in_range = cell_dy.square()[:, :, None] + cell_dx.square()[:, None, :] <= self.map_cfg.projection_range_m**2
+        in_image = (grid_u.abs() <= self._rim_u) & (grid_v.abs() <= self._rim_v)
+        return grid, in_front & in_range & in_image
+
+    def _geometry_native(
+        self,
+        homography: torch.Tensor,
+        row_offsets: torch.Tensor,
+        col_offsets: torch.Tensor,
+        to_centre: tuple[torch.Tensor, torch.Tensor],
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """``_geometry`` in one pass of the C kernel (``projection_kernel.c``), same bits."""
+        robots, cells = row_offsets.shape
+        grid = torch.empty((robots, cells, cells, 2), dtype=torch.float32)
+        observed = torch.empty((robots, cells, cells), dtype=torch.bool)
+        inputs = [t.contiguous() for t in (homography, row_offsets, col_offsets, *to_centre)]
+        f32 = ctypes.c_float
+        call = _Projection(
+            robots=robots,
+            cells=cells,
+            **{name: native.pointer(t, f32) for name, t in zip(_PROJECTION_INPUTS, inputs, strict=True)},
+            # The float32 values torch's comparisons convert these Python scalars to.
+            min_depth=np.float32(_MIN_DEPTH_M),
+            range_sq=np.float32(self.map_cfg.projection_range_m**2),
+            rim_u=np.float32(self._rim_u),
+            rim_v=np.float32(self._rim_v),
+            grid=native.pointer(grid, f32),
+            observed=native.pointer(observed, ctypes.c_uint8),
+        )
+        kernel = self._kernel
+
+        def project_window(begin: int, end: int) -> None:
+            kernel.project_window(ctypes.byref(call), begin, end)
+
+        native.run_in_chunks(project_window, robots, robots * cells * cells // _MIN_CHUNK_CELLS)
+        return grid, observed
 
     def project(self, confidence: torch.Tensor, pose: torch.Tensor) -> ProjectedFrame:
         """Project ``confidence`` [B, H, W] (floor probability in [0, 1]) seen from odom ``pose`` [B, 3]."""
@@ -169,21 +253,11 @@ class FloorProjector:
         row_offsets = (start[:, 0, None] + cells).float() * self.map_cfg.cell_m
         col_offsets = (start[:, 1, None] + cells).float() * self.map_cfg.cell_m
 
-        def on_window(coefficients: torch.Tensor) -> torch.Tensor:
-            column_term = coefficients[:, 0, None] * col_offsets + coefficients[:, 2, None]
-            return (coefficients[:, 1, None] * row_offsets)[:, :, None] + column_term[:, None, :]
-
-        depth = on_window(homography[:, 2])
-        in_front = depth > _MIN_DEPTH_M
-        depth = torch.where(in_front, depth, 1.0)
-        grid = torch.empty((*depth.shape, 2), dtype=confidence.dtype, device=device)
-        grid_u, grid_v = grid[..., 0], grid[..., 1]
-        torch.div(on_window(homography[:, 0]), depth, out=grid_u)
-        torch.div(on_window(homography[:, 1]), depth, out=grid_v)
-        cell_dx, cell_dy = to_centre_x.float()[:, None] + col_offsets, to_centre_y.float()[:, None] + row_offsets
-        in_range = cell_dy.square()[:, :, None] + cell_dx.square()[:, None, :] <= self.map_cfg.projection_range_m**2
-        in_image = (grid_u.abs() <= self._rim_u) & (grid_v.abs() <= self._rim_v)
-        observed = in_front & in_range & in_image
+        to_centre = (to_centre_x.float(), to_centre_y.float())
+        if self._kernel is not None and device.type == "cpu":
+            grid, observed = self._geometry_native(homography, row_offsets, col_offsets, to_centre)
+        else:
+            grid, observed = self._geometry(homography, row_offsets, col_offsets, to_centre)
 
         # padding_mode="border" clamps the rim onto the edge pixels, which cover it.
         sampled = grid_sample(confidence[:, None], grid, mode="bilinear", padding_mode="border", align_corners=True)

@@ -5,7 +5,7 @@
  * It computes exactly what Renderer._march and Renderer._shade compute with torch ops, in the same float32
  * operations and order (torch's addcmul is one fused multiply-add on CPUs with FMA, hence ADDCMUL), so both
  * paths give identical images; tests/sim/test_render_native.py holds them to that. Functions name the torch
- * methods they mirror. Built by sim/native.py with the system C compiler and called through ctypes (which
+ * methods they mirror. Built by native.py with the system C compiler and called through ctypes (which
  * drops the GIL, so Python threads render disjoint column ranges in parallel).
  */
 #include <math.h>

@@ -23,7 +23,7 @@ slope becomes its ray's descent per metre of z-depth), so both paths agree exact
 times slower than the level path.
 
 Backends: on the CPU the level path runs as one fused C kernel (``level_kernel.c``, built and loaded by
-``sim.native``) that repeats the torch operations below in the same float32 order, so both backends render
+``native``) that repeats the torch operations below in the same float32 order, so both backends render
 identical images; the torch operations serve CUDA, pitched cameras and machines without a C compiler.
 """
 
@@ -36,8 +36,8 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
+from .. import native
 from ..config import CameraConfig
-from . import native
 from .appearance import NUM_MIP_LEVELS, TEXEL_M, TEXTURE_SIZE, texture_atlas
 from .building import INSET_BANDS_M, Building
 from .classes import NUM_FINE_CLASSES, FineClass
@@ -88,6 +88,76 @@ _DEPTH_FALLOFF_PER_M = 0.035
 BACKENDS = ("auto", "native", "torch")
 """Renderer backends: the fused C kernel (``native``, level cameras on the CPU), torch ops (``torch``, any
 device and camera) or the kernel where it applies and builds (``auto``)."""
+
+
+_f32, _f64, _i32, _i64 = ctypes.c_float, ctypes.c_double, ctypes.c_int32, ctypes.c_int64
+_pf32, _pi32, _pi64, _pu8 = (ctypes.POINTER(t) for t in (_f32, _i32, _i64, ctypes.c_uint8))
+
+
+class Scene(ctypes.Structure):
+    """Mirror of the kernel's ``Scene``: camera, grid and the renderer's lookup tables."""
+
+    _fields_ = [
+        *((name, _i32) for name in ("width", "height", "rows", "cols", "texture_bits", "mip_levels")),
+        *(
+            (name, _f32)
+            for name in (
+                "fx", "cy", "mount_height", "max_depth", "inv_cell", "key_scale", "key_unit", "texel_scale",
+                "face_footprint", "depth_falloff",
+            )
+        ),
+        ("window", _f64),
+        ("max_depth_loop", _f64),
+        ("key_depth_mask", _i64),
+        ("key_depth_shift", _i64),
+        ("cell_height", _pf32),
+        ("cell_plane", _pf32),
+        ("cell_light", _pf32),
+        ("hid_state", _pi32),
+        ("band_lo", _pf32),
+        ("band_hi", _pf32),
+        ("state_brightness", _pf32),
+        ("state_label", _pu8),
+        ("state_material", _pu8),
+        ("state_surface", _pu8),
+        ("state_mip", _pi32),
+        ("mip_offsets", _pi32),
+        ("atlas", _pi32),
+        ("inv_row_slope", _pf32),
+        ("neg_row_slope", _pf32),
+        ("top_footprint", _pf32),
+        ("sentinel_row", _pi64),
+    ]  # fmt: skip
+
+
+class Batch(ctypes.Structure):
+    """Mirror of the kernel's ``Batch``: one render call's rays and output images."""
+
+    _fields_ = [
+        ("rays", _i64),
+        ("family_x", _pf32),
+        ("family_y", _pf32),
+        ("ray_base", _pi64),
+        ("ray_sentinel", _pi64),
+        ("px", _pf32),
+        ("py", _pf32),
+        ("dir_x", _pf32),
+        ("dir_y", _pf32),
+        ("exposure", _pf32),
+        ("noise", _pf32),
+        ("noise_start", _pi64),
+        ("rgb", _pu8),
+        ("labels", _pu8),
+        ("material", _pu8),
+        ("surface", _pu8),
+        ("depth", _pf32),
+    ]
+
+
+_MIN_CHUNK_PIXELS = 1 << 17
+"""Fewest pixels the kernel gives one thread: below this a hand-off to another thread (whose core torch's
+OpenMP workers may still be spinning on) costs more than it gains; measured on the 2-core VM, where one
+frame of 257x257 still renders faster on one thread."""
 
 
 @dataclass
@@ -217,7 +287,7 @@ class Renderer:
         self.noise_bank = torch.from_numpy(np.clip(np.round(bank), -127, 127).astype(np.float32)).to(self.device)
         self._kernel, self._scene = self._native_kernel(backend)
 
-    def _native_kernel(self, backend: str) -> tuple[object | None, native.Scene | None]:
+    def _native_kernel(self, backend: str) -> tuple[ctypes.CDLL | None, Scene | None]:
         """The fused kernel and its scene description, or (None, None) where the torch path renders."""
         if backend == "torch":
             return None, None
@@ -227,6 +297,9 @@ class Renderer:
                 raise ValueError("the native render kernel draws level cameras on the CPU only")
             return None, None
         kernel = native.load()
+        if kernel is not None:
+            kernel.render_columns.argtypes = [ctypes.POINTER(Scene), ctypes.POINTER(Batch), _i64, _i64]
+            kernel.render_columns.restype = None
         if kernel is None:
             if backend == "native":
                 raise RuntimeError("the native render kernel could not be built (see the logged warning)")
@@ -252,7 +325,7 @@ class Renderer:
             "sentinel_row": (self.sentinel_row, ctypes.c_int64),
         }
         f32 = np.float32
-        scene = native.Scene(
+        scene = Scene(
             width=cam.width,
             height=cam.height,
             rows=self.rows,
@@ -416,7 +489,7 @@ class Renderer:
         px, py, dir_x, dir_y = (r.contiguous() for r in rays)
         family_x, family_y = (f.contiguous() for f in families)
         exposure = exposure.contiguous()
-        call = native.Batch(
+        call = Batch(
             rays=ray_building.shape[0],
             family_x=native.pointer(family_x, f32),
             family_y=native.pointer(family_y, f32),
@@ -435,7 +508,14 @@ class Renderer:
             surface=native.pointer(out.surface, u8),
             depth=native.pointer(out.depth, f32),
         )
-        native.render_columns(self._kernel, self._scene, call)
+        scene, kernel = ctypes.byref(self._scene), self._kernel
+
+        def render_columns(begin: int, end: int) -> None:
+            kernel.render_columns(scene, ctypes.byref(call), begin, end)
+
+        # Several chunks per thread even out columns of unequal depth.
+        chunks = min(4 * torch.get_num_threads(), call.rays * cam.height // _MIN_CHUNK_PIXELS)
+        native.run_in_chunks(render_columns, call.rays, chunks)
         return out
 
     @torch.no_grad()

@@ -1,0 +1,170 @@
+"""Builds and loads the library's fused C kernels with the system C compiler: the renderer's
+(``sim/level_kernel.c``) and the floor projection's (``mapping/projection_kernel.c``).
+
+They are compiled into one shared library, once per version (sources, flags, compiler and CPU), into a
+cache directory, and loaded through ctypes (which drops the GIL during a call); without a compiler their
+callers keep their torch paths. The bootstrap builds it ahead (``python -m semantic_exploration.native``)
+so no test or node pays the compile. Each caller declares the ctypes mirror of its own structs.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import functools
+import hashlib
+import logging
+import math
+import os
+import platform
+import shutil
+import subprocess
+import sys
+import tempfile
+from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+import torch
+
+SOURCES = (
+    Path(__file__).parent / "sim" / "level_kernel.c",
+    Path(__file__).parent / "mapping" / "projection_kernel.c",
+)
+"""The kernels' C sources."""
+CACHE_ENV = "SEMEXP_KERNEL_CACHE"
+"""Environment variable naming the directory the compiled kernel is cached in."""
+# Strict IEEE float32 (no contraction into FMAs, no fast-math) so the kernel matches the torch path bit for bit;
+# -fno-trapping-math lets GCC if-convert the lanes' selects and -fopenmp-simd honours `omp simd` (no OpenMP
+# runtime). -march=native: the library is built on the machine that runs it (its CPU is in the cache key).
+_FLAGS = (
+    "-O3", "-march=native", "-std=c11", "-ffp-contract=off", "-fno-math-errno", "-fno-trapping-math",
+    "-fopenmp-simd", "-fPIC", "-shared",
+)  # fmt: skip
+
+_log = logging.getLogger(__name__)
+_loaded: dict[Path | None, ctypes.CDLL | None] = {}
+
+def cache_dir() -> Path:
+    """Where compiled kernels are kept: ``$SEMEXP_KERNEL_CACHE``, else the user's cache directory."""
+    if os.environ.get(CACHE_ENV):
+        return Path(os.environ[CACHE_ENV])
+    base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
+    return Path(base) / "semantic_exploration"
+
+
+def _compiler() -> str | None:
+    for name in (os.environ.get("CC"), "cc", "gcc", "clang"):
+        if name and shutil.which(name):
+            return shutil.which(name)
+    return None
+
+
+@functools.lru_cache(maxsize=8)
+def _version(compiler: str) -> str:
+    """The compiler's first --version line (asked once per process: every renderer looks its kernel up)."""
+    run = subprocess.run([compiler, "--version"], capture_output=True, text=True, timeout=60)
+    return run.stdout.splitlines()[0] if run.stdout else compiler
+
+
+@functools.lru_cache(maxsize=1)
+def _cpu() -> str:
+    """The CPU's model and feature flags (what -march=native compiles for)."""
+    try:
+        info = Path("/proc/cpuinfo").read_text()
+    except OSError:
+        return platform.machine()
+    lines = [line for line in info.splitlines() if line.startswith(("model name", "flags"))]
+    return "\n".join(dict.fromkeys(lines)) or platform.machine()
+
+
+def library_path(compiler: str) -> Path:
+    """The cached library of this version of the kernels built by ``compiler``."""
+    digest = hashlib.sha256()
+    parts = (*(source.read_bytes() for source in SOURCES), " ".join(_FLAGS), _version(compiler), _cpu())
+    for part in parts:
+        part = part.encode() if isinstance(part, str) else part
+        digest.update(part)
+    return cache_dir() / f"kernels-{digest.hexdigest()[:16]}.so"
+
+
+def build() -> Path:
+    """Compiles the kernel unless this version is cached; returns the library. Raises RuntimeError with
+    the compiler's message when it cannot be built."""
+    compiler = _compiler()
+    if compiler is None:
+        raise RuntimeError("no C compiler (cc, gcc or clang) on PATH")
+    target = library_path(compiler)
+    if target.is_file():
+        return target
+    target.parent.mkdir(parents=True, exist_ok=True)
+    # Compile beside the target and rename: concurrent builders never load a half-written library.
+    fd, partial = tempfile.mkstemp(suffix=".so.partial", dir=target.parent)
+    os.close(fd)
+    try:
+        run = subprocess.run(
+            [compiler, *_FLAGS, "-o", partial, *map(str, SOURCES), "-lm"], capture_output=True, text=True, timeout=300
+        )
+        if run.returncode != 0:
+            raise RuntimeError(f"{compiler} failed on the kernels:\n{run.stderr.strip()}")
+        os.replace(partial, target)
+    finally:
+        if os.path.exists(partial):
+            os.unlink(partial)
+    return target
+
+
+def load() -> ctypes.CDLL | None:
+    """The kernels' library (built on first use), or None with a logged warning when it cannot be had."""
+    try:
+        path = build()
+    except (OSError, RuntimeError, subprocess.SubprocessError) as error:
+        if None not in _loaded:
+            _log.warning("fused C kernels unavailable, computing with torch ops: %s", error)
+        _loaded[None] = None
+        return None
+    if path not in _loaded:
+        _loaded[path] = ctypes.CDLL(str(path))
+    return _loaded[path]
+
+
+def pointer(tensor: torch.Tensor, ctype: type) -> ctypes._Pointer:
+    """A ctypes pointer to the data of a contiguous CPU tensor (the caller keeps the tensor alive)."""
+    if not tensor.is_contiguous() or tensor.device.type != "cpu":
+        raise ValueError("the C kernels need contiguous CPU tensors")
+    return ctypes.cast(tensor.data_ptr(), ctypes.POINTER(ctype))
+
+
+_pool: tuple[tuple[int, int], ThreadPoolExecutor] | None = None
+"""The kernel threads and the (thread count, process id) they were made for."""
+
+
+def run_in_chunks(function: Callable[[int, int], None], total: int, chunks: int) -> None:
+    """``function(begin, end)`` over ``chunks`` consecutive ranges of 0 .. total - 1, on up to
+    ``torch.get_num_threads()`` threads (a kernel called through ctypes runs without the GIL)."""
+    global _pool
+    threads = max(1, torch.get_num_threads())
+    chunks = max(1, min(chunks, total))
+    if chunks == 1 or threads == 1:
+        function(0, total)
+        return
+    if _pool is None or _pool[0] != (threads, os.getpid()):  # a forked child has none of the parent's threads
+        if _pool is not None and _pool[0][1] == os.getpid():
+            _pool[1].shutdown(wait=False)
+        _pool = ((threads, os.getpid()), ThreadPoolExecutor(threads, thread_name_prefix="kernel"))
+    size = math.ceil(total / chunks)
+    jobs = [_pool[1].submit(function, lo, min(lo + size, total)) for lo in range(0, total, size)]
+    for job in jobs:
+        job.result()
+
+
+def main() -> int:
+    """Builds the kernels ahead of first use (the bootstrap's step); prints where they lie."""
+    try:
+        print(f"C kernels: {build()}")
+    except RuntimeError as error:
+        print(f"C kernels not built (the renderer and projection will use torch ops): {error}", file=sys.stderr)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
