@@ -160,9 +160,7 @@ def update_maps(
     # fresh copy in place, which saves concatenating them with the big window.
     flat_aem = state.aem.reshape(-1)
     aem = flat_aem.index_add(0, seen.flat.reshape(-1), evidence.reshape(-1))
-    stencil_cells = torch.cat((here.flat, target.flat), dim=1).reshape(-1)
-    stencil_values = torch.cat((visited * map_cfg.visit_bonus, hit * -map_cfg.bump_penalty), dim=1).reshape(-1)
-    aem.index_add_(0, stencil_cells, stencil_values.to(aem.dtype))
+    _add_footprints(aem, here, visited, target, hit, map_cfg)
 
     free_now = valid & (confidence.detach() > map_cfg.free_threshold)
     old_bem = state.bem.reshape(-1)
@@ -175,6 +173,15 @@ def update_maps(
         bumped[target.flat[hit]] = True
     new_state = MapState(aem=aem.view_as(state.aem), bem=bem.view_as(state.bem), bumped=bumped.view_as(state.bumped))
     return new_state, newly_free
+
+
+def _add_footprints(
+    flat_aem: torch.Tensor, here: _Cells, visited: torch.Tensor, target: _Cells, hit: torch.Tensor, map_cfg: MapConfig
+) -> None:
+    """Add the visit bonus under the robots' footprints and the bump penalty under refused targets, in place."""
+    cells = torch.cat((here.flat, target.flat), dim=1).reshape(-1)
+    values = torch.cat((visited * map_cfg.visit_bonus, hit * -map_cfg.bump_penalty), dim=1).reshape(-1)
+    flat_aem.index_add_(0, cells, values.to(flat_aem.dtype))
 
 
 def _update_in_place(
@@ -205,10 +212,7 @@ def _update_in_place(
         seen_free, bem = free_now[robot][inner], state.bem[robot, rows, cols]
         newly_free[robot] = (seen_free & ~bem).sum()
         bem |= seen_free
-    aem = state.aem.view(-1)
-    stencil_cells = torch.cat((here.flat, target.flat), dim=1).reshape(-1)
-    stencil_values = torch.cat((visited * map_cfg.visit_bonus, hit * -map_cfg.bump_penalty), dim=1).reshape(-1)
-    aem.index_add_(0, stencil_cells, stencil_values.to(aem.dtype))
+    _add_footprints(state.aem.view(-1), here, visited, target, hit, map_cfg)
     if bool(hit.any()):
         state.bumped.view(-1)[target.flat[hit]] = True
     return state, newly_free
