@@ -32,8 +32,8 @@ SOURCES = (
 )
 """The kernels' C sources."""
 CACHE_ENV = "SEMEXP_KERNEL_CACHE"
-"""Environment variable naming the directory the compiled kernel is cached in."""
-# Strict IEEE float32 (no contraction into FMAs, no fast-math) so the kernel matches the torch path bit for bit;
+"""Environment variable naming the directory the compiled kernels are cached in."""
+# Strict IEEE float32 (no contraction into FMAs, no fast-math) so the kernels match the torch paths bit for bit;
 # -fno-trapping-math lets GCC if-convert the lanes' selects and -fopenmp-simd honours `omp simd` (no OpenMP
 # runtime). -march=native: the library is built on the machine that runs it (its CPU is in the cache key).
 _FLAGS = (
@@ -43,6 +43,8 @@ _FLAGS = (
 
 _log = logging.getLogger(__name__)
 _loaded: dict[Path | None, ctypes.CDLL | None] = {}
+"""Loaded libraries by path; the key None records that building failed (warned once)."""
+
 
 def cache_dir() -> Path:
     """Where compiled kernels are kept: ``$SEMEXP_KERNEL_CACHE``, else the user's cache directory."""
@@ -61,7 +63,7 @@ def _compiler() -> str | None:
 
 @functools.lru_cache(maxsize=8)
 def _version(compiler: str) -> str:
-    """The compiler's first --version line (asked once per process: every renderer looks its kernel up)."""
+    """The compiler's first --version line (asked once per process: every caller looks the library up)."""
     run = subprocess.run([compiler, "--version"], capture_output=True, text=True, timeout=60)
     return run.stdout.splitlines()[0] if run.stdout else compiler
 
@@ -88,7 +90,7 @@ def library_path(compiler: str) -> Path:
 
 
 def build() -> Path:
-    """Compiles the kernel unless this version is cached; returns the library. Raises RuntimeError with
+    """Compiles the kernels unless this version is cached; returns the library. Raises RuntimeError with
     the compiler's message when it cannot be built."""
     compiler = _compiler()
     if compiler is None:

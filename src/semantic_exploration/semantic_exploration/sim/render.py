@@ -563,9 +563,7 @@ class Renderer:
             rgb[sl] = colour.clamp_(0.0, 255.0)
         return out
 
-    def _frame_jitter(
-        self, batch: int, generator: torch.Generator | None
-    ) -> tuple[torch.Tensor, torch.Tensor | None]:
+    def _frame_jitter(self, batch: int, generator: torch.Generator | None) -> tuple[torch.Tensor, torch.Tensor | None]:
         """Per frame the exposure gain [B, 1, 1] and the window of the sensor-noise bank [B] (None: no
         noise). A window of one fixed bank of Gaussian noise per frame is far cheaper than fresh normals
         per pixel and still deterministic by seed."""
