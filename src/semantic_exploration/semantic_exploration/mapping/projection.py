@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import ctypes
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import numpy as np
 import torch
@@ -35,7 +35,25 @@ from semantic_exploration.mapping.grid import cell_centre_xy, nearest_cell
 _MIN_DEPTH_M = 1e-3
 _MIN_CHUNK_CELLS = 1 << 18
 """Fewest window cells the C kernel gives one thread (smaller hand-offs cost more than they gain)."""
-_PROJECTION_INPUTS = ("homography", "row_offsets", "col_offsets", "to_centre_x", "to_centre_y")
+
+
+@dataclass(frozen=True)
+class _Window:
+    """Per robot, what places its window's cells in the image (float32): the inputs of either geometry path."""
+
+    homography: torch.Tensor
+    """[B, 3, 3]: a cell's offset (dx, dy, 1) from the robot's cell -> homogeneous grid_sample coordinates."""
+    row_offsets: torch.Tensor
+    """[B, K]: dy of each window row from the robot's cell (m)."""
+    col_offsets: torch.Tensor
+    """[B, K]: dx of each window column."""
+    to_centre_x: torch.Tensor
+    """[B]: the robot's cell centre minus the robot's position (m)."""
+    to_centre_y: torch.Tensor
+    """[B]."""
+
+
+_PROJECTION_INPUTS = tuple(field.name for field in fields(_Window))
 
 
 class _Projection(ctypes.Structure):
@@ -166,19 +184,15 @@ class FloorProjector:
         first_row = torch.floor((low_y - to_centre_y) / cell).long() - 2
         return torch.stack((first_row, first_col), dim=1)
 
-    def _geometry(
-        self,
-        homography: torch.Tensor,
-        row_offsets: torch.Tensor,
-        col_offsets: torch.Tensor,
-        to_centre: tuple[torch.Tensor, torch.Tensor],
-    ) -> tuple[torch.Tensor, torch.Tensor]:
+    def _geometry(self, window: _Window) -> tuple[torch.Tensor, torch.Tensor]:
         """grid_sample coordinates [B, K, K, 2] of the window's cell centres and whether each is observed."""
+        row_offsets, col_offsets = window.row_offsets, window.col_offsets
 
         def on_window(coefficients: torch.Tensor) -> torch.Tensor:
             column_term = coefficients[:, 0, None] * col_offsets + coefficients[:, 2, None]
             return (coefficients[:, 1, None] * row_offsets)[:, :, None] + column_term[:, None, :]
 
+        homography = window.homography
         depth = on_window(homography[:, 2])
         in_front = depth > _MIN_DEPTH_M
         depth = torch.where(in_front, depth, 1.0)
@@ -186,28 +200,22 @@ class FloorProjector:
         grid_u, grid_v = grid[..., 0], grid[..., 1]
         torch.div(on_window(homography[:, 0]), depth, out=grid_u)
         torch.div(on_window(homography[:, 1]), depth, out=grid_v)
-        cell_dx, cell_dy = to_centre[0][:, None] + col_offsets, to_centre[1][:, None] + row_offsets
+        cell_dx, cell_dy = window.to_centre_x[:, None] + col_offsets, window.to_centre_y[:, None] + row_offsets
         in_range = cell_dy.square()[:, :, None] + cell_dx.square()[:, None, :] <= self.map_cfg.projection_range_m**2
         in_image = (grid_u.abs() <= self._rim_u) & (grid_v.abs() <= self._rim_v)
         return grid, in_front & in_range & in_image
 
-    def _geometry_native(
-        self,
-        homography: torch.Tensor,
-        row_offsets: torch.Tensor,
-        col_offsets: torch.Tensor,
-        to_centre: tuple[torch.Tensor, torch.Tensor],
-    ) -> tuple[torch.Tensor, torch.Tensor]:
+    def _geometry_native(self, window: _Window) -> tuple[torch.Tensor, torch.Tensor]:
         """``_geometry`` in one pass of the C kernel (``projection_kernel.c``), same bits."""
-        robots, cells = row_offsets.shape
+        robots, cells = window.row_offsets.shape
         grid = torch.empty((robots, cells, cells, 2), dtype=torch.float32)
         observed = torch.empty((robots, cells, cells), dtype=torch.bool)
-        inputs = [t.contiguous() for t in (homography, row_offsets, col_offsets, *to_centre)]
+        inputs = {name: getattr(window, name).contiguous() for name in _PROJECTION_INPUTS}
         f32 = ctypes.c_float
         call = _Projection(
             robots=robots,
             cells=cells,
-            **{name: native.pointer(t, f32) for name, t in zip(_PROJECTION_INPUTS, inputs, strict=True)},
+            **{name: native.pointer(tensor, f32) for name, tensor in inputs.items()},
             # The float32 values torch's comparisons convert these Python scalars to.
             min_depth=np.float32(_MIN_DEPTH_M),
             range_sq=np.float32(self.map_cfg.projection_range_m**2),
@@ -253,11 +261,9 @@ class FloorProjector:
         row_offsets = (start[:, 0, None] + cells).float() * self.map_cfg.cell_m
         col_offsets = (start[:, 1, None] + cells).float() * self.map_cfg.cell_m
 
-        to_centre = (to_centre_x.float(), to_centre_y.float())
-        if self._kernel is not None and device.type == "cpu":
-            grid, observed = self._geometry_native(homography, row_offsets, col_offsets, to_centre)
-        else:
-            grid, observed = self._geometry(homography, row_offsets, col_offsets, to_centre)
+        window = _Window(homography, row_offsets, col_offsets, to_centre_x.float(), to_centre_y.float())
+        native_kernel = self._kernel is not None and device.type == "cpu"
+        grid, observed = self._geometry_native(window) if native_kernel else self._geometry(window)
 
         # padding_mode="border" clamps the rim onto the edge pixels, which cover it.
         sampled = grid_sample(confidence[:, None], grid, mode="bilinear", padding_mode="border", align_corners=True)
