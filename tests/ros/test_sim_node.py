@@ -8,7 +8,7 @@ from ros_harness import TINY, Harness
 from sensor_msgs.msg import CameraInfo, Image
 
 from semantic_exploration.actions import Action, twist_of_action
-from semantic_exploration.mapping.occupancy import known_window, map_origin_xy, window_origin_xy
+from semantic_exploration.mapping.occupancy import map_origin_xy
 from semantic_exploration.ros import convert, qos
 from semantic_exploration.sim.score import score_odom_map
 from sim_node.node import SimNode
@@ -67,9 +67,7 @@ def test_lockstep_episode(ros: Harness) -> None:
     ros.spin_for(0.3)
     assert not statuses
     # The known window only, as mapper_node sends it: scored as the whole map would be.
-    rows, cols = known_window(grid == 0, np.zeros_like(grid, bool))
-    origin = (*window_origin_xy(map_cfg, rows.start, cols.start), 0.0)
-    map_pub.publish(convert.occupancy_grid_msg(grid[rows, cols], 0.05, origin, feedback[1].header))
+    map_pub.publish(convert.known_map_msg(grid == 0, np.zeros_like(grid, bool), map_cfg, feedback[1].header))
     assert ros.spin_until(lambda: len(statuses) == 1)
     expected = score_odom_map(grid == 0, 0.05, np.asarray(sim.info["start_pose"][0]), sim.env.building_of(0))
     assert statuses[0].step == 1 and statuses[0].score_m2 == np.float32(expected.score_m2)

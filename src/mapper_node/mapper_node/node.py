@@ -17,10 +17,7 @@ from semantic_exploration.mapping.occupancy import (
     crop_grid_geometry,
     crop_to_grid_rows,
     encode_aem,
-    encode_bem,
-    known_window,
     map_origin_xy,
-    window_origin_xy,
 )
 from semantic_exploration.ros import convert, qos, topics
 from semantic_exploration.ros.node_main import run_node
@@ -136,14 +133,10 @@ class MapperNode(Node):
         # /map first, while the sim waits for the command: a latched (keep-last 1) writer can drop a map that
         # the sim's process gets no CPU to receive before the next one, as when it arrives mid-render (seen
         # under load with crops first). The AEM is only for viewers: after the crops, and only if subscribed.
-        # Only the known part of the map, a window that grows as the robot explores (as SLAM nodes publish):
-        # a few percent of the whole grid's cells to encode, send and score.
+        # Only the known part of the map: a few percent of the whole grid's cells to encode, send and score.
         free, bumped = self.maps.bem[0].cpu().numpy(), self.maps.bumped[0].cpu().numpy()
-        rows, cols = known_window(free, bumped)
-        bem = encode_bem(free[rows, cols], bumped[rows, cols])
-        window_origin = (*window_origin_xy(map_cfg, rows.start, cols.start), 0.0)
         sent: list[tuple[object, OccupancyGrid]] = [
-            (self.map_pub, convert.occupancy_grid_msg(bem, map_cfg.cell_m, window_origin, odom_header))
+            (self.map_pub, convert.known_map_msg(free, bumped, map_cfg, odom_header))
         ]
         if not final:
             # The last frame of an episode is only mapped and scored: no action follows it.

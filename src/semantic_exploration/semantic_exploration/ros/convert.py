@@ -16,7 +16,13 @@ from sensor_msgs.msg import CameraInfo, Image
 from std_msgs.msg import Header
 
 from semantic_exploration.config import CameraConfig, MapConfig
-from semantic_exploration.mapping.occupancy import map_origin_xy, paste_window
+from semantic_exploration.mapping.occupancy import (
+    encode_bem,
+    known_window,
+    map_origin_xy,
+    paste_window,
+    window_origin_xy,
+)
 
 
 class BadMessage(ValueError):
@@ -150,6 +156,17 @@ def array_from_occupancy_grid(msg: OccupancyGrid, shape: tuple[int, int] | None 
     return np.frombuffer(buffer, dtype=np.int8).reshape(rows, cols)
 
 
+def known_map_msg(bem: np.ndarray, bumped: np.ndarray, map_cfg: MapConfig, msg_header: Header) -> OccupancyGrid:
+    """The OccupancyGrid that /map carries: only the window of known cells of the [S, S] BEM and bumped
+    masks (a grid that grows as the robot explores, as SLAM nodes publish), placed in the map's frame.
+    :func:`map_window_from_grid` reads it back."""
+    rows, cols = known_window(bem, bumped)
+    codes = encode_bem(bem[rows, cols], bumped[rows, cols])
+    return occupancy_grid_msg(
+        codes, map_cfg.cell_m, (*window_origin_xy(map_cfg, rows.start, cols.start), 0.0), msg_header
+    )
+
+
 def map_window_from_grid(msg: OccupancyGrid, map_cfg: MapConfig) -> tuple[np.ndarray, int, int]:
     """(int8 codes [rows, cols], row0, col0) of an OccupancyGrid that shows a window of the allocentric map
     (as /map does): the grid must be axis-aligned, of the map's resolution, on its cell boundaries and inside
@@ -183,4 +200,3 @@ def full_map_from_grid(msg: OccupancyGrid, map_cfg: MapConfig) -> np.ndarray:
 def pose_stamped(pose_xyyaw: np.ndarray, msg_header: Header) -> PoseStamped:
     """A PoseStamped of a planar pose."""
     return PoseStamped(header=msg_header, pose=planar_pose(*pose_xyyaw[:3]))
-
