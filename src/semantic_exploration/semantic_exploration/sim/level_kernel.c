@@ -28,8 +28,6 @@ typedef struct {
     /* per image row (+1 overflow row for sentinels) */
     const float *inv_row_slope, *neg_row_slope, *top_footprint;
     const int64_t *sentinel_row;
-    /* per pixel state: label | material << 8 | surface << 16 (the three byte tables in one gather) */
-    const int32_t *state_code;
 } Scene;
 
 typedef struct {
@@ -182,15 +180,12 @@ typedef struct {
     float px[TILE], py[TILE], dir_x[TILE], dir_y[TILE];
 } TileRays;
 
-/* Renderer._shade and _output's noise and clamp for row v of a tile: per lane the depth, the state's code
- * (label | material << 8 | surface << 16) and the colour [3][TILE] (0 .. 255) of the pixel whose hit id and
- * entry depth (key units) are hid[t], units[t], with sensor noise noise[3 t + channel] added. Out of line so
- * that GCC vectorizes it. */
+/* Renderer._shade for row v of a tile: per lane the depth, pixel state and noise-free colour [3][TILE] of the
+ * pixel whose hit id and entry depth (key units) are hid[t], units[t]. Out of line so that GCC vectorizes it. */
 __attribute__((noinline)) static void shade_row(const Scene *restrict s, const TileRays *restrict r, int v,
                                                 float exposure, const int32_t *restrict hid,
-                                                const int32_t *restrict units, const float *restrict noise,
-                                                float *restrict depth_out, int32_t *restrict code_out,
-                                                int32_t *restrict colour) {
+                                                const int32_t *restrict units, float *restrict depth_out,
+                                                int32_t *restrict state_out, float *restrict colour) {
     const float inv_row_slope = s->inv_row_slope[v], neg_row_slope = s->neg_row_slope[v];
     const float top_footprint = s->top_footprint[v], face_footprint = s->face_footprint;
     const float key_unit = s->key_unit, max_depth = s->max_depth, mount_height = s->mount_height;
@@ -230,13 +225,11 @@ __attribute__((noinline)) static void shade_row(const Scene *restrict s, const T
         const int32_t albedo = s->atlas[texel];
         const float light = s->cell_light[cell] * s->state_brightness[state];
         const float brightness = light * exposure / (depth * depth_falloff + 1.0f);
-        /* Noise-free values are >= 0, so adding a zero where there is no noise changes no bit. */
-        colour[t] = (int32_t)clampf((float)(albedo & 0xFF) * brightness + noise[3 * t], 0.0f, 255.0f);
-        colour[TILE + t] = (int32_t)clampf((float)((albedo >> 8) & 0xFF) * brightness + noise[3 * t + 1], 0.0f, 255.0f);
-        colour[2 * TILE + t] =
-            (int32_t)clampf((float)((albedo >> 16) & 0xFF) * brightness + noise[3 * t + 2], 0.0f, 255.0f);
+        colour[t] = (float)(albedo & 0xFF) * brightness;
+        colour[TILE + t] = (float)((albedo >> 8) & 0xFF) * brightness;
+        colour[2 * TILE + t] = (float)((albedo >> 16) & 0xFF) * brightness;
         depth_out[t] = depth;
-        code_out[t] = s->state_code[state];
+        state_out[t] = state;
     }
 }
 
@@ -252,22 +245,23 @@ static void shade(const Scene *s, const Batch *b, int64_t first, int count, cons
         const int64_t ray = first + (t < count ? t : 0);
         rays.px[t] = b->px[ray], rays.py[t] = b->py[ray], rays.dir_x[t] = b->dir_x[ray], rays.dir_y[t] = b->dir_y[ray];
     }
-    float depth[TILE], row_noise[3 * TILE];
-    int32_t code[TILE], colour[3 * TILE];
-    memset(row_noise, 0, sizeof row_noise); /* lanes past `count`, and every lane without noise */
+    float depth[TILE], colour[3 * TILE];
+    int32_t state[TILE];
     for (int v = 0; v < s->height; ++v) {
-        if (noise) memcpy(row_noise, noise + ((int64_t)v * s->width + u0) * 3, sizeof(float) * 3 * count);
-        shade_row(s, &rays, v, b->exposure[frame], hid + v * TILE, units + v * TILE, row_noise, depth, code, colour);
+        shade_row(s, &rays, v, b->exposure[frame], hid + v * TILE, units + v * TILE, depth, state, colour);
         const int64_t row_pixel = (frame * s->height + v) * s->width + u0;
-        uint8_t *rgb = b->rgb + row_pixel * 3;
+        const float *row_noise = noise ? noise + ((int64_t)v * s->width + u0) * 3 : NULL;
         for (int t = 0; t < count; ++t) {
-            rgb[3 * t] = (uint8_t)colour[t];
-            rgb[3 * t + 1] = (uint8_t)colour[TILE + t];
-            rgb[3 * t + 2] = (uint8_t)colour[2 * TILE + t];
-            b->labels[row_pixel + t] = (uint8_t)code[t];
-            b->material[row_pixel + t] = (uint8_t)(code[t] >> 8);
-            b->surface[row_pixel + t] = (uint8_t)(code[t] >> 16);
-            b->depth[row_pixel + t] = depth[t];
+            const int64_t pixel = row_pixel + t;
+            for (int ch = 0; ch < 3; ++ch) {
+                float c = colour[ch * TILE + t];
+                if (row_noise) c += row_noise[t * 3 + ch];
+                b->rgb[pixel * 3 + ch] = (uint8_t)clampf(c, 0.0f, 255.0f);
+            }
+            b->labels[pixel] = s->state_label[state[t]];
+            b->material[pixel] = s->state_material[state[t]];
+            b->surface[pixel] = s->state_surface[state[t]];
+            b->depth[pixel] = depth[t];
         }
     }
 }

@@ -127,7 +127,6 @@ class Scene(ctypes.Structure):
         ("neg_row_slope", _pf32),
         ("top_footprint", _pf32),
         ("sentinel_row", _pi64),
-        ("state_code", _pi32),
     ]  # fmt: skip
 
 
@@ -306,10 +305,6 @@ class Renderer:
                 raise RuntimeError("the native render kernel could not be built (see the logged warning)")
             return None, None
         cam = self.camera
-        # The three per-state byte tables packed into one word: one gather per pixel instead of three.
-        self._state_code = (
-            self.state_label.int() | self.state_material.int() << 8 | self.state_surface.int() << 16
-        ).contiguous()
         tables = {
             "cell_height": (self.height, ctypes.c_float),
             "cell_plane": (self.plane, ctypes.c_float),
@@ -328,7 +323,6 @@ class Renderer:
             "neg_row_slope": (self.neg_row_slope, ctypes.c_float),
             "top_footprint": (self.top_footprint, ctypes.c_float),
             "sentinel_row": (self.sentinel_row, ctypes.c_int64),
-            "state_code": (self._state_code, ctypes.c_int32),
         }
         f32 = np.float32
         scene = Scene(
