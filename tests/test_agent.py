@@ -44,6 +44,19 @@ def test_policy_gradient_reaches_the_segmenter() -> None:
     assert grads and sum(float(g.abs().sum()) for g in grads) > 0
 
 
+def test_bfloat16_perception_is_float32_close_to_float32_and_trains() -> None:
+    agent = build_agent(PRESET).train()
+    rgb = torch.randint(0, 256, (2, 32, 32, 3), dtype=torch.uint8)
+    logits, confidence = agent.perceive(rgb, bfloat16=True)
+    reference, reference_confidence = agent.perceive(rgb)
+    assert logits.dtype == confidence.dtype == torch.float32
+    assert not torch.equal(logits, reference)  # it did run in bfloat16
+    torch.testing.assert_close(confidence, reference_confidence, rtol=0, atol=0.05)
+    cross_entropy = torch.nn.functional.cross_entropy(logits, torch.zeros(2, 32, 32, dtype=torch.long))
+    cross_entropy.backward()
+    assert all(p.grad is not None and p.grad.dtype == torch.float32 for p in agent.segmenter.parameters())
+
+
 def test_same_seed_same_agent_and_actions() -> None:
     rgb = torch.randint(0, 256, (2, 32, 32, 3), dtype=torch.uint8, generator=torch.Generator().manual_seed(0))
     outputs = []

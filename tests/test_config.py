@@ -40,3 +40,9 @@ def test_overrides_and_errors() -> None:
         with_overrides(LITE, {"camera.nope": 1})
     with pytest.raises(ValueError, match="known presets"):
         get_preset("huge")
+
+
+def test_segmenter_precision_is_checked() -> None:
+    assert with_overrides(LITE, {"train.segmenter_precision": "float32"}).train.segmenter_precision == "float32"
+    with pytest.raises(ValueError, match="segmenter_precision must be one of float32, bfloat16"):
+        with_overrides(LITE, {"train.segmenter_precision": "float16"})

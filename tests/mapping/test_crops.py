@@ -9,7 +9,9 @@ import pytest
 import torch
 from torch.nn.functional import avg_pool2d, pad
 
+from semantic_exploration import native
 from semantic_exploration.config import LITE
+from semantic_exploration.mapping import crops as crops_module
 from semantic_exploration.mapping.crops import egocentric_crops, window_crop_gradient
 
 MAP = dataclasses.replace(LITE.map, size_cells=161, crop_cells=33, crop_scales=(1, 3, 5))
@@ -193,3 +195,31 @@ def test_window_crop_gradient_is_zero_with_the_crops_gradient(lattice: bool) -> 
     (reference,) = torch.autograd.grad(crops, evidence, upstream)
     assert reference.abs().sum() > 0
     torch.testing.assert_close(ours, reference, rtol=1e-5, atol=1e-6)  # summed in another order
+
+
+@pytest.mark.skipif(native.load() is None, reason="no C compiler: the kernels cannot be built")
+@pytest.mark.parametrize("quarter_turns", [0, 1, 2, 3, -1])
+@pytest.mark.parametrize("scales", [(1, 3, 5), (2,), (4, 1)])
+def test_kernel_crops_equal_the_torch_path(quarter_turns: int, scales: tuple[int, ...], monkeypatch) -> None:
+    calls = []
+    kernel_path = crops_module._aligned_crops_native
+    monkeypatch.setattr(crops_module, "_aligned_crops_native", lambda *a: calls.append(1) or kernel_path(*a))
+    map_cfg = dataclasses.replace(MAP, crop_scales=scales)
+    aem = torch.cat([random_map(s) for s in range(5)])
+    # inside, at each edge and corner, and one robot far off the map
+    cells = [(CENTRE, CENTRE), (3, CENTRE + 10), (CENTRE - 20, MAP.size_cells - 2), (0, 0), (-90, 400)]
+    pose = torch.tensor(
+        [[(c - CENTRE) * MAP.cell_m, (r - CENTRE) * MAP.cell_m, (quarter_turns + k) * math.pi / 2]
+         for k, (r, c) in enumerate(cells)]
+    )  # fmt: skip
+    with_kernel = egocentric_crops(aem, pose, map_cfg)
+    torch_ops = egocentric_crops(aem, pose, map_cfg, use_kernel=False)
+    assert calls == [1] and torch.equal(with_kernel, torch_ops)
+    assert with_kernel[:4].abs().sum() > 0 and not with_kernel[4].any()
+
+
+def test_tracked_maps_take_the_torch_path() -> None:
+    aem = random_map(3).requires_grad_()
+    crops = egocentric_crops(aem, torch.tensor([[0.4, 0.0, math.pi / 2]]), MAP)
+    crops.sum().backward()
+    assert aem.grad is not None and aem.grad.abs().sum() > 0

@@ -93,9 +93,13 @@ class ExplorationAgent(nn.Module):
         """Empty maps for ``batch`` robots."""
         return init_maps(batch, self.preset.map, torch.device(device))
 
-    def perceive(self, rgb: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """Segmentation logits [B, 4, H, W] and floor confidence [B, H, W] of uint8 RGB [B, H, W, 3]."""
-        logits = self.segmenter(rgb_to_input(rgb))
+    def perceive(self, rgb: torch.Tensor, bfloat16: bool = False) -> tuple[torch.Tensor, torch.Tensor]:
+        """Segmentation logits [B, 4, H, W] and floor confidence [B, H, W] (float32) of uint8 RGB [B, H, W, 3].
+
+        ``bfloat16`` runs the segmenter under autocast (TrainConfig.segmenter_precision)."""
+        with torch.autocast(rgb.device.type, dtype=torch.bfloat16, enabled=bfloat16):
+            logits = self.segmenter(rgb_to_input(rgb))
+        logits = logits.float()
         return logits, floor_confidence(logits)
 
     def map_step(

@@ -17,11 +17,14 @@ reported pose smoothly. Differentiable wrt the map.
 
 from __future__ import annotations
 
+import ctypes
+import functools
 import math
 
 import torch
 import torch.nn.functional as F
 
+from semantic_exploration import native
 from semantic_exploration.config import MapConfig
 from semantic_exploration.mapping.grid import cell_coordinates
 
@@ -151,8 +154,75 @@ def _aligned_crops(
     return torch.stack(crops)
 
 
+class _Crops(ctypes.Structure):
+    """Mirror of ``crops_kernel.c``'s ``Crops``."""
+
+    _fields_ = [
+        ("size_rows", ctypes.c_int64),
+        ("size_cols", ctypes.c_int64),
+        ("crop_cells", ctypes.c_int64),
+        ("num_scales", ctypes.c_int64),
+        ("maps", ctypes.POINTER(ctypes.c_float)),
+        ("rows", ctypes.POINTER(ctypes.c_int64)),
+        ("cols", ctypes.POINTER(ctypes.c_int64)),
+        ("turns", ctypes.POINTER(ctypes.c_int64)),
+        ("scales", ctypes.POINTER(ctypes.c_int64)),
+        ("crops", ctypes.POINTER(ctypes.c_float)),
+    ]
+
+
+_MIN_CHUNK_ROBOTS = 8
+"""Fewest robots the crops kernel gives one thread (a smaller hand-off costs more than it gains)."""
+
+
+@functools.cache
+def _crops_kernel() -> ctypes.CDLL | None:
+    kernel = native.load()
+    if kernel is not None:
+        kernel.aligned_crops.argtypes = [ctypes.POINTER(_Crops), ctypes.c_int64, ctypes.c_int64]
+        kernel.aligned_crops.restype = None
+    return kernel
+
+
+def _aligned_crops_native(
+    maps: torch.Tensor, aligned: tuple[list[int], list[int], list[int]], map_cfg: MapConfig, kernel: ctypes.CDLL
+) -> torch.Tensor:
+    """All scales of ``_aligned_crops`` in one pass of the C kernel (``crops_kernel.c``), same bits."""
+    rows, cols, quarter_turns = aligned
+    batch, size_rows, size_cols = maps.shape
+    crop_cells, scales = map_cfg.crop_cells, map_cfg.crop_scales
+    maps = maps.contiguous()
+    rows_t, cols_t = torch.tensor(rows, dtype=torch.int64), torch.tensor(cols, dtype=torch.int64)
+    turns_t = torch.tensor([(2 - t) % 4 for t in quarter_turns], dtype=torch.int64)
+    scales_t = torch.tensor(scales, dtype=torch.int64)
+    crops = torch.empty((batch, len(scales), crop_cells, crop_cells), dtype=torch.float32)
+    i64 = ctypes.c_int64
+    call = _Crops(
+        size_rows=size_rows,
+        size_cols=size_cols,
+        crop_cells=crop_cells,
+        num_scales=len(scales),
+        maps=native.pointer(maps, ctypes.c_float),
+        rows=native.pointer(rows_t, i64),
+        cols=native.pointer(cols_t, i64),
+        turns=native.pointer(turns_t, i64),
+        scales=native.pointer(scales_t, i64),
+        crops=native.pointer(crops, ctypes.c_float),
+    )
+
+    def crop_robots(begin: int, end: int) -> None:
+        kernel.aligned_crops(ctypes.byref(call), begin, end)
+
+    native.run_in_chunks(crop_robots, batch, batch // _MIN_CHUNK_ROBOTS)
+    return crops
+
+
 def egocentric_crops(
-    maps: torch.Tensor, pose: torch.Tensor, map_cfg: MapConfig, origin: tuple[torch.Tensor, torch.Tensor] | None = None
+    maps: torch.Tensor,
+    pose: torch.Tensor,
+    map_cfg: MapConfig,
+    origin: tuple[torch.Tensor, torch.Tensor] | None = None,
+    use_kernel: bool = True,
 ) -> torch.Tensor:
     """[B, n_scales, C, C] crops of ``maps`` [B, S, S] around odom ``pose`` [B, 3], one per ``crop_scales``.
 
@@ -161,6 +231,9 @@ def egocentric_crops(
     ``origin`` = (row0 [B], col0 [B]): ``maps`` is then a window [B, K, K] whose cell [0, 0] is map cell
     [row0, col0] (zero elsewhere), e.g. one frame's projected evidence. Crops are linear in the map, so
     crops of the AEM plus crops of a frame's window equal the crops of the AEM with that frame added.
+
+    Lattice crops of float32 CPU maps that autograd does not track come from the C kernel (same bits as the
+    torch ops); ``use_kernel=False`` keeps them on torch ops.
     """
     if not maps.is_floating_point():
         maps = maps.float()
@@ -169,6 +242,10 @@ def egocentric_crops(
     pose = pose.to(device=maps.device, dtype=torch.float64)
     aligned = _grid_aligned(pose, map_cfg, origin)
     if aligned is not None:
+        kernel = _crops_kernel() if use_kernel else None
+        untracked = not (maps.requires_grad and torch.is_grad_enabled())
+        if kernel is not None and untracked and maps.device.type == "cpu" and maps.dtype == torch.float32:
+            return _aligned_crops_native(maps, aligned, map_cfg, kernel)
         return torch.stack([_aligned_crops(maps, *aligned, crop_cells, s) for s in map_cfg.crop_scales], dim=1)
     cos_yaw, sin_yaw = torch.cos(pose[:, 2])[:, None], torch.sin(pose[:, 2])[:, None]
     crops = []

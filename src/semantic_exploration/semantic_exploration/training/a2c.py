@@ -218,18 +218,27 @@ def _merge_maps(maps: MapState, rows: torch.Tensor, replacement: MapState) -> Ma
 class Stepper:
     """Runs frames through the agent and actions through the env, with the time of each stage recorded."""
 
-    def __init__(self, agent: ExplorationAgent, env: ExplorationVectorEnv, device: torch.device, timer: SectionTimer):
+    def __init__(
+        self,
+        agent: ExplorationAgent,
+        env: ExplorationVectorEnv,
+        device: torch.device,
+        timer: SectionTimer,
+        segmenter_precision: str = "float32",
+    ):
+        """``segmenter_precision`` is TrainConfig.segmenter_precision ('bfloat16': the segmenter under autocast)."""
         self.agent = agent
         self.env = env
         self.device = device
         self.timer = timer
+        self.segmenter_bfloat16 = segmenter_precision == "bfloat16"
 
     def process(
         self, obs: Obs, last_actions: torch.Tensor, maps: MapState
     ) -> tuple[torch.Tensor, MapState, torch.Tensor, torch.Tensor]:
         """One frame -> (segmentation logits, maps, newly free cells, policy input)."""
         with self.timer("segmentation"):
-            seg_logits, confidence = self.agent.perceive(obs["rgb"].to(self.device))
+            seg_logits, confidence = self.agent.perceive(obs["rgb"].to(self.device), self.segmenter_bfloat16)
         with self.timer("projection_maps"):
             move = _move_report(obs, last_actions, self.device)
             maps, newly_free, crops = self.agent.map_step(maps, confidence, obs["odom"].to(self.device), move)
@@ -417,7 +426,7 @@ def _train(args: Args, context: DistContext, device: torch.device) -> dict[str, 
         preset, num_envs, split="train", device=device, building_pool=args.building_pool,
         pool_start=context.rank * args.building_pool,  # each rank explores its own buildings
     )
-    stepper = Stepper(agent, env, device, timer)
+    stepper = Stepper(agent, env, device, timer, cfg.segmenter_precision)
     log = JsonlLog(run_dir / "train.jsonl") if context.is_main else None
     val_env = None
     if context.is_main and args.eval_envs > 0:
