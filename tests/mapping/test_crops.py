@@ -223,3 +223,23 @@ def test_tracked_maps_take_the_torch_path() -> None:
     crops = egocentric_crops(aem, torch.tensor([[0.4, 0.0, math.pi / 2]]), MAP)
     crops.sum().backward()
     assert aem.grad is not None and aem.grad.abs().sum() > 0
+
+
+@pytest.mark.skipif(native.load() is None, reason="no C compiler: the kernels cannot be built")
+def test_kernel_window_crop_gradient_equals_the_torch_path() -> None:
+    window = 47
+    evidence = torch.rand((5, window, window), generator=torch.Generator().manual_seed(11))
+    row0 = torch.tensor([CENTRE - 5, CENTRE - 23, CENTRE - 46, 150, CENTRE + 2])
+    col0 = torch.tensor([CENTRE + 1, CENTRE - 23, CENTRE - 3, 3, CENTRE - 60])
+    cells = [(CENTRE, CENTRE), (CENTRE + 2, CENTRE - 7), (CENTRE - 4, CENTRE + 9), (158, 8), (CENTRE, CENTRE - 50)]
+    pose = torch.tensor([[(c - CENTRE) * MAP.cell_m, (r - CENTRE) * MAP.cell_m, k * math.pi / 2]
+                         for k, (r, c) in enumerate(cells)])  # fmt: skip
+    upstream = torch.randn((5, len(MAP.crop_scales), MAP.crop_cells, MAP.crop_cells))
+    grads = []
+    for use_kernel in (True, False):
+        leaf = evidence.clone().requires_grad_()
+        path = window_crop_gradient(leaf, pose, MAP, (row0, col0), use_kernel=use_kernel)
+        assert not path.detach().any()
+        (grad,) = torch.autograd.grad(path, leaf, upstream)
+        grads.append(grad)
+    assert grads[1].abs().sum() > 0 and torch.equal(grads[0], grads[1])

@@ -300,3 +300,25 @@ def test_projection_kernel_gives_the_torch_geometry(pitch_deg: float, fit_to_vie
     assert torch.equal(a.observed, b.observed)
     assert torch.equal(a.confidence, b.confidence)
     assert torch.equal(a.row0, b.row0) and torch.equal(a.col0, b.col0)
+
+
+@pytest.mark.skipif(native.load() is None, reason="no C compiler: the projection kernel cannot be built")
+@pytest.mark.parametrize("width", [64, 33])
+def test_kernel_backward_equals_grid_sample_backward(width: int) -> None:
+    cam = dataclasses.replace(camera(0.0), width=width, height=width)
+    rng = np.random.default_rng(width)
+    yaws = np.concatenate([np.arange(4) * math.pi / 2, rng.uniform(-math.pi, math.pi, 8)])
+    poses = torch.tensor(np.column_stack([rng.uniform(-15.0, 15.0, (len(yaws), 2)), yaws]), dtype=torch.float32)
+    image = torch.rand((len(yaws), width, width), generator=torch.Generator().manual_seed(3))
+    upstream = None
+    grads = []
+    for use_kernel in (True, False):
+        confidence = image.clone().requires_grad_()
+        frame = FloorProjector(cam, MAP, use_kernel=use_kernel).project(confidence, poses)
+        upstream = torch.randn(frame.confidence.shape, generator=torch.Generator().manual_seed(4))
+        frame.confidence.backward(upstream)
+        grads.append((frame.confidence.detach(), confidence.grad))
+    (fast_values, fast_grad), (values, grad) = grads
+    assert torch.equal(fast_values, values)
+    assert grad.abs().sum() > 0 and (grad[:, : width // 3] == 0).all()  # nothing above the horizon
+    torch.testing.assert_close(fast_grad, grad, rtol=1e-5, atol=1e-5)

@@ -171,6 +171,22 @@ class _Crops(ctypes.Structure):
     ]
 
 
+class _CropsGrad(ctypes.Structure):
+    """Mirror of ``crops_kernel.c``'s ``CropsGrad``."""
+
+    _fields_ = [
+        ("window_cells", ctypes.c_int64),
+        ("crop_cells", ctypes.c_int64),
+        ("num_scales", ctypes.c_int64),
+        ("rows", ctypes.POINTER(ctypes.c_int64)),
+        ("cols", ctypes.POINTER(ctypes.c_int64)),
+        ("turns", ctypes.POINTER(ctypes.c_int64)),
+        ("scales", ctypes.POINTER(ctypes.c_int64)),
+        ("grad_crops", ctypes.POINTER(ctypes.c_float)),
+        ("grad_window", ctypes.POINTER(ctypes.c_float)),
+    ]
+
+
 _MIN_CHUNK_ROBOTS = 8
 """Fewest robots the crops kernel gives one thread (a smaller hand-off costs more than it gains)."""
 
@@ -181,20 +197,28 @@ def _crops_kernel() -> ctypes.CDLL | None:
     if kernel is not None:
         kernel.aligned_crops.argtypes = [ctypes.POINTER(_Crops), ctypes.c_int64, ctypes.c_int64]
         kernel.aligned_crops.restype = None
+        kernel.crops_backward.argtypes = [ctypes.POINTER(_CropsGrad), ctypes.c_int64, ctypes.c_int64]
+        kernel.crops_backward.restype = None
     return kernel
+
+
+def _lattice_tensors(
+    aligned: tuple[list[int], list[int], list[int]], scales: tuple[int, ...]
+) -> tuple[torch.Tensor, ...]:
+    """The kernels' int64 inputs: robot rows, columns, rot90 turns k = (2 - quarter turns) % 4, and scales."""
+    rows, cols, quarter_turns = aligned
+    turns = [(2 - t) % 4 for t in quarter_turns]
+    return tuple(torch.tensor(v, dtype=torch.int64) for v in (rows, cols, turns, scales))
 
 
 def _aligned_crops_native(
     maps: torch.Tensor, aligned: tuple[list[int], list[int], list[int]], map_cfg: MapConfig, kernel: ctypes.CDLL
 ) -> torch.Tensor:
     """All scales of ``_aligned_crops`` in one pass of the C kernel (``crops_kernel.c``), same bits."""
-    rows, cols, quarter_turns = aligned
     batch, size_rows, size_cols = maps.shape
     crop_cells, scales = map_cfg.crop_cells, map_cfg.crop_scales
     maps = maps.contiguous()
-    rows_t, cols_t = torch.tensor(rows, dtype=torch.int64), torch.tensor(cols, dtype=torch.int64)
-    turns_t = torch.tensor([(2 - t) % 4 for t in quarter_turns], dtype=torch.int64)
-    scales_t = torch.tensor(scales, dtype=torch.int64)
+    rows_t, cols_t, turns_t, scales_t = _lattice_tensors(aligned, scales)
     crops = torch.empty((batch, len(scales), crop_cells, crop_cells), dtype=torch.float32)
     i64 = ctypes.c_int64
     call = _Crops(
@@ -263,7 +287,11 @@ def egocentric_crops(
 
 
 def window_crop_gradient(
-    window: torch.Tensor, pose: torch.Tensor, map_cfg: MapConfig, origin: tuple[torch.Tensor, torch.Tensor]
+    window: torch.Tensor,
+    pose: torch.Tensor,
+    map_cfg: MapConfig,
+    origin: tuple[torch.Tensor, torch.Tensor],
+    use_kernel: bool = True,
 ) -> torch.Tensor:
     """Zeros [B, n_scales, C, C] whose gradient wrt ``window`` [B, K, K] (at map cell ``origin``, as in
     :func:`egocentric_crops`) is that of ``egocentric_crops(window, pose, map_cfg, origin)``.
@@ -276,6 +304,9 @@ def window_crop_gradient(
     if aligned is None:
         crops = egocentric_crops(window, pose, map_cfg, origin)
         return crops - crops.detach()
+    kernel = _crops_kernel() if use_kernel and window.device.type == "cpu" and window.dtype == torch.float32 else None
+    if kernel is not None:
+        return _CropGradientNative.apply(window, aligned, map_cfg, kernel)
     maps = _crop_cell_of_window_cell(aligned, window.shape[-1], map_cfg, window.device)
     return _CropGradient.apply(window, maps, map_cfg.crop_cells, map_cfg.crop_scales)
 
@@ -336,3 +367,43 @@ class _CropGradient(torch.autograd.Function):
             share = picked_rows.gather(2, by_col[:, None, :].expand(-1, by_row.shape[1], -1))
             window_grad = share if window_grad is None else window_grad + share
         return window_grad, None, None, None
+
+
+class _CropGradientNative(torch.autograd.Function):
+    """``_CropGradient`` with its backward in the C kernel (``crops_kernel.c``), same bits."""
+
+    @staticmethod
+    def forward(  # type: ignore[override]
+        ctx: torch.autograd.function.FunctionCtx,
+        window: torch.Tensor,
+        aligned: tuple[list[int], list[int], list[int]],
+        map_cfg: MapConfig,
+        kernel: ctypes.CDLL,
+    ) -> torch.Tensor:
+        ctx.inputs = (*_lattice_tensors(aligned, map_cfg.crop_scales), window.shape, kernel)
+        crop_cells = map_cfg.crop_cells
+        return window.new_zeros((window.shape[0], len(map_cfg.crop_scales), crop_cells, crop_cells))
+
+    @staticmethod
+    def backward(ctx: torch.autograd.function.FunctionCtx, grad: torch.Tensor) -> tuple[torch.Tensor | None, ...]:
+        rows, cols, turns, scales, shape, kernel = ctx.inputs
+        grad = grad.contiguous()
+        grad_window = torch.empty(shape, dtype=torch.float32)
+        i64, f32 = ctypes.c_int64, ctypes.c_float
+        call = _CropsGrad(
+            window_cells=shape[-1],
+            crop_cells=grad.shape[-1],
+            num_scales=grad.shape[1],
+            rows=native.pointer(rows, i64),
+            cols=native.pointer(cols, i64),
+            turns=native.pointer(turns, i64),
+            scales=native.pointer(scales, i64),
+            grad_crops=native.pointer(grad, f32),
+            grad_window=native.pointer(grad_window, f32),
+        )
+
+        def window_robots(begin: int, end: int) -> None:
+            kernel.crops_backward(ctypes.byref(call), begin, end)
+
+        native.run_in_chunks(window_robots, shape[0], shape[0] // _MIN_CHUNK_ROBOTS)
+        return grad_window, None, None, None

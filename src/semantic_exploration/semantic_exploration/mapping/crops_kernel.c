@@ -60,3 +60,45 @@ void aligned_crops(const Crops *c, int64_t begin, int64_t end) {
         }
     }
 }
+
+/* Gradient of the lattice crops wrt the window they were cut from (mapping/crops.py, _CropGradient): each
+ * window cell lies in at most one block per scale, so its gradient is the sum over scales of that crop cell's
+ * gradient divided by s * s (divided first, then summed over scales in order, as the torch path does). */
+typedef struct {
+    int64_t window_cells, crop_cells, num_scales; /* window [B, K, K], crops [B, n_scales, C, C] */
+    const int64_t *rows, *cols;                   /* [B]: the robot's window cell */
+    const int64_t *turns, *scales;                /* as in Crops */
+    const float *grad_crops;
+    float *grad_window;
+} CropsGrad;
+
+/* Block (q, p) lands in crop cell r * C + c = row_part(q) + col_part(p) (the turns of aligned_crops); per
+ * window row and column these parts are looked up once, so the cells cost a gather each, no division. */
+void crops_backward(const CropsGrad *c, int64_t begin, int64_t end) {
+    const int64_t n = c->crop_cells, last = n - 1, cells = c->window_cells;
+    int64_t row_part[cells], col_part[cells];
+    for (int64_t b = begin; b < end; ++b) {
+        float *window = c->grad_window + b * cells * cells;
+        const int64_t k = c->turns[b];
+        for (int64_t i = 0; i < cells * cells; ++i) window[i] = 0.0f;
+        for (int64_t si = 0; si < c->num_scales; ++si) {
+            const int64_t scale = c->scales[si], half = (n * scale - 1) / 2;
+            const float area = (float)(scale * scale);
+            const float *grad = c->grad_crops + (b * c->num_scales + si) * n * n;
+            /* -1: the window row or column lies in no block of this scale's crop */
+            for (int64_t i = 0; i < cells; ++i) {
+                const int64_t q = floor_div(i - (c->rows[b] - half), scale);
+                const int64_t p = floor_div(i - (c->cols[b] - half), scale);
+                row_part[i] = q < 0 || q >= n ? -1 : k == 0 ? q : k == 1 ? (last - q) * n : k == 2 ? last - q : q * n;
+                col_part[i] = p < 0 || p >= n ? -1 : k == 0 ? p * n : k == 1 ? p : k == 2 ? (last - p) * n : last - p;
+            }
+            for (int64_t i = 0; i < cells; ++i) {
+                if (row_part[i] < 0) continue;
+                const float *grad_row = grad + row_part[i];
+                float *window_row = window + i * cells;
+                for (int64_t j = 0; j < cells; ++j)
+                    if (col_part[j] >= 0) window_row[j] += grad_row[col_part[j]] / area;
+            }
+        }
+    }
+}

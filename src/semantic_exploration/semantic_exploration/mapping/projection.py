@@ -69,6 +69,68 @@ class _Projection(ctypes.Structure):
     ]
 
 
+class _SampleGrad(ctypes.Structure):
+    """Mirror of ``projection_kernel.c``'s ``SampleGrad``."""
+
+    _fields_ = [
+        ("cells", ctypes.c_int64),
+        ("height", ctypes.c_int64),
+        ("width", ctypes.c_int64),
+        ("grid", ctypes.POINTER(ctypes.c_float)),
+        ("observed", ctypes.POINTER(ctypes.c_uint8)),
+        ("grad_cells", ctypes.POINTER(ctypes.c_float)),
+        ("grad_image", ctypes.POINTER(ctypes.c_float)),
+    ]
+
+
+def _sample_observed(confidence: torch.Tensor, grid: torch.Tensor, observed: torch.Tensor) -> torch.Tensor:
+    """[B, K, K] confidence [B, H, W] sampled at ``grid`` [B, K, K, 2] where ``observed``, else 0."""
+    # padding_mode="border" clamps the rim onto the edge pixels, which cover it.
+    sampled = grid_sample(confidence[:, None], grid, mode="bilinear", padding_mode="border", align_corners=True)
+    return torch.where(observed, sampled[:, 0], 0.0)
+
+
+class _SampleObserved(torch.autograd.Function):
+    """``_sample_observed`` whose backward scatters only the observed cells' gradients, in the C kernel
+    (torch's grid_sample backward walks every cell of the window, most of which see nothing)."""
+
+    @staticmethod
+    def forward(  # type: ignore[override]
+        ctx: torch.autograd.function.FunctionCtx,
+        confidence: torch.Tensor,
+        grid: torch.Tensor,
+        observed: torch.Tensor,
+        kernel: ctypes.CDLL,
+    ) -> torch.Tensor:
+        ctx.save_for_backward(grid, observed)
+        ctx.kernel, ctx.image_shape = kernel, confidence.shape
+        return _sample_observed(confidence, grid, observed)
+
+    @staticmethod
+    def backward(ctx: torch.autograd.function.FunctionCtx, grad: torch.Tensor) -> tuple[torch.Tensor | None, ...]:
+        grid, observed = ctx.saved_tensors
+        robots, height, width = ctx.image_shape
+        grad_image = torch.zeros(ctx.image_shape, dtype=torch.float32)
+        grad = grad.contiguous()
+        f32 = ctypes.c_float
+        call = _SampleGrad(
+            cells=grid.shape[1],
+            height=height,
+            width=width,
+            grid=native.pointer(grid, f32),
+            observed=native.pointer(observed, ctypes.c_uint8),
+            grad_cells=native.pointer(grad, f32),
+            grad_image=native.pointer(grad_image, f32),
+        )
+        kernel = ctx.kernel
+
+        def scatter(begin: int, end: int) -> None:
+            kernel.sample_backward(ctypes.byref(call), begin, end)
+
+        native.run_in_chunks(scatter, robots, robots * grid.shape[1] ** 2 // _MIN_CHUNK_CELLS)
+        return grad_image, None, None, None
+
+
 @dataclass(frozen=True)
 class ProjectedFrame:
     """One projected frame per robot, on a K x K window of the allocentric map.
@@ -162,6 +224,8 @@ class FloorProjector:
         if self._kernel is not None:
             self._kernel.project_window.argtypes = [ctypes.POINTER(_Projection), ctypes.c_int64, ctypes.c_int64]
             self._kernel.project_window.restype = None
+            self._kernel.sample_backward.argtypes = [ctypes.POINTER(_SampleGrad), ctypes.c_int64, ctypes.c_int64]
+            self._kernel.sample_backward.restype = None
 
     def _window_start(self, yaw: torch.Tensor, to_centre_x: torch.Tensor, to_centre_y: torch.Tensor) -> torch.Tensor:
         """[B, 2] (row, col) offset in cells of the window's first cell from the robot's cell."""
@@ -265,10 +329,12 @@ class FloorProjector:
         native_kernel = self._kernel is not None and device.type == "cpu"
         grid, observed = self._geometry_native(window) if native_kernel else self._geometry(window)
 
-        # padding_mode="border" clamps the rim onto the edge pixels, which cover it.
-        sampled = grid_sample(confidence[:, None], grid, mode="bilinear", padding_mode="border", align_corners=True)
+        if native_kernel and confidence.requires_grad and confidence.dtype == torch.float32:
+            sampled = _SampleObserved.apply(confidence, grid, observed, self._kernel)
+        else:
+            sampled = _sample_observed(confidence, grid, observed)
         return ProjectedFrame(
-            confidence=torch.where(observed, sampled[:, 0], 0.0),
+            confidence=sampled,
             observed=observed,
             row0=centre_row + start[:, 0],
             col0=centre_col + start[:, 1],

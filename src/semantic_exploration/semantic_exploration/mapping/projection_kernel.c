@@ -51,3 +51,43 @@ void project_window(const Projection *p, int64_t begin, int64_t end) {
         }
     }
 }
+
+/* Backward of the sampling (grid_sample, bilinear, border padding, align_corners=True) for the observed cells
+ * only: unobserved cells get a zero gradient (torch.where), which adds nothing. Each cell scatters its
+ * gradient onto its four corner pixels in cell order, as torch's grid_sampler_2d_backward does, with its
+ * float32 weights; images are disjoint per robot, so robots may run on separate threads. */
+typedef struct {
+    int64_t cells, height, width;   /* window side K; image H, W */
+    const float *grid;              /* [B, K, K, 2] */
+    const uint8_t *observed;        /* [B, K, K] */
+    const float *grad_cells;        /* [B, K, K] */
+    float *grad_image;              /* [B, H, W] out, zero on entry */
+} SampleGrad;
+
+static float unnormalised_border(float coordinate, int64_t size) {
+    const float pixel = ((coordinate + 1.0f) / 2.0f) * (float)(size - 1);
+    return fminf((float)(size - 1), fmaxf(pixel, 0.0f));
+}
+
+void sample_backward(const SampleGrad *g, int64_t begin, int64_t end) {
+    const int64_t cells = g->cells * g->cells, h = g->height, w = g->width;
+    for (int64_t b = begin; b < end; ++b) {
+        const float *grid = g->grid + b * cells * 2, *grad = g->grad_cells + b * cells;
+        const uint8_t *observed = g->observed + b * cells;
+        float *image = g->grad_image + b * h * w;
+        for (int64_t i = 0; i < cells; ++i) {
+            if (!observed[i]) continue;
+            const float x = unnormalised_border(grid[2 * i], w), y = unnormalised_border(grid[2 * i + 1], h);
+            const float x0 = floorf(x), y0 = floorf(y), x1 = x0 + 1.0f, y1 = y0 + 1.0f;
+            const float gout = grad[i];
+            const float nw = (x1 - x) * (y1 - y), ne = (x - x0) * (y1 - y);
+            const float sw = (x1 - x) * (y - y0), se = (x - x0) * (y - y0);
+            const int64_t c0 = (int64_t)x0, r0 = (int64_t)y0;
+            const int right = c0 + 1 < w, below = r0 + 1 < h;
+            image[r0 * w + c0] += nw * gout;
+            if (right) image[r0 * w + c0 + 1] += ne * gout;
+            if (below) image[(r0 + 1) * w + c0] += sw * gout;
+            if (right && below) image[(r0 + 1) * w + c0 + 1] += se * gout;
+        }
+    }
+}
