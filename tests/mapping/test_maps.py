@@ -6,9 +6,12 @@ import dataclasses
 import math
 
 import numpy as np
+import pytest
 import torch
 
+from semantic_exploration import native
 from semantic_exploration.config import LITE, MapConfig
+from semantic_exploration.mapping import maps as maps_module
 from semantic_exploration.mapping.crops import egocentric_crops
 from semantic_exploration.mapping.maps import MapState, init_maps, reset_maps, update_maps
 from semantic_exploration.mapping.projection import FloorProjector, ProjectedFrame
@@ -188,7 +191,13 @@ def test_mapped_crops_follow_lattice_turns_exactly() -> None:
     assert float(before[0, 0, 16, 16]) >= MAP.visit_bonus  # the robot's own cell carries its visit bonus
 
 
-def test_in_place_update_gives_the_out_of_place_maps() -> None:
+@pytest.mark.parametrize("use_kernel", [True, False])
+def test_in_place_update_gives_the_out_of_place_maps(use_kernel: bool, monkeypatch) -> None:
+    if use_kernel and native.load() is None:
+        pytest.skip("no C compiler: the kernels cannot be built")
+    calls = []
+    kernel_path = maps_module._update_window_native
+    monkeypatch.setattr(maps_module, "_update_window_native", lambda *a: calls.append(1) or kernel_path(*a))
     projector = FloorProjector(CAMERA, MAP)
     generator = torch.Generator().manual_seed(11)
     batch = 5
@@ -203,8 +212,9 @@ def test_in_place_update_gives_the_out_of_place_maps() -> None:
         attempted = pose + torch.tensor([0.4, 0.0, 0.0])
         args = (frame, pose, moved, collided, attempted, ROBOT, MAP)
         copy, newly_copy = update_maps(copy, *args)
-        shared, newly_shared = update_maps(shared, *args, in_place=True)
+        shared, newly_shared = update_maps(shared, *args, in_place=True, use_kernel=use_kernel)
         assert torch.equal(newly_copy, newly_shared)
         for name in ("aem", "bem", "bumped"):
             assert torch.equal(getattr(copy, name), getattr(shared, name)), name
     assert copy.bem.sum() > 100 and copy.bumped.any()
+    assert len(calls) == (6 if use_kernel else 0)

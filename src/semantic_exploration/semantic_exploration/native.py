@@ -1,6 +1,6 @@
 """Builds and loads the library's fused C kernels with the system C compiler: the renderer's
-(``sim/level_kernel.c``), the floor projection's (``mapping/projection_kernel.c``) and the lattice crops'
-(``mapping/crops_kernel.c``).
+(``sim/level_kernel.c``), the floor projection's (``mapping/projection_kernel.c``), the lattice crops'
+(``mapping/crops_kernel.c``) and the in-place map update's (``mapping/maps_kernel.c``).
 
 They are compiled into one shared library, once per version (sources, flags, compiler and CPU), into a
 cache directory, and loaded through ctypes (which drops the GIL during a call); without a compiler their
@@ -31,6 +31,7 @@ SOURCES = (
     Path(__file__).parent / "sim" / "level_kernel.c",
     Path(__file__).parent / "mapping" / "projection_kernel.c",
     Path(__file__).parent / "mapping" / "crops_kernel.c",
+    Path(__file__).parent / "mapping" / "maps_kernel.c",
 )
 """The kernels' C sources."""
 CACHE_ENV = "SEMEXP_KERNEL_CACHE"

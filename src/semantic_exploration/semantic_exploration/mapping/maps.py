@@ -23,14 +23,48 @@ S = 1025 every variant takes about 0.5 ms each way.
 
 from __future__ import annotations
 
+import ctypes
+import functools
 import math
 from dataclasses import dataclass
 
+import numpy as np
 import torch
 
+from semantic_exploration import native
 from semantic_exploration.config import MapConfig, RobotConfig
 from semantic_exploration.mapping.grid import cell_centre_xy, nearest_cell
 from semantic_exploration.mapping.projection import ProjectedFrame
+
+
+class _MapUpdate(ctypes.Structure):
+    """Mirror of ``maps_kernel.c``'s ``MapUpdate``."""
+
+    _fields_ = [
+        ("size", ctypes.c_int64),
+        ("window", ctypes.c_int64),
+        ("free_threshold", ctypes.c_float),
+        ("aem", ctypes.POINTER(ctypes.c_float)),
+        ("bem", ctypes.POINTER(ctypes.c_uint8)),
+        ("confidence", ctypes.POINTER(ctypes.c_float)),
+        ("observed", ctypes.POINTER(ctypes.c_uint8)),
+        ("row0", ctypes.POINTER(ctypes.c_int64)),
+        ("col0", ctypes.POINTER(ctypes.c_int64)),
+        ("newly_free", ctypes.POINTER(ctypes.c_int64)),
+    ]
+
+
+_MIN_CHUNK_ROBOTS = 8
+"""Fewest robots the map-update kernel gives one thread."""
+
+
+@functools.cache
+def _maps_kernel() -> ctypes.CDLL | None:
+    kernel = native.load()
+    if kernel is not None:
+        kernel.update_window.argtypes = [ctypes.POINTER(_MapUpdate), ctypes.c_int64, ctypes.c_int64]
+        kernel.update_window.restype = None
+    return kernel
 
 
 @dataclass(frozen=True)
@@ -125,11 +159,13 @@ def update_maps(
     robot_cfg: RobotConfig,
     map_cfg: MapConfig,
     in_place: bool = False,
+    use_kernel: bool = True,
 ) -> tuple[MapState, torch.Tensor]:
     """Fold one step into the maps; returns (new maps, [B] int64 count of BEM cells that turned free).
 
     ``in_place=True`` writes into ``state``'s tensors instead of copying them (no full-map copy per step;
-    only for maps that autograd does not track, see :meth:`ExplorationAgent.map_step`).
+    only for maps that autograd does not track, see :meth:`ExplorationAgent.map_step`). On the CPU the
+    frame's part of it runs in the C kernel (same bits); ``use_kernel=False`` keeps it on torch ops.
 
     ``pose`` [B, 3] is the (odom) pose the frame was taken from. ``moved`` [B] bool: the robot stands at a
     new position, i.e. a translation succeeded or the episode just started (pass True on the first step so
@@ -139,19 +175,18 @@ def update_maps(
     size = map_cfg.size_cells
     batch = state.aem.shape[0]
     device = state.aem.device
+    here, visited, target, hit = _footprints(pose, moved, collided, attempted_pose, robot_cfg, map_cfg, device)
+    kernel = _maps_kernel() if use_kernel else None
+    if in_place and kernel is not None and _kernel_can_update(state, frame):
+        newly_free = _update_window_native(state, frame, map_cfg, kernel)
+        _add_footprints(state.aem.view(-1), here, visited, target, hit, map_cfg)
+        _mark_bumped_in_place(state, target, hit)
+        return state, newly_free
     window = frame.confidence.shape[-1]
     seen = _window_cells(frame.row0.to(device), frame.col0.to(device), window, window, size)
     confidence = frame.confidence.reshape(batch, -1)
     valid = seen.in_map & frame.observed.reshape(batch, -1)
     evidence = confidence * valid
-
-    xy = pose[:, :2].to(device)
-    here, under_robot = _footprint_cells(xy, robot_cfg.radius_m, map_cfg)
-    visited = under_robot & here.in_map & moved.to(device)[:, None]
-    target, under_target = _footprint_cells(attempted_pose[:, :2].to(device), robot_cfg.radius_m, map_cfg)
-    not_reached = ~_within(target, xy, robot_cfg.radius_m, map_cfg)
-    hit = under_target & not_reached & target.in_map & collided.to(device)[:, None]
-
     if in_place:
         return _update_in_place(
             state, frame, evidence.view_as(frame.confidence), valid, here, visited, target, hit, map_cfg
@@ -173,6 +208,70 @@ def update_maps(
         bumped[target.flat[hit]] = True
     new_state = MapState(aem=aem.view_as(state.aem), bem=bem.view_as(state.bem), bumped=bumped.view_as(state.bumped))
     return new_state, newly_free
+
+
+def _footprints(
+    pose: torch.Tensor,
+    moved: torch.Tensor,
+    collided: torch.Tensor,
+    attempted_pose: torch.Tensor,
+    robot_cfg: RobotConfig,
+    map_cfg: MapConfig,
+    device: torch.device,
+) -> tuple[_Cells, torch.Tensor, _Cells, torch.Tensor]:
+    """(cells around the robots, [B, N] where the visit bonus goes, cells around the attempted poses, [B, N]
+    where the bump penalty goes): see ``update_maps``."""
+    xy = pose[:, :2].to(device)
+    here, under_robot = _footprint_cells(xy, robot_cfg.radius_m, map_cfg)
+    visited = under_robot & here.in_map & moved.to(device)[:, None]
+    target, under_target = _footprint_cells(attempted_pose[:, :2].to(device), robot_cfg.radius_m, map_cfg)
+    not_reached = ~_within(target, xy, robot_cfg.radius_m, map_cfg)
+    hit = under_target & not_reached & target.in_map & collided.to(device)[:, None]
+    return here, visited, target, hit
+
+
+def _mark_bumped_in_place(state: MapState, target: _Cells, hit: torch.Tensor) -> None:
+    if bool(hit.any()):
+        state.bumped.view(-1)[target.flat[hit]] = True
+
+
+def _kernel_can_update(state: MapState, frame: ProjectedFrame) -> bool:
+    """Whether the C kernel can update these maps in place (contiguous CPU float32 / bool tensors)."""
+    tensors = (state.aem, state.bem, frame.confidence, frame.observed)
+    return (
+        all(t.device.type == "cpu" and t.is_contiguous() for t in tensors)
+        and state.aem.dtype == frame.confidence.dtype == torch.float32
+        and state.bem.dtype == frame.observed.dtype == torch.bool
+    )
+
+
+def _update_window_native(
+    state: MapState, frame: ProjectedFrame, map_cfg: MapConfig, kernel: ctypes.CDLL
+) -> torch.Tensor:
+    """The frame's part of ``_update_in_place`` in the C kernel (``maps_kernel.c``): [B] cells turned free."""
+    batch = state.aem.shape[0]
+    newly_free = torch.empty(batch, dtype=torch.int64)
+    row0, col0 = (v.to(torch.int64).contiguous() for v in (frame.row0, frame.col0))
+    confidence = frame.confidence.detach()
+    u8, i64 = ctypes.c_uint8, ctypes.c_int64
+    call = _MapUpdate(
+        size=map_cfg.size_cells,
+        window=confidence.shape[-1],
+        free_threshold=np.float32(map_cfg.free_threshold),
+        aem=native.pointer(state.aem, ctypes.c_float),
+        bem=native.pointer(state.bem, u8),
+        confidence=native.pointer(confidence, ctypes.c_float),
+        observed=native.pointer(frame.observed, u8),
+        row0=native.pointer(row0, i64),
+        col0=native.pointer(col0, i64),
+        newly_free=native.pointer(newly_free, i64),
+    )
+
+    def update_robots(begin: int, end: int) -> None:
+        kernel.update_window(ctypes.byref(call), begin, end)
+
+    native.run_in_chunks(update_robots, batch, batch // _MIN_CHUNK_ROBOTS)
+    return newly_free
 
 
 def _add_footprints(
@@ -213,6 +312,5 @@ def _update_in_place(
         newly_free[robot] = (seen_free & ~bem).sum()
         bem |= seen_free
     _add_footprints(state.aem.view(-1), here, visited, target, hit, map_cfg)
-    if bool(hit.any()):
-        state.bumped.view(-1)[target.flat[hit]] = True
+    _mark_bumped_in_place(state, target, hit)
     return state, newly_free

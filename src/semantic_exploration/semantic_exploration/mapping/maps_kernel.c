@@ -1,0 +1,44 @@
+/* CPU kernel of the in-place map update's frame part (mapping/maps.py, update_maps(in_place=True)): per robot,
+ * the projected window's confidence is added to the AEM on the observed cells inside the map, those above the
+ * free threshold turn free in the BEM, and the cells that turned free are counted.
+ *
+ * Same bits as the torch path: it adds confidence * 1 where the torch path adds confidence * valid, and skips
+ * the +0 it adds elsewhere (the AEM never holds -0). Built with the other kernels by native.py.
+ */
+#include <stdint.h>
+
+typedef struct {
+    int64_t size, window;       /* maps [B, S, S], window [B, K, K] */
+    float free_threshold;
+    float *aem;                 /* [B, S, S] in/out */
+    uint8_t *bem;               /* [B, S, S] in/out (bool) */
+    const float *confidence;    /* [B, K, K] */
+    const uint8_t *observed;    /* [B, K, K] (bool) */
+    const int64_t *row0, *col0; /* [B]: map cell of the window's first cell */
+    int64_t *newly_free;        /* [B] out */
+} MapUpdate;
+
+/* Robots [begin, end). */
+void update_window(const MapUpdate *u, int64_t begin, int64_t end) {
+    const int64_t s = u->size, k = u->window;
+    for (int64_t b = begin; b < end; ++b) {
+        const int64_t row0 = u->row0[b], col0 = u->col0[b];
+        const int64_t i_lo = row0 < 0 ? -row0 : 0, i_hi = row0 + k > s ? s - row0 : k;
+        const int64_t j_lo = col0 < 0 ? -col0 : 0, j_hi = col0 + k > s ? s - col0 : k;
+        int64_t newly = 0;
+        for (int64_t i = i_lo; i < i_hi; ++i) {
+            const float *confidence = u->confidence + (b * k + i) * k;
+            const uint8_t *observed = u->observed + (b * k + i) * k;
+            float *aem = u->aem + (b * s + row0 + i) * s + col0;
+            uint8_t *bem = u->bem + (b * s + row0 + i) * s + col0;
+            for (int64_t j = j_lo; j < j_hi; ++j) {
+                if (!observed[j]) continue;
+                aem[j] += confidence[j];
+                const int turns_free = confidence[j] > u->free_threshold && !bem[j];
+                newly += turns_free;
+                bem[j] |= (uint8_t)turns_free;
+            }
+        }
+        u->newly_free[b] = newly;
+    }
+}
