@@ -44,7 +44,7 @@ def test_policy_gradient_reaches_the_segmenter() -> None:
     assert grads and sum(float(g.abs().sum()) for g in grads) > 0
 
 
-def test_bfloat16_perception_is_float32_close_to_float32_and_trains() -> None:
+def test_bfloat16_perception_and_policy_are_float32_close_to_float32_and_train() -> None:
     agent = build_agent(PRESET).train()
     rgb = torch.randint(0, 256, (2, 32, 32, 3), dtype=torch.uint8)
     logits, confidence = agent.perceive(rgb, bfloat16=True)
@@ -55,6 +55,13 @@ def test_bfloat16_perception_is_float32_close_to_float32_and_trains() -> None:
     cross_entropy = torch.nn.functional.cross_entropy(logits, torch.zeros(2, 32, 32, dtype=torch.long))
     cross_entropy.backward()
     assert all(p.grad is not None and p.grad.dtype == torch.float32 for p in agent.segmenter.parameters())
+    crops = torch.rand((2, 2, 33, 33), requires_grad=True)
+    logits, value = agent.act(crops, bfloat16=True)
+    reference_logits, reference_value = agent.act(crops)
+    assert logits.dtype == value.dtype == torch.float32 and not torch.equal(logits, reference_logits)
+    torch.testing.assert_close(value, reference_value, rtol=0.05, atol=0.05)
+    (value.sum() + logits.sum()).backward()
+    assert crops.grad is not None and all(p.grad is not None for p in agent.policy.parameters())
 
 
 def test_same_seed_same_agent_and_actions() -> None:

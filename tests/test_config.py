@@ -42,7 +42,7 @@ def test_overrides_and_errors() -> None:
         get_preset("huge")
 
 
-def test_segmenter_precision_is_checked() -> None:
-    assert with_overrides(LITE, {"train.segmenter_precision": "float32"}).train.segmenter_precision == "float32"
-    with pytest.raises(ValueError, match="segmenter_precision must be one of float32, bfloat16"):
-        with_overrides(LITE, {"train.segmenter_precision": "float16"})
+def test_precision_is_checked() -> None:
+    assert with_overrides(LITE, {"train.precision": "float32"}).train.precision == "float32"
+    with pytest.raises(ValueError, match="precision must be one of float32, bfloat16"):
+        with_overrides(LITE, {"train.precision": "float16"})

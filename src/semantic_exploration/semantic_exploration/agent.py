@@ -96,7 +96,7 @@ class ExplorationAgent(nn.Module):
     def perceive(self, rgb: torch.Tensor, bfloat16: bool = False) -> tuple[torch.Tensor, torch.Tensor]:
         """Segmentation logits [B, 4, H, W] and floor confidence [B, H, W] (float32) of uint8 RGB [B, H, W, 3].
 
-        ``bfloat16`` runs the segmenter under autocast (TrainConfig.segmenter_precision)."""
+        ``bfloat16`` runs the segmenter under autocast (TrainConfig.precision)."""
         with torch.autocast(rgb.device.type, dtype=torch.bfloat16, enabled=bfloat16):
             logits = self.segmenter(rgb_to_input(rgb))
         logits = logits.float()
@@ -135,9 +135,10 @@ class ExplorationAgent(nn.Module):
             crops = crops + self.preset.train.segmenter_policy_grad * gradient_path
         return maps, newly_free, policy_input(crops, map_cfg.aem_saturation)
 
-    def act(self, policy_input_crops: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """Action logits [B, 6] and value [B] from the quantised crops."""
-        return self.policy(policy_input_crops)
+    def act(self, policy_input_crops: torch.Tensor, bfloat16: bool = False) -> tuple[torch.Tensor, torch.Tensor]:
+        """Action logits [B, 6] and value [B] (float32) from the quantised crops; ``bfloat16``: the policy trunk
+        under autocast (TrainConfig.precision)."""
+        return self.policy(policy_input_crops, bfloat16)
 
     def forward(self, rgb: torch.Tensor, poses: torch.Tensor, move: MoveReport, maps: MapState) -> AgentStep:
         """One full step for a batch of robots."""

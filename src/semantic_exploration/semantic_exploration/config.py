@@ -139,8 +139,8 @@ class RewardConfig:
     """Multiplies the sum of the terms, so returns stay O(1) for the critic."""
 
 
-SEGMENTER_PRECISIONS = ("float32", "bfloat16")
-"""Values of TrainConfig.segmenter_precision."""
+PRECISIONS = ("float32", "bfloat16")
+"""Values of TrainConfig.precision."""
 
 
 @dataclass(frozen=True)
@@ -167,16 +167,14 @@ class TrainConfig:
     """Scale of the actor-critic gradient that reaches the segmenter through the map (1 = plain end to end)."""
     max_grad_norm: float = 0.5
     """Gradient clipping norm."""
-    segmenter_precision: str = "float32"
-    """Segmenter arithmetic in training: 'float32', or 'bfloat16' (autocast: its convolutions in bfloat16, weights
-    and losses float32; fast on CPUs with AMX or AVX-512 BF16). Validation, evaluation and the nodes use float32."""
+    precision: str = "float32"
+    """Arithmetic of the convolutions in training: 'float32', or 'bfloat16' (autocast over the segmenter and the
+    policy trunk; weights, policy head and losses stay float32; fast on CPUs with AMX or AVX-512 BF16 and on recent
+    GPUs). Validation, evaluation and the nodes compute in float32."""
 
     def __post_init__(self) -> None:
-        if self.segmenter_precision not in SEGMENTER_PRECISIONS:
-            raise ValueError(
-                f"train.segmenter_precision must be one of {', '.join(SEGMENTER_PRECISIONS)}, "
-                f"not {self.segmenter_precision!r}"
-            )
+        if self.precision not in PRECISIONS:
+            raise ValueError(f"train.precision must be one of {', '.join(PRECISIONS)}, not {self.precision!r}")
 
 
 @dataclass(frozen=True)
@@ -207,7 +205,7 @@ LITE = Preset(
     ),
     reward=RewardConfig(false_free_pixel=0.2),
     train=TrainConfig(
-        num_envs=32, learning_rate=3e-4, entropy_coef=0.03, segmenter_policy_grad=0.1, segmenter_precision="bfloat16"
+        num_envs=32, learning_rate=3e-4, entropy_coef=0.03, segmenter_policy_grad=0.1, precision="bfloat16"
     ),
 )
 

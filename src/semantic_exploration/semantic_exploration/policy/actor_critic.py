@@ -93,9 +93,18 @@ class ActorCritic(nn.Module):
         _orthogonal(self.critic, CRITIC_GAIN, generator)
         self.head = nn.Sequential(reduce, nn.ReLU(inplace=True), nn.Flatten(), hidden, nn.ReLU(inplace=True))
 
-    def forward(self, crops: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """Crops [B, n_scales, C, C] in [-1, 1] -> (action logits [B, num_actions], value [B])."""
-        features = self.head(self.trunk(crops))
+    def forward(self, crops: torch.Tensor, bfloat16: bool = False) -> tuple[torch.Tensor, torch.Tensor]:
+        """Crops [B, n_scales, C, C] in [-1, 1] -> (action logits [B, num_actions], value [B]).
+
+        ``bfloat16`` runs the trunk under autocast in channels-last memory (oneDNN's fast layout for it); the
+        head, whose outputs are the log-probabilities and values of the loss, stays float32."""
+        if bfloat16:
+            with torch.autocast(crops.device.type, dtype=torch.bfloat16):
+                trunk = self.trunk(crops.contiguous(memory_format=torch.channels_last))
+            trunk = trunk.float()
+        else:
+            trunk = self.trunk(crops)
+        features = self.head(trunk)
         return self.actor(features), self.critic(features).squeeze(-1)
 
 

@@ -224,21 +224,21 @@ class Stepper:
         env: ExplorationVectorEnv,
         device: torch.device,
         timer: SectionTimer,
-        segmenter_precision: str = "float32",
+        precision: str = "float32",
     ):
-        """``segmenter_precision`` is TrainConfig.segmenter_precision ('bfloat16': the segmenter under autocast)."""
+        """``precision`` is TrainConfig.precision ('bfloat16': the convolutions under autocast)."""
         self.agent = agent
         self.env = env
         self.device = device
         self.timer = timer
-        self.segmenter_bfloat16 = segmenter_precision == "bfloat16"
+        self.bfloat16 = precision == "bfloat16"
 
     def process(
         self, obs: Obs, last_actions: torch.Tensor, maps: MapState
     ) -> tuple[torch.Tensor, MapState, torch.Tensor, torch.Tensor]:
         """One frame -> (segmentation logits, maps, newly free cells, policy input)."""
         with self.timer("segmentation"):
-            seg_logits, confidence = self.agent.perceive(obs["rgb"].to(self.device), self.segmenter_bfloat16)
+            seg_logits, confidence = self.agent.perceive(obs["rgb"].to(self.device), self.bfloat16)
         with self.timer("projection_maps"):
             move = _move_report(obs, last_actions, self.device)
             maps, newly_free, crops = self.agent.map_step(maps, confidence, obs["odom"].to(self.device), move)
@@ -280,10 +280,14 @@ class Stepper:
 
 
 def act(
-    agent: ExplorationAgent, crops: torch.Tensor, generator: torch.Generator, greedy: bool = False
+    agent: ExplorationAgent,
+    crops: torch.Tensor,
+    generator: torch.Generator,
+    greedy: bool = False,
+    bfloat16: bool = False,
 ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
     """(actions [N] CPU long, log-probabilities [N], entropies [N], values [N]) of the policy on ``crops``."""
-    logits, values = agent.act(crops)
+    logits, values = agent.act(crops, bfloat16)
     actions = select_actions(logits.detach().cpu(), generator, greedy).to(torch.long)
     distribution = Categorical(logits=logits)
     return actions, distribution.log_prob(actions.to(logits.device)), distribution.entropy(), values
@@ -426,7 +430,7 @@ def _train(args: Args, context: DistContext, device: torch.device) -> dict[str, 
         preset, num_envs, split="train", device=device, building_pool=args.building_pool,
         pool_start=context.rank * args.building_pool,  # each rank explores its own buildings
     )
-    stepper = Stepper(agent, env, device, timer, cfg.segmenter_precision)
+    stepper = Stepper(agent, env, device, timer, cfg.precision)
     log = JsonlLog(run_dir / "train.jsonl") if context.is_main else None
     val_env = None
     if context.is_main and args.eval_envs > 0:
@@ -469,7 +473,7 @@ def _train(args: Args, context: DistContext, device: torch.device) -> dict[str, 
         episodes: list[dict[str, float]] = []
         for _ in range(cfg.n_steps):
             with timer("policy"):
-                actions, log_prob, entropy, value = act(agent, crops, generator)
+                actions, log_prob, entropy, value = act(agent, crops, generator, bfloat16=stepper.bfloat16)
             step = stepper.advance(actions, maps)
             maps, crops = step.maps, step.crops
             log_probs.append(log_prob)
@@ -491,7 +495,7 @@ def _train(args: Args, context: DistContext, device: torch.device) -> dict[str, 
 
         with timer("loss"):
             with torch.no_grad():
-                bootstrap = agent.act(crops)[1]
+                bootstrap = agent.act(crops, stepper.bfloat16)[1]
             returns = n_step_returns(torch.stack(rewards), torch.stack(ended), bootstrap, cfg.gamma)
             values_t = torch.stack(values)
             advantages = returns - values_t.detach()
