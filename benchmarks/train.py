@@ -50,6 +50,7 @@ VARIANTS: dict[str, list[str]] = {
     "lite, 32x32 camera": ["camera.width=32", "camera.height=32"],
     "lite, all three": ["map.cell_m=0.1", "map.size_cells=321", "map.crop_scales=1,3", "camera.width=32",
                         "camera.height=32"],
+    "lite, float32 convolutions": ["train.precision=float32"],
 }
 """Configurations measured: name -> preset overrides."""
 
@@ -114,7 +115,7 @@ def mapping_breakdown(threads: int, num_envs: int, repeats: int = 5) -> dict[str
     crops), forward and, for the differentiable parts, forward + backward."""
     from semantic_exploration.agent import MoveReport, build_agent
     from semantic_exploration.config import LITE
-    from semantic_exploration.mapping.crops import egocentric_crops
+    from semantic_exploration.mapping.crops import egocentric_crops, window_crop_gradient
     from semantic_exploration.mapping.maps import update_maps
     from semantic_exploration.mapping.occupancy import policy_input
     from semantic_exploration.mapping.projection import ProjectedFrame
@@ -136,11 +137,12 @@ def mapping_breakdown(threads: int, num_envs: int, repeats: int = 5) -> dict[str
         with torch.no_grad():
             update_maps(maps, frame.detached(), poses, no, no, poses, LITE.robot, LITE.map, in_place=True)
 
-    def window_crops() -> torch.Tensor:
+    def window_crop_path() -> torch.Tensor:
         evidence = frame.evidence(LITE.map.size_cells)
-        return egocentric_crops(evidence, poses, LITE.map, origin=(frame.row0, frame.col0))
+        return window_crop_gradient(evidence, poses, LITE.map, origin=(frame.row0, frame.col0))
 
-    crops = window_crops().detach()
+    with torch.no_grad():
+        crops = egocentric_crops(maps.aem, poses, LITE.map)
 
     def aem_crops() -> None:
         with torch.no_grad():
@@ -150,7 +152,7 @@ def mapping_breakdown(threads: int, num_envs: int, repeats: int = 5) -> dict[str
         "project": (lambda: agent.projector.project(confidence, poses).confidence, True),
         "update_maps (in place)": (update, False),
         "egocentric_crops of the AEM": (aem_crops, False),
-        "window crops of the frame": (window_crops, True),
+        "window crop gradient (the policy input's path to the frame)": (window_crop_path, True),
         "policy_input": (lambda: policy_input(crops, LITE.map.aem_saturation), False),
         "map_step (all of the stage)": (lambda: agent.map_step(maps, confidence, poses, move)[2], True),
     }

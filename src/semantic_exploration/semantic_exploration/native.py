@@ -132,6 +132,25 @@ def load() -> ctypes.CDLL | None:
     return _loaded[path]
 
 
+@functools.cache
+def range_function(name: str, struct: type[ctypes.Structure]) -> Callable[..., None] | None:
+    """The library's ``void name(const struct *call, int64_t begin, int64_t end)`` (a kernel over the items
+    begin .. end - 1 of a call), typed for ctypes; None where the library cannot be had."""
+    library = load()
+    if library is None:
+        return None
+    function = getattr(library, name)
+    function.argtypes = [ctypes.POINTER(struct), ctypes.c_int64, ctypes.c_int64]
+    function.restype = None
+    return function
+
+
+def run_ranges(function: Callable[..., None], call: ctypes.Structure, total: int, chunks: int) -> None:
+    """A ``range_function`` over items 0 .. total - 1 of ``call``, in ``chunks`` ranges on the kernel threads."""
+    reference = ctypes.byref(call)
+    run_in_chunks(lambda begin, end: function(reference, begin, end), total, chunks)
+
+
 def pointer(tensor: torch.Tensor, ctype: type) -> ctypes._Pointer:
     """A ctypes pointer to the data of a contiguous CPU tensor (the caller keeps the tensor alive)."""
     if not tensor.is_contiguous() or tensor.device.type != "cpu":

@@ -18,8 +18,8 @@ reported pose smoothly. Differentiable wrt the map.
 from __future__ import annotations
 
 import ctypes
-import functools
 import math
+from collections.abc import Callable
 
 import torch
 import torch.nn.functional as F
@@ -191,17 +191,6 @@ _MIN_CHUNK_ROBOTS = 8
 """Fewest robots the crops kernel gives one thread (a smaller hand-off costs more than it gains)."""
 
 
-@functools.cache
-def _crops_kernel() -> ctypes.CDLL | None:
-    kernel = native.load()
-    if kernel is not None:
-        kernel.aligned_crops.argtypes = [ctypes.POINTER(_Crops), ctypes.c_int64, ctypes.c_int64]
-        kernel.aligned_crops.restype = None
-        kernel.crops_backward.argtypes = [ctypes.POINTER(_CropsGrad), ctypes.c_int64, ctypes.c_int64]
-        kernel.crops_backward.restype = None
-    return kernel
-
-
 def _lattice_tensors(
     aligned: tuple[list[int], list[int], list[int]], scales: tuple[int, ...]
 ) -> tuple[torch.Tensor, ...]:
@@ -212,7 +201,10 @@ def _lattice_tensors(
 
 
 def _aligned_crops_native(
-    maps: torch.Tensor, aligned: tuple[list[int], list[int], list[int]], map_cfg: MapConfig, kernel: ctypes.CDLL
+    maps: torch.Tensor,
+    aligned: tuple[list[int], list[int], list[int]],
+    map_cfg: MapConfig,
+    kernel: Callable[..., None],
 ) -> torch.Tensor:
     """All scales of ``_aligned_crops`` in one pass of the C kernel (``crops_kernel.c``), same bits."""
     batch, size_rows, size_cols = maps.shape
@@ -233,11 +225,7 @@ def _aligned_crops_native(
         scales=native.pointer(scales_t, i64),
         crops=native.pointer(crops, ctypes.c_float),
     )
-
-    def crop_robots(begin: int, end: int) -> None:
-        kernel.aligned_crops(ctypes.byref(call), begin, end)
-
-    native.run_in_chunks(crop_robots, batch, batch // _MIN_CHUNK_ROBOTS)
+    native.run_ranges(kernel, call, batch, batch // _MIN_CHUNK_ROBOTS)
     return crops
 
 
@@ -266,7 +254,7 @@ def egocentric_crops(
     pose = pose.to(device=maps.device, dtype=torch.float64)
     aligned = _grid_aligned(pose, map_cfg, origin)
     if aligned is not None:
-        kernel = _crops_kernel() if use_kernel else None
+        kernel = native.range_function("aligned_crops", _Crops) if use_kernel else None
         untracked = not (maps.requires_grad and torch.is_grad_enabled())
         if kernel is not None and untracked and maps.device.type == "cpu" and maps.dtype == torch.float32:
             return _aligned_crops_native(maps, aligned, map_cfg, kernel)
@@ -304,7 +292,8 @@ def window_crop_gradient(
     if aligned is None:
         crops = egocentric_crops(window, pose, map_cfg, origin)
         return crops - crops.detach()
-    kernel = _crops_kernel() if use_kernel and window.device.type == "cpu" and window.dtype == torch.float32 else None
+    native_window = use_kernel and window.device.type == "cpu" and window.dtype == torch.float32
+    kernel = native.range_function("crops_backward", _CropsGrad) if native_window else None
     if kernel is not None:
         return _CropGradientNative.apply(window, aligned, map_cfg, kernel)
     maps = _crop_cell_of_window_cell(aligned, window.shape[-1], map_cfg, window.device)
@@ -378,7 +367,7 @@ class _CropGradientNative(torch.autograd.Function):
         window: torch.Tensor,
         aligned: tuple[list[int], list[int], list[int]],
         map_cfg: MapConfig,
-        kernel: ctypes.CDLL,
+        kernel: Callable[..., None],
     ) -> torch.Tensor:
         ctx.inputs = (*_lattice_tensors(aligned, map_cfg.crop_scales), window.shape, kernel)
         crop_cells = map_cfg.crop_cells
@@ -401,9 +390,5 @@ class _CropGradientNative(torch.autograd.Function):
             grad_crops=native.pointer(grad, f32),
             grad_window=native.pointer(grad_window, f32),
         )
-
-        def window_robots(begin: int, end: int) -> None:
-            kernel.crops_backward(ctypes.byref(call), begin, end)
-
-        native.run_in_chunks(window_robots, shape[0], shape[0] // _MIN_CHUNK_ROBOTS)
+        native.run_ranges(kernel, call, shape[0], shape[0] // _MIN_CHUNK_ROBOTS)
         return grad_window, None, None, None

@@ -24,8 +24,8 @@ S = 1025 every variant takes about 0.5 ms each way.
 from __future__ import annotations
 
 import ctypes
-import functools
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -56,15 +56,6 @@ class _MapUpdate(ctypes.Structure):
 
 _MIN_CHUNK_ROBOTS = 8
 """Fewest robots the map-update kernel gives one thread."""
-
-
-@functools.cache
-def _maps_kernel() -> ctypes.CDLL | None:
-    kernel = native.load()
-    if kernel is not None:
-        kernel.update_window.argtypes = [ctypes.POINTER(_MapUpdate), ctypes.c_int64, ctypes.c_int64]
-        kernel.update_window.restype = None
-    return kernel
 
 
 @dataclass(frozen=True)
@@ -176,7 +167,7 @@ def update_maps(
     batch = state.aem.shape[0]
     device = state.aem.device
     here, visited, target, hit = _footprints(pose, moved, collided, attempted_pose, robot_cfg, map_cfg, device)
-    kernel = _maps_kernel() if use_kernel else None
+    kernel = native.range_function("update_window", _MapUpdate) if use_kernel else None
     if in_place and kernel is not None and _kernel_can_update(state, frame):
         newly_free = _update_window_native(state, frame, map_cfg, kernel)
         _add_footprints(state.aem.view(-1), here, visited, target, hit, map_cfg)
@@ -246,7 +237,7 @@ def _kernel_can_update(state: MapState, frame: ProjectedFrame) -> bool:
 
 
 def _update_window_native(
-    state: MapState, frame: ProjectedFrame, map_cfg: MapConfig, kernel: ctypes.CDLL
+    state: MapState, frame: ProjectedFrame, map_cfg: MapConfig, kernel: Callable[..., None]
 ) -> torch.Tensor:
     """The frame's part of ``_update_in_place`` in the C kernel (``maps_kernel.c``): [B] cells turned free."""
     batch = state.aem.shape[0]
@@ -266,11 +257,7 @@ def _update_window_native(
         col0=native.pointer(col0, i64),
         newly_free=native.pointer(newly_free, i64),
     )
-
-    def update_robots(begin: int, end: int) -> None:
-        kernel.update_window(ctypes.byref(call), begin, end)
-
-    native.run_in_chunks(update_robots, batch, batch // _MIN_CHUNK_ROBOTS)
+    native.run_ranges(kernel, call, batch, batch // _MIN_CHUNK_ROBOTS)
     return newly_free
 
 

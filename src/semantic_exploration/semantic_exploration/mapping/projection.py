@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import ctypes
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, fields
 
 import numpy as np
@@ -100,7 +101,7 @@ class _SampleObserved(torch.autograd.Function):
         confidence: torch.Tensor,
         grid: torch.Tensor,
         observed: torch.Tensor,
-        kernel: ctypes.CDLL,
+        kernel: Callable[..., None],
     ) -> torch.Tensor:
         ctx.save_for_backward(grid, observed)
         ctx.kernel, ctx.image_shape = kernel, confidence.shape
@@ -122,12 +123,7 @@ class _SampleObserved(torch.autograd.Function):
             grad_cells=native.pointer(grad, f32),
             grad_image=native.pointer(grad_image, f32),
         )
-        kernel = ctx.kernel
-
-        def scatter(begin: int, end: int) -> None:
-            kernel.sample_backward(ctypes.byref(call), begin, end)
-
-        native.run_in_chunks(scatter, robots, robots * grid.shape[1] ** 2 // _MIN_CHUNK_CELLS)
+        native.run_ranges(ctx.kernel, call, robots, robots * grid.shape[1] ** 2 // _MIN_CHUNK_CELLS)
         return grad_image, None, None, None
 
 
@@ -220,12 +216,8 @@ class FloorProjector:
             fitted = math.ceil(side_m / map_cfg.cell_m) + 5
             if fitted < self.window_cells:
                 self.window_cells, self._fitted = fitted, True
-        self._kernel = native.load() if use_kernel else None
-        if self._kernel is not None:
-            self._kernel.project_window.argtypes = [ctypes.POINTER(_Projection), ctypes.c_int64, ctypes.c_int64]
-            self._kernel.project_window.restype = None
-            self._kernel.sample_backward.argtypes = [ctypes.POINTER(_SampleGrad), ctypes.c_int64, ctypes.c_int64]
-            self._kernel.sample_backward.restype = None
+        self._kernel = native.range_function("project_window", _Projection) if use_kernel else None
+        self._sample_backward = native.range_function("sample_backward", _SampleGrad) if use_kernel else None
 
     def _window_start(self, yaw: torch.Tensor, to_centre_x: torch.Tensor, to_centre_y: torch.Tensor) -> torch.Tensor:
         """[B, 2] (row, col) offset in cells of the window's first cell from the robot's cell."""
@@ -288,12 +280,7 @@ class FloorProjector:
             grid=native.pointer(grid, f32),
             observed=native.pointer(observed, ctypes.c_uint8),
         )
-        kernel = self._kernel
-
-        def project_window(begin: int, end: int) -> None:
-            kernel.project_window(ctypes.byref(call), begin, end)
-
-        native.run_in_chunks(project_window, robots, robots * cells * cells // _MIN_CHUNK_CELLS)
+        native.run_ranges(self._kernel, call, robots, robots * cells * cells // _MIN_CHUNK_CELLS)
         return grid, observed
 
     def project(self, confidence: torch.Tensor, pose: torch.Tensor) -> ProjectedFrame:
@@ -330,7 +317,7 @@ class FloorProjector:
         grid, observed = self._geometry_native(window) if native_kernel else self._geometry(window)
 
         if native_kernel and confidence.requires_grad and confidence.dtype == torch.float32:
-            sampled = _SampleObserved.apply(confidence, grid, observed, self._kernel)
+            sampled = _SampleObserved.apply(confidence, grid, observed, self._sample_backward)
         else:
             sampled = _sample_observed(confidence, grid, observed)
         return ProjectedFrame(

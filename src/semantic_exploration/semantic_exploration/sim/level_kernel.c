@@ -266,23 +266,31 @@ static void shade(const Scene *s, const Batch *b, int64_t first, int count, cons
     }
 }
 
-/* Renders rays [begin, end) of the batch (each one image column of one frame), a tile of columns at a time. */
-void render_columns(const Scene *s, const Batch *b, int64_t begin, int64_t end) {
+/* Renders the tile of `count` columns from ray `first` (all of one frame). */
+static void render_tile(const Scene *s, const Batch *b, int64_t first, int count, int64_t *keys, int32_t *hid,
+                        int32_t *units) {
+    march(s, b, first, count, keys);
+    for (int t = 0; t < TILE; ++t)
+        for (int v = 0; v < s->height; ++v) {
+            const int64_t key = keys[t * (s->height + 1) + v];
+            hid[v * TILE + t] = (int32_t)(key & 0xFFFFFFFF);
+            units[v * TILE + t] = (int32_t)(key >> 32);
+        }
+    shade(s, b, first, count, hid, units);
+}
+
+/* Renders the whole batch, tile by tile (TILE columns of one frame each), taking the next tile from the shared
+ * counter `next_tile` until none is left: every thread calling it with the same counter renders a share that
+ * ends when the work does, however unequal the columns' depths. Columns are independent, so the images do
+ * not depend on which thread rendered which tile. */
+void render_tiles(const Scene *s, const Batch *b, int64_t *next_tile) {
     int64_t keys[(s->height + 1) * TILE];
     int32_t hid[s->height * TILE], units[s->height * TILE];
-    for (int64_t first = begin; first < end;) {
-        /* A tile never spans two frames. */
-        const int64_t frame_end = (first / s->width + 1) * s->width;
-        int64_t count = end - first < TILE ? end - first : TILE;
-        if (count > frame_end - first) count = frame_end - first;
-        march(s, b, first, (int)count, keys);
-        for (int t = 0; t < TILE; ++t)
-            for (int v = 0; v < s->height; ++v) {
-                const int64_t key = keys[t * (s->height + 1) + v];
-                hid[v * TILE + t] = (int32_t)(key & 0xFFFFFFFF);
-                units[v * TILE + t] = (int32_t)(key >> 32);
-            }
-        shade(s, b, first, (int)count, hid, units);
-        first += count;
+    const int64_t tiles_per_frame = (s->width + TILE - 1) / TILE, tiles = b->rays / s->width * tiles_per_frame;
+    for (int64_t tile = __atomic_fetch_add(next_tile, 1, __ATOMIC_RELAXED); tile < tiles;
+         tile = __atomic_fetch_add(next_tile, 1, __ATOMIC_RELAXED)) {
+        const int64_t frame = tile / tiles_per_frame, column = tile % tiles_per_frame * TILE;
+        const int count = (int)(s->width - column < TILE ? s->width - column : TILE);
+        render_tile(s, b, frame * s->width + column, count, keys, hid, units);
     }
 }

@@ -298,8 +298,8 @@ class Renderer:
             return None, None
         kernel = native.load()
         if kernel is not None:
-            kernel.render_columns.argtypes = [ctypes.POINTER(Scene), ctypes.POINTER(Batch), _i64, _i64]
-            kernel.render_columns.restype = None
+            kernel.render_tiles.argtypes = [ctypes.POINTER(Scene), ctypes.POINTER(Batch), ctypes.POINTER(_i64)]
+            kernel.render_tiles.restype = None
         if kernel is None:
             if backend == "native":
                 raise RuntimeError("the native render kernel could not be built (see the logged warning)")
@@ -508,14 +508,14 @@ class Renderer:
             surface=native.pointer(out.surface, u8),
             depth=native.pointer(out.depth, f32),
         )
-        scene, kernel = ctypes.byref(self._scene), self._kernel
+        scene, kernel, next_tile = ctypes.byref(self._scene), self._kernel, ctypes.c_int64(0)
 
-        def render_columns(begin: int, end: int) -> None:
-            kernel.render_columns(scene, ctypes.byref(call), begin, end)
+        def render_tiles(_begin: int, _end: int) -> None:
+            kernel.render_tiles(scene, ctypes.byref(call), ctypes.byref(next_tile))
 
-        # Several chunks per thread even out columns of unequal depth.
-        chunks = min(4 * torch.get_num_threads(), call.rays * cam.height // _MIN_CHUNK_PIXELS)
-        native.run_in_chunks(render_columns, call.rays, chunks)
+        # Every thread takes tiles from the shared counter until the batch is done.
+        threads = min(torch.get_num_threads(), max(1, call.rays * cam.height // _MIN_CHUNK_PIXELS))
+        native.run_in_chunks(render_tiles, threads, threads)
         return out
 
     @torch.no_grad()
