@@ -233,6 +233,26 @@ __attribute__((noinline)) static void shade_row(const Scene *restrict s, const T
     }
 }
 
+/* _output's noise and clamp, and the images' writes, for one row of a full tile (TILE columns): fixed-length
+ * loops that GCC vectorizes. `noise` is the row's [3 * TILE] noise, zeros for noise-free images: the colours
+ * are >= 0, so adding +0 changes no bit. */
+__attribute__((noinline)) static void store_row(const Scene *restrict s, const float *restrict colour,
+                                                const float *restrict noise, const float *restrict depth,
+                                                const int32_t *restrict state, uint8_t *restrict rgb,
+                                                uint8_t *restrict labels, uint8_t *restrict material,
+                                                uint8_t *restrict surface, float *restrict depth_out) {
+#pragma omp simd
+    for (int i = 0; i < 3 * TILE; ++i) /* pixel i / 3, channel i % 3 */
+        rgb[i] = (uint8_t)clampf(colour[(i % 3) * TILE + i / 3] + noise[i], 0.0f, 255.0f);
+#pragma omp simd
+    for (int t = 0; t < TILE; ++t) {
+        labels[t] = s->state_label[state[t]];
+        material[t] = s->state_material[state[t]];
+        surface[t] = s->state_surface[state[t]];
+        depth_out[t] = depth[t];
+    }
+}
+
 /* Renderer._shade and _output's noise and clamp for a tile of `count` columns from ray `first` (all of one
  * frame); hid and units [H * TILE] hold each pixel's hit key, row by row. Rows outermost, so the writes of the
  * images stay contiguous. */
@@ -246,11 +266,17 @@ static void shade(const Scene *s, const Batch *b, int64_t first, int count, cons
         rays.px[t] = b->px[ray], rays.py[t] = b->py[ray], rays.dir_x[t] = b->dir_x[ray], rays.dir_y[t] = b->dir_y[ray];
     }
     float depth[TILE], colour[3 * TILE];
+    static const float no_noise[3 * TILE] = {0.0f};
     int32_t state[TILE];
     for (int v = 0; v < s->height; ++v) {
         shade_row(s, &rays, v, b->exposure[frame], hid + v * TILE, units + v * TILE, depth, state, colour);
         const int64_t row_pixel = (frame * s->height + v) * s->width + u0;
         const float *row_noise = noise ? noise + ((int64_t)v * s->width + u0) * 3 : NULL;
+        if (count == TILE) {
+            store_row(s, colour, row_noise ? row_noise : no_noise, depth, state, b->rgb + row_pixel * 3,
+                      b->labels + row_pixel, b->material + row_pixel, b->surface + row_pixel, b->depth + row_pixel);
+            continue;
+        }
         for (int t = 0; t < count; ++t) {
             const int64_t pixel = row_pixel + t;
             for (int ch = 0; ch < 3; ++ch) {
