@@ -89,3 +89,22 @@ def test_noisy_odometry_drifts_but_true_pose_is_exact():
     assert np.allclose(true_noisy, true_clean)
     error = np.hypot(*(reported - relative_pose(start, true_noisy))[:, :2].T)
     assert (error > 0.05).all()
+
+
+def test_swept_disk_hits_equals_the_distance_to_every_blocked_cell():
+    from semantic_exploration.sim.robot import _segment_box_distance, swept_disk_hits
+
+    rng = np.random.default_rng(3)
+    blocked = rng.random((60, 60)) < 0.03
+    cell, radius = 0.05, 0.18
+    start = rng.uniform(-0.2, 3.2, (400, 2))  # some near or past the grid's border, which counts as blocked
+    end = start + rng.choice([-0.4, 0.0, 0.4], (400, 2))
+    hits = swept_disk_hits(blocked, cell, start, end, radius)
+    rows, cols = np.mgrid[-10:70, -10:70]
+    outside = (rows < 0) | (rows >= 60) | (cols < 0) | (cols >= 60)
+    is_blocked = outside | blocked[rows.clip(0, 59), cols.clip(0, 59)]
+    lo = np.stack([cols[is_blocked] * cell, rows[is_blocked] * cell], axis=-1)
+    for i in range(len(start)):
+        distance = _segment_box_distance(start[i], end[i], lo, lo + cell)
+        assert hits[i] == bool((distance < radius).any()), i
+    assert 0 < hits.sum() < len(hits)

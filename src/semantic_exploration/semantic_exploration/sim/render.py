@@ -154,10 +154,11 @@ class Batch(ctypes.Structure):
     ]
 
 
-_MIN_CHUNK_PIXELS = 1 << 17
-"""Fewest pixels the kernel gives one thread: below this a hand-off to another thread (whose core torch's
-OpenMP workers may still be spinning on) costs more than it gains; measured on the 2-core VM, where one
-frame of 257x257 still renders faster on one thread."""
+_MIN_CHUNK_PIXELS = 1 << 15
+"""Fewest pixels per thread the kernel is given: below this a hand-off to another thread (whose core torch's
+OpenMP workers may still be spinning on) costs more than it gains. Measured on the 2-core VM with the threads
+taking tiles from a shared counter: one 128x128 frame renders faster on one thread, one 257x257 frame as
+fast on either, 32 frames of 64x64 (a lite training step) in 4.1 ms on two threads against 6.7-8.6 on one."""
 
 
 @dataclass

@@ -37,10 +37,11 @@ def swept_disk_hits(
     inside = (rows >= 0) & (rows < blocked.shape[0]) & (cols >= 0) & (cols < blocked.shape[1])
     in_grid = blocked[rows.clip(0, blocked.shape[0] - 1), cols.clip(0, blocked.shape[1] - 1)]
     cell_blocked = np.where(inside, in_grid, True)
-    box_lo = np.stack([cols * cell_m, rows * cell_m], axis=-1)
-    box_hi = box_lo + cell_m
-    distance = _segment_box_distance(start_xy[:, None, None, :], end_xy[:, None, None, :], box_lo, box_hi)
-    return (cell_blocked & (distance < radius_m)).reshape(len(start_xy), -1).any(axis=1)
+    # Only blocked cells can refuse a move: the (element-wise, so unchanged) distances are taken for them alone.
+    robot, row, col = np.nonzero(cell_blocked)
+    box_lo = np.stack([cols[robot, row, col] * cell_m, rows[robot, row, col] * cell_m], axis=-1)
+    distance = _segment_box_distance(start_xy[robot], end_xy[robot], box_lo, box_lo + cell_m)
+    return np.bincount(robot[distance < radius_m], minlength=len(start_xy)) > 0
 
 
 def _point_box_distance(p: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
