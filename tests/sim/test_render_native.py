@@ -45,7 +45,8 @@ def test_native_kernel_renders_what_the_torch_path_renders(buildings, size, batc
     images = {}
     for backend in ("torch", "native"):
         generator = torch.Generator().manual_seed(5) if noisy else None
-        images[backend] = Renderer(buildings, camera, backend=backend).render(index, poses, generator)
+        renderer = Renderer(buildings, camera, backend=backend, appearance_maps=True)
+        images[backend] = renderer.render(index, poses, generator)
     for field in FIELDS:
         torch_image, native_image = getattr(images["torch"], field), getattr(images["native"], field)
         mismatch = (torch_image != native_image).sum().item()
@@ -57,7 +58,7 @@ def test_native_kernel_renders_what_the_torch_path_renders(buildings, size, batc
 def test_native_kernel_is_the_same_on_any_number_of_threads(buildings, threads):
     camera = CameraConfig(width=80, height=60)
     index, poses = _poses(buildings, 9, seed=3)
-    renderer = Renderer(buildings, camera, backend="native")
+    renderer = Renderer(buildings, camera, backend="native", appearance_maps=True)
     reference = renderer.render(index, poses, torch.Generator().manual_seed(1))
     before = torch.get_num_threads()
     torch.set_num_threads(threads)
@@ -75,8 +76,8 @@ def test_native_kernel_handles_a_camera_right_against_a_wall():
     camera = CameraConfig(width=33, height=33)
     poses = torch.tensor([[0.16, 1.5, math.pi], [2.84, 1.5, 0.0], [1.5, 0.16, -math.pi / 2], [1.5, 1.5, 0.3]])
     index = torch.zeros(4, dtype=torch.int64)
-    a = Renderer([room], camera, backend="torch").render(index, poses)
-    b = Renderer([room], camera, backend="native").render(index, poses)
+    a = Renderer([room], camera, backend="torch", appearance_maps=True).render(index, poses)
+    b = Renderer([room], camera, backend="native", appearance_maps=True).render(index, poses)
     for field in FIELDS:
         assert torch.equal(getattr(a, field), getattr(b, field)), field
 
@@ -105,3 +106,17 @@ def test_without_a_compiler_the_renderer_falls_back_to_torch(tmp_path, monkeypat
     assert out.rgb.shape == (1, 16, 16, 3)
     with pytest.raises(RuntimeError, match="could not be built"):
         Renderer([room], camera, backend="native")
+
+
+@needs_kernel
+@pytest.mark.parametrize("backend", ["native", "torch"])
+def test_images_without_appearance_maps_are_the_same(buildings, backend):
+    camera = CameraConfig(width=37, height=30)  # two full tiles of columns and a partial one
+    index, poses = _poses(buildings, 5, seed=8)
+    with_maps = Renderer(buildings, camera, backend=backend, appearance_maps=True)
+    without = Renderer(buildings, camera, backend=backend)
+    a = with_maps.render(index, poses, torch.Generator().manual_seed(2))
+    b = without.render(index, poses, torch.Generator().manual_seed(2))
+    assert b.material is None and b.surface is None and a.material is not None
+    for field in ("rgb", "labels", "depth"):
+        assert torch.equal(getattr(a, field), getattr(b, field)), field

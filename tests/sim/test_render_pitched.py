@@ -38,7 +38,8 @@ def world_rays(cam: CameraConfig, yaw: float) -> np.ndarray:
 
 
 def render(building, pose, cam, generator=None):
-    out = Renderer([building], cam).render(torch.zeros(1, dtype=torch.int64), torch.tensor([pose]), generator)
+    renderer = Renderer([building], cam, appearance_maps=True)
+    out = renderer.render(torch.zeros(1, dtype=torch.int64), torch.tensor([pose]), generator)
     return out.labels[0].numpy(), out.depth[0].numpy(), out.surface[0].numpy()
 
 
@@ -141,7 +142,7 @@ def test_level_camera_per_pixel_path_matches_the_level_path():
     )
     index = torch.zeros(len(poses), dtype=torch.int64)
     for cam in (CameraConfig(width=48, height=33), CameraConfig(width=40, height=40, hfov_deg=70.0)):
-        renderer = Renderer([b], cam)
+        renderer = Renderer([b], cam, appearance_maps=True)
         level = renderer.render(index, poses, torch.Generator().manual_seed(5))
         per_pixel = renderer.render_per_pixel(index, poses, torch.Generator().manual_seed(5))
         for name in ("rgb", "labels", "depth", "material", "surface"):

@@ -71,7 +71,7 @@ def test_deterministic_and_noisy():
     b = generate_building(split_seed("test", 0))
     x, y = b.cell_centre(b.start_cells("any", 0.18)[100])
     camera = CameraConfig(width=64, height=48)
-    renderer = Renderer([b], camera)
+    renderer = Renderer([b], camera, appearance_maps=True)
     index, poses = torch.zeros(2, dtype=torch.int64), torch.tensor([[x, y, 0.0], [x, y, 1.0]])
     first = renderer.render(index, poses, torch.Generator().manual_seed(3))
     again = renderer.render(index, poses, torch.Generator().manual_seed(3))
@@ -83,6 +83,8 @@ def test_deterministic_and_noisy():
     assert first.rgb.shape == (2, 48, 64, 3) and first.rgb.dtype == torch.uint8
     assert first.labels.dtype == torch.uint8 and first.depth.dtype == torch.float32
     assert first.material.shape == (2, 48, 64) and first.surface.shape == (2, 48, 64)
+    plain = Renderer([b], camera).render(index, poses, torch.Generator().manual_seed(3))
+    assert plain.material is None and plain.surface is None and torch.equal(plain.rgb, first.rgb)
     assert float(first.depth.min()) > 0 and float(first.depth.max()) <= camera.max_depth_m
     noise = first.rgb.float() - clean.rgb.float()
     assert 2.0 < float(noise.std()) < 10.0

@@ -41,7 +41,7 @@ typedef struct {
     const float *noise;          /* bank, or NULL for noise-free images */
     const int64_t *noise_start;  /* [batch]: start of each frame's window in the bank */
     uint8_t *rgb;                /* [batch, H, W, 3] */
-    uint8_t *labels, *material, *surface; /* [batch, H, W] */
+    uint8_t *labels, *material, *surface; /* [batch, H, W]; material and surface may be NULL (not wanted) */
     float *depth;                /* [batch, H, W] */
 } Batch;
 
@@ -247,9 +247,13 @@ __attribute__((noinline)) static void store_row(const Scene *restrict s, const f
 #pragma omp simd
     for (int t = 0; t < TILE; ++t) {
         labels[t] = s->state_label[state[t]];
+        depth_out[t] = depth[t];
+    }
+    if (!material) return;
+#pragma omp simd
+    for (int t = 0; t < TILE; ++t) {
         material[t] = s->state_material[state[t]];
         surface[t] = s->state_surface[state[t]];
-        depth_out[t] = depth[t];
     }
 }
 
@@ -274,7 +278,8 @@ static void shade(const Scene *s, const Batch *b, int64_t first, int count, cons
         const float *row_noise = noise ? noise + ((int64_t)v * s->width + u0) * 3 : NULL;
         if (count == TILE) {
             store_row(s, colour, row_noise ? row_noise : no_noise, depth, state, b->rgb + row_pixel * 3,
-                      b->labels + row_pixel, b->material + row_pixel, b->surface + row_pixel, b->depth + row_pixel);
+                      b->labels + row_pixel, b->material ? b->material + row_pixel : NULL,
+                      b->material ? b->surface + row_pixel : NULL, b->depth + row_pixel);
             continue;
         }
         for (int t = 0; t < count; ++t) {
@@ -285,8 +290,10 @@ static void shade(const Scene *s, const Batch *b, int64_t first, int count, cons
                 b->rgb[pixel * 3 + ch] = (uint8_t)clampf(c, 0.0f, 255.0f);
             }
             b->labels[pixel] = s->state_label[state[t]];
-            b->material[pixel] = s->state_material[state[t]];
-            b->surface[pixel] = s->state_surface[state[t]];
+            if (b->material) {
+                b->material[pixel] = s->state_material[state[t]];
+                b->surface[pixel] = s->state_surface[state[t]];
+            }
             b->depth[pixel] = depth[t];
         }
     }

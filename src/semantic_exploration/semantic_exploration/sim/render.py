@@ -171,10 +171,11 @@ class RenderOutput:
     """uint8 [B, H, W]: FineClass ids."""
     depth: torch.Tensor
     """float32 [B, H, W]: z-depth (m); max_depth where nothing is seen within it."""
-    material: torch.Tensor
-    """uint8 [B, H, W]: appearance material of the seen surface."""
-    surface: torch.Tensor
-    """uint8 [B, H, W]: SURFACE_* code of the seen surface (orientation used for shading)."""
+    material: torch.Tensor | None
+    """uint8 [B, H, W]: appearance material of the seen surface (None unless ``Renderer(appearance_maps=True)``)."""
+    surface: torch.Tensor | None
+    """uint8 [B, H, W]: SURFACE_* code of the seen surface, the orientation used for shading (None unless
+    ``Renderer(appearance_maps=True)``)."""
 
 
 def _padded_atlas() -> tuple[np.ndarray, np.ndarray]:
@@ -230,10 +231,12 @@ class Renderer:
         device: str | torch.device = "cpu",
         compile_kernels: bool = False,
         backend: str = "auto",
+        appearance_maps: bool = False,
     ) -> None:
         """``backend`` is one of BACKENDS: both render the same images bit for bit. ``compile_kernels``
         fuses the torch path's per-cell and per-pixel stages with ``torch.compile`` (about half a minute of
-        compilation on first use)."""
+        compilation on first use). ``appearance_maps`` also returns each pixel's material and surface
+        orientation (diagnostics the robot never sees; off, they cost no memory and no writes)."""
         if backend not in BACKENDS:
             raise ValueError(f"unknown renderer backend {backend!r}; choose one of {', '.join(BACKENDS)}")
         if not buildings:
@@ -242,6 +245,7 @@ class Renderer:
             raise ValueError("max depth too large for the renderer's hit keys")
         self.camera = camera
         self.device = torch.device(device)
+        self.appearance_maps = appearance_maps
         self.cell_m = buildings[0].cell_m
         if any(b.cell_m != self.cell_m for b in buildings):
             raise ValueError("all buildings of one renderer must share the cell size")
@@ -505,8 +509,8 @@ class Renderer:
             noise_start=None if noise_start is None else native.pointer(noise_start, i64),
             rgb=native.pointer(out.rgb, u8),
             labels=native.pointer(out.labels, u8),
-            material=native.pointer(out.material, u8),
-            surface=native.pointer(out.surface, u8),
+            material=None if out.material is None else native.pointer(out.material, u8),
+            surface=None if out.surface is None else native.pointer(out.surface, u8),
             depth=native.pointer(out.depth, f32),
         )
         scene, kernel, next_tile = ctypes.byref(self._scene), self._kernel, ctypes.c_int64(0)
@@ -558,7 +562,9 @@ class Renderer:
         step = max(1, (1 << 18) // (height * width))
         for lo in range(0, batch, step):
             sl = slice(lo, min(lo + step, batch))
-            colour, labels[sl], depth[sl], material[sl], surface[sl] = self._shade(key[sl], rays[:, sl], exposure[sl])
+            colour, labels[sl], depth[sl], *appearance = self._shade(key[sl], rays[:, sl], exposure[sl])
+            if material is not None and surface is not None:
+                material[sl], surface[sl] = appearance
             if noise is not None:
                 colour += noise[sl]
             rgb[sl] = colour.clamp_(0.0, 255.0)
@@ -582,8 +588,8 @@ class Renderer:
             rgb=torch.empty((*shape, 3), dtype=torch.uint8, device=self.device),
             labels=labels,
             depth=torch.empty(shape, dtype=torch.float32, device=self.device),
-            material=torch.empty_like(labels),
-            surface=torch.empty_like(labels),
+            material=torch.empty_like(labels) if self.appearance_maps else None,
+            surface=torch.empty_like(labels) if self.appearance_maps else None,
         )
 
     def _column_families(
