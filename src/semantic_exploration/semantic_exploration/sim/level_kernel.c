@@ -6,7 +6,7 @@
  * operations and order (torch's addcmul is one fused multiply-add on CPUs with FMA, hence ADDCMUL), so both
  * paths give identical images; tests/sim/test_render_native.py holds them to that. Functions name the torch
  * methods they mirror. Built by native.py with the system C compiler and called through ctypes (which
- * drops the GIL, so Python threads render disjoint column ranges in parallel).
+ * drops the GIL, so Python threads render in parallel, each taking the next tile from a shared counter).
  */
 #include <math.h>
 #include <stdint.h>
