@@ -181,6 +181,12 @@ def run_in_chunks(function: Callable[[int, int], None], total: int, chunks: int)
         job.result()
 
 
+def run_on_threads(function: Callable[[], None], count: int) -> None:
+    """``function()`` once on each of ``count`` kernel threads (at most ``torch.get_num_threads()`` at once),
+    for kernels that share their work out themselves."""
+    run_in_chunks(lambda _begin, _end: function(), count, count)
+
+
 def main() -> int:
     """Builds the kernels ahead of first use (the bootstrap's step); prints where they lie."""
     try:

@@ -295,9 +295,11 @@ def window_crop_gradient(
     native_window = use_kernel and window.device.type == "cpu" and window.dtype == torch.float32
     kernel = native.range_function("crops_backward", _CropsGrad) if native_window else None
     if kernel is not None:
-        return _CropGradientNative.apply(window, aligned, map_cfg, kernel)
-    maps = _crop_cell_of_window_cell(aligned, window.shape[-1], map_cfg, window.device)
-    return _CropGradient.apply(window, maps, map_cfg.crop_cells, map_cfg.crop_scales)
+        scatter = _window_gradient_native(aligned, window.shape, map_cfg, kernel)
+    else:
+        scatter = _window_gradient(aligned, window.shape[-1], map_cfg, window.device)
+    crop_cells = map_cfg.crop_cells
+    return _CropGradient.apply(window, scatter, (window.shape[0], len(map_cfg.crop_scales), crop_cells, crop_cells))
 
 
 def _crop_cell_of_window_cell(
@@ -329,24 +331,16 @@ def _crop_cell_of_window_cell(
     return maps
 
 
-class _CropGradient(torch.autograd.Function):
-    """Zero crops forward; backward, each window cell's share of its crop cells' gradients."""
+def _window_gradient(
+    aligned: tuple[list[int], list[int], list[int]], window_cells: int, map_cfg: MapConfig, device: torch.device
+) -> Callable[[torch.Tensor], torch.Tensor]:
+    """The window's gradient from the crops' gradient, by the index maps of ``_crop_cell_of_window_cell``."""
+    maps = _crop_cell_of_window_cell(aligned, window_cells, map_cfg, device)
 
-    @staticmethod
-    def forward(  # type: ignore[override]
-        ctx: torch.autograd.function.FunctionCtx,
-        window: torch.Tensor,
-        maps: list[tuple[torch.Tensor, torch.Tensor, torch.Tensor]],
-        crop_cells: int,
-        scales: tuple[int, ...],
-    ) -> torch.Tensor:
-        ctx.maps, ctx.scales = maps, scales
-        return window.new_zeros((window.shape[0], len(scales), crop_cells, crop_cells))
-
-    @staticmethod
-    def backward(ctx: torch.autograd.function.FunctionCtx, grad: torch.Tensor) -> tuple[torch.Tensor | None, ...]:
+    def scatter(grad: torch.Tensor) -> torch.Tensor:
         window_grad = None
-        for scale_index, ((by_row, by_col, transposed), scale) in enumerate(zip(ctx.maps, ctx.scales, strict=True)):
+        for scale_index, (index_maps, scale) in enumerate(zip(maps, map_cfg.crop_scales, strict=True)):
+            by_row, by_col, transposed = index_maps
             # A block mean's gradient: the crop cell's gradient over the block's s * s cells.
             crop_grad = grad[:, scale_index] / float(scale * scale)
             crop_grad = torch.where(transposed[:, None, None], crop_grad.transpose(1, 2), crop_grad)
@@ -355,32 +349,27 @@ class _CropGradient(torch.autograd.Function):
             picked_rows = crop_grad.gather(1, by_row[:, :, None].expand(-1, -1, crop_grad.shape[-1]))
             share = picked_rows.gather(2, by_col[:, None, :].expand(-1, by_row.shape[1], -1))
             window_grad = share if window_grad is None else window_grad + share
-        return window_grad, None, None, None
+        assert window_grad is not None
+        return window_grad
+
+    return scatter
 
 
-class _CropGradientNative(torch.autograd.Function):
-    """``_CropGradient`` with its backward in the C kernel (``crops_kernel.c``), same bits."""
+def _window_gradient_native(
+    aligned: tuple[list[int], list[int], list[int]],
+    window_shape: torch.Size,
+    map_cfg: MapConfig,
+    kernel: Callable[..., None],
+) -> Callable[[torch.Tensor], torch.Tensor]:
+    """``_window_gradient`` in the C kernel (``crops_kernel.c``), same bits."""
+    rows, cols, turns, scales = _lattice_tensors(aligned, map_cfg.crop_scales)
 
-    @staticmethod
-    def forward(  # type: ignore[override]
-        ctx: torch.autograd.function.FunctionCtx,
-        window: torch.Tensor,
-        aligned: tuple[list[int], list[int], list[int]],
-        map_cfg: MapConfig,
-        kernel: Callable[..., None],
-    ) -> torch.Tensor:
-        ctx.inputs = (*_lattice_tensors(aligned, map_cfg.crop_scales), window.shape, kernel)
-        crop_cells = map_cfg.crop_cells
-        return window.new_zeros((window.shape[0], len(map_cfg.crop_scales), crop_cells, crop_cells))
-
-    @staticmethod
-    def backward(ctx: torch.autograd.function.FunctionCtx, grad: torch.Tensor) -> tuple[torch.Tensor | None, ...]:
-        rows, cols, turns, scales, shape, kernel = ctx.inputs
+    def scatter(grad: torch.Tensor) -> torch.Tensor:
         grad = grad.contiguous()
-        grad_window = torch.empty(shape, dtype=torch.float32)
+        grad_window = torch.empty(window_shape, dtype=torch.float32)
         i64, f32 = ctypes.c_int64, ctypes.c_float
         call = _CropsGrad(
-            window_cells=shape[-1],
+            window_cells=window_shape[-1],
             crop_cells=grad.shape[-1],
             num_scales=grad.shape[1],
             rows=native.pointer(rows, i64),
@@ -390,5 +379,25 @@ class _CropGradientNative(torch.autograd.Function):
             grad_crops=native.pointer(grad, f32),
             grad_window=native.pointer(grad_window, f32),
         )
-        native.run_ranges(kernel, call, shape[0], shape[0] // _MIN_CHUNK_ROBOTS)
-        return grad_window, None, None, None
+        native.run_ranges(kernel, call, window_shape[0], window_shape[0] // _MIN_CHUNK_ROBOTS)
+        return grad_window
+
+    return scatter
+
+
+class _CropGradient(torch.autograd.Function):
+    """Zero crops forward; backward, each window cell's share of its crop cells' gradients (``scatter``)."""
+
+    @staticmethod
+    def forward(  # type: ignore[override]
+        ctx: torch.autograd.function.FunctionCtx,
+        window: torch.Tensor,
+        scatter: Callable[[torch.Tensor], torch.Tensor],
+        crops_shape: tuple[int, ...],
+    ) -> torch.Tensor:
+        ctx.scatter = scatter
+        return window.new_zeros(crops_shape)
+
+    @staticmethod
+    def backward(ctx: torch.autograd.function.FunctionCtx, grad: torch.Tensor) -> tuple[torch.Tensor | None, ...]:
+        return ctx.scatter(grad), None, None

@@ -167,21 +167,21 @@ def update_maps(
     batch = state.aem.shape[0]
     device = state.aem.device
     here, visited, target, hit = _footprints(pose, moved, collided, attempted_pose, robot_cfg, map_cfg, device)
-    kernel = native.range_function("update_window", _MapUpdate) if use_kernel else None
-    if in_place and kernel is not None and _kernel_can_update(state, frame):
-        newly_free = _update_window_native(state, frame, map_cfg, kernel)
+    if in_place:
+        kernel = native.range_function("update_window", _MapUpdate) if use_kernel else None
+        if kernel is not None and _kernel_can_update(state, frame):
+            newly_free = _update_window_native(state, frame, map_cfg, kernel)
+        else:
+            newly_free = _update_window_by_slices(state, frame, map_cfg)
         _add_footprints(state.aem.view(-1), here, visited, target, hit, map_cfg)
-        _mark_bumped_in_place(state, target, hit)
+        if bool(hit.any()):
+            state.bumped.view(-1)[target.flat[hit]] = True
         return state, newly_free
     window = frame.confidence.shape[-1]
     seen = _window_cells(frame.row0.to(device), frame.col0.to(device), window, window, size)
     confidence = frame.confidence.reshape(batch, -1)
     valid = seen.in_map & frame.observed.reshape(batch, -1)
     evidence = confidence * valid
-    if in_place:
-        return _update_in_place(
-            state, frame, evidence.view_as(frame.confidence), valid, here, visited, target, hit, map_cfg
-        )
     # Out of place for the frame (autograd may hold the old map); the footprint stencils then go into the
     # fresh copy in place, which saves concatenating them with the big window.
     flat_aem = state.aem.reshape(-1)
@@ -221,11 +221,6 @@ def _footprints(
     return here, visited, target, hit
 
 
-def _mark_bumped_in_place(state: MapState, target: _Cells, hit: torch.Tensor) -> None:
-    if bool(hit.any()):
-        state.bumped.view(-1)[target.flat[hit]] = True
-
-
 def _kernel_can_update(state: MapState, frame: ProjectedFrame) -> bool:
     """Whether the C kernel can update these maps in place (contiguous CPU float32 / bool tensors)."""
     tensors = (state.aem, state.bem, frame.confidence, frame.observed)
@@ -239,7 +234,7 @@ def _kernel_can_update(state: MapState, frame: ProjectedFrame) -> bool:
 def _update_window_native(
     state: MapState, frame: ProjectedFrame, map_cfg: MapConfig, kernel: Callable[..., None]
 ) -> torch.Tensor:
-    """The frame's part of ``_update_in_place`` in the C kernel (``maps_kernel.c``): [B] cells turned free."""
+    """``_update_window_by_slices`` in the C kernel (``maps_kernel.c``), same maps."""
     batch = state.aem.shape[0]
     newly_free = torch.empty(batch, dtype=torch.int64)
     row0, col0 = (v.to(torch.int64).contiguous() for v in (frame.row0, frame.col0))
@@ -270,23 +265,16 @@ def _add_footprints(
     flat_aem.index_add_(0, cells, values.to(flat_aem.dtype))
 
 
-def _update_in_place(
-    state: MapState,
-    frame: ProjectedFrame,
-    evidence: torch.Tensor,
-    valid: torch.Tensor,
-    here: _Cells,
-    visited: torch.Tensor,
-    target: _Cells,
-    hit: torch.Tensor,
-    map_cfg: MapConfig,
-) -> tuple[MapState, torch.Tensor]:
-    """``update_maps(in_place=True)``: each robot's window added to its maps through slices, not flat
-    indices (a few small ops per robot instead of gathers and scatters over the batch). Same bits: every
-    map cell receives at most one value per step either way."""
+def _update_window_by_slices(state: MapState, frame: ProjectedFrame, map_cfg: MapConfig) -> torch.Tensor:
+    """The frame's part of ``update_maps(in_place=True)``: each robot's window added to its maps through
+    slices, not flat indices (a few small ops per robot instead of gathers and scatters over the batch). Same
+    bits as the out-of-place update: every map cell receives at most one value per step either way. Returns
+    [B] int64 cells turned free."""
     size = map_cfg.size_cells
-    window = evidence.shape[-1]
-    free_now = (valid.view_as(evidence)) & (evidence > map_cfg.free_threshold)
+    window = frame.confidence.shape[-1]
+    valid = frame.inside(size)
+    evidence = frame.confidence.detach() * valid
+    free_now = valid & (evidence > map_cfg.free_threshold)
     newly_free = torch.zeros(len(evidence), dtype=torch.int64, device=evidence.device)
     for robot, (row0, col0) in enumerate(zip(frame.row0.tolist(), frame.col0.tolist(), strict=True)):
         rows = slice(max(row0, 0), min(row0 + window, size))
@@ -298,6 +286,4 @@ def _update_in_place(
         seen_free, bem = free_now[robot][inner], state.bem[robot, rows, cols]
         newly_free[robot] = (seen_free & ~bem).sum()
         bem |= seen_free
-    _add_footprints(state.aem.view(-1), here, visited, target, hit, map_cfg)
-    _mark_bumped_in_place(state, target, hit)
-    return state, newly_free
+    return newly_free

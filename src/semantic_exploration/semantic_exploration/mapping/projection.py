@@ -147,12 +147,16 @@ class ProjectedFrame:
         """The same frame cut from the autograd graph."""
         return ProjectedFrame(self.confidence.detach(), self.observed, self.row0, self.col0)
 
-    def evidence(self, size: int) -> torch.Tensor:
-        """[B, K, K] what this frame adds to a map of ``size`` cells: confidence where observed and inside."""
+    def inside(self, size: int) -> torch.Tensor:
+        """[B, K, K] bool: the observed cells that lie in a map of ``size`` cells."""
         cells = torch.arange(self.confidence.shape[-1], device=self.confidence.device)
         rows_in = ((self.row0[:, None] + cells) >= 0) & ((self.row0[:, None] + cells) < size)
         cols_in = ((self.col0[:, None] + cells) >= 0) & ((self.col0[:, None] + cells) < size)
-        return self.confidence * (self.observed & rows_in[:, :, None] & cols_in[:, None, :])
+        return self.observed & rows_in[:, :, None] & cols_in[:, None, :]
+
+    def evidence(self, size: int) -> torch.Tensor:
+        """[B, K, K] what this frame adds to a map of ``size`` cells: confidence where observed and inside."""
+        return self.confidence * self.inside(size)
 
 
 def ground_to_camera_matrix(camera: CameraConfig) -> torch.Tensor:

@@ -515,12 +515,12 @@ class Renderer:
         )
         scene, kernel, next_tile = ctypes.byref(self._scene), self._kernel, ctypes.c_int64(0)
 
-        def render_tiles(_begin: int, _end: int) -> None:
+        def render_tiles() -> None:
             kernel.render_tiles(scene, ctypes.byref(call), ctypes.byref(next_tile))
 
         # Every thread takes tiles from the shared counter until the batch is done.
         threads = min(torch.get_num_threads(), max(1, call.rays * cam.height // _MIN_CHUNK_PIXELS))
-        native.run_in_chunks(render_tiles, threads, threads)
+        native.run_on_threads(render_tiles, threads)
         return out
 
     @torch.no_grad()
