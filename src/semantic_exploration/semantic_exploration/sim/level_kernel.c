@@ -100,14 +100,15 @@ __attribute__((noinline)) static void crossing_step(const Scene *restrict s, con
 }
 
 /* Renderer._march for the `count` (at most TILE) rays from `first`: the smallest hit key per image row of each,
- * in best[t * (H + 1) + v] (row H overflows). The rays advance together, one crossing of each per step, so the
- * arithmetic of a step runs in SIMD lanes (one lane per ray); the row minima are then updated lane by lane. */
-static void march(const Scene *s, const Batch *b, int64_t first, int count, int64_t *best) {
+ * in best[v * TILE + t] (row H overflows), row by row so that the shading reads it in place. The rays advance
+ * together, one crossing of each per step, so the arithmetic of a step runs in SIMD lanes (one lane per ray). */
+static void march(const Scene *s, const Batch *b, int64_t first, int count, int64_t *restrict best) {
     const int stride = s->height + 1;
     float family[2][8][TILE], ceiling[TILE], counter[2][TILE], top_row_min[TILE];
     int32_t base[TILE], done[TILE];
     for (int t = 0; t < TILE; ++t) {
-        /* Lanes past `count` repeat the first ray (safe cell indices) and start done. */
+        /* Lanes past `count` repeat the first ray (safe cell indices) and start done: with no crossing left,
+         * their steps only ever touch their overflow row, which nothing reads. */
         const int64_t ray = first + (t < count ? t : 0);
         for (int axis = 0; axis < 2; ++axis) {
             const float *f = (axis == 0 ? b->family_x : b->family_y) + ray * 9;
@@ -119,7 +120,7 @@ static void march(const Scene *s, const Batch *b, int64_t first, int count, int6
         counter[1][t] = 0.0f;
         top_row_min[t] = INFINITY;
         done[t] = t >= count;
-        for (int v = 0; v < stride; ++v) best[t * stride + v] = b->ray_sentinel[ray] + s->sentinel_row[v];
+        for (int v = 0; v < stride; ++v) best[v * TILE + t] = b->ray_sentinel[ray] + s->sentinel_row[v];
     }
     for (double start = 0.0; start < s->max_depth_loop;) {
         const double end = fmin(start + s->window, s->max_depth_loop);
@@ -145,10 +146,13 @@ static void march(const Scene *s, const Batch *b, int64_t first, int count, int6
             for (int k = 0; k < steps; ++k) {
                 int32_t units[TILE], hid[TILE], level[TILE];
                 crossing_step(s, &lanes, axis, k, units, hid, level, full, top_row_min);
-                for (int t = 0; t < count; ++t) {
+                /* Each lane updates a slot of its own column: no two lanes collide, so this is a vector
+                 * gather, min and scatter, with no branch to mispredict. */
+#pragma omp simd
+                for (int t = 0; t < TILE; ++t) {
                     const int64_t key = ((int64_t)units[t] << s->key_depth_shift) | (uint32_t)hid[t];
-                    int64_t *slot = best + t * stride + level[t];
-                    if (key < *slot) *slot = key;
+                    int64_t *slot = best + level[t] * TILE + t;
+                    *slot = key < *slot ? key : *slot;
                 }
             }
             for (int t = 0; t < TILE; ++t)
@@ -163,9 +167,12 @@ static void march(const Scene *s, const Batch *b, int64_t first, int count, int6
         start = end;
     }
     /* A row is covered by the first cell whose visible top is at or above it: min over rows below. */
-    for (int t = 0; t < count; ++t)
-        for (int v = 1; v < s->height; ++v)
-            if (best[t * stride + v - 1] < best[t * stride + v]) best[t * stride + v] = best[t * stride + v - 1];
+    for (int v = 1; v < s->height; ++v)
+#pragma omp simd
+        for (int t = 0; t < TILE; ++t) {
+            const int64_t above = best[(v - 1) * TILE + t], own = best[v * TILE + t];
+            best[v * TILE + t] = above < own ? above : own;
+        }
 }
 
 /* torch's addcmul is one fused multiply-add where the CPU has FMA (its vector kernels are built for it). */
@@ -180,12 +187,12 @@ typedef struct {
     float px[TILE], py[TILE], dir_x[TILE], dir_y[TILE];
 } TileRays;
 
-/* Renderer._shade for row v of a tile: per lane the depth, pixel state and noise-free colour [3][TILE] of the
- * pixel whose hit id and entry depth (key units) are hid[t], units[t]. Out of line so that GCC vectorizes it. */
+/* Renderer._shade up to the texture fetch, for row v of a tile: per lane the depth, pixel state, atlas texel and
+ * brightness of the pixel whose hit key is keys[t]. Out of line so that GCC vectorizes it. */
 __attribute__((noinline)) static void shade_row(const Scene *restrict s, const TileRays *restrict r, int v,
-                                                float exposure, const int32_t *restrict hid,
-                                                const int32_t *restrict units, float *restrict depth_out,
-                                                int32_t *restrict state_out, float *restrict colour) {
+                                                float exposure, const int64_t *restrict keys,
+                                                float *restrict depth_out, int32_t *restrict state_out,
+                                                int32_t *restrict texel_out, float *restrict brightness_out) {
     const float inv_row_slope = s->inv_row_slope[v], neg_row_slope = s->neg_row_slope[v];
     const float top_footprint = s->top_footprint[v], face_footprint = s->face_footprint;
     const float key_unit = s->key_unit, max_depth = s->max_depth, mount_height = s->mount_height;
@@ -194,8 +201,9 @@ __attribute__((noinline)) static void shade_row(const Scene *restrict s, const T
     const int32_t depth_mask = (int32_t)s->key_depth_mask, max_level = 127 + s->mip_levels - 1;
 #pragma omp simd
     for (int t = 0; t < TILE; ++t) {
-        const float entry = (float)(units[t] & depth_mask) * key_unit;
-        const int32_t cell = hid[t] >> 1;
+        const int32_t hid = (int32_t)(keys[t] & 0xFFFFFFFF), units = (int32_t)(keys[t] >> 32);
+        const float entry = (float)(units & depth_mask) * key_unit;
+        const int32_t cell = hid >> 1;
         /* A pixel sees the cell's face where the ray reaches the cell's top plane after the entry depth. */
         const float plane_depth = s->cell_plane[cell] * inv_row_slope;
         const int32_t face = entry >= plane_depth;
@@ -204,7 +212,7 @@ __attribute__((noinline)) static void shade_row(const Scene *restrict s, const T
         const float hit_x = ADDCMUL(r->px[t], depth, r->dir_x[t]);
         const float hit_y = ADDCMUL(r->py[t], depth, r->dir_y[t]);
         const float hit_z = ADDCMUL(mount_height, depth, neg_row_slope);
-        int32_t state = s->hid_state[hid[t]];
+        int32_t state = s->hid_state[hid];
         const int32_t in_band = face & (hit_z >= s->band_lo[state]) & (hit_z < s->band_hi[state]);
         state += (face << 1) + in_band;
         /* Texture coordinates: (x, y) on horizontal surfaces; (x + y, height) on vertical faces. */
@@ -220,16 +228,25 @@ __attribute__((noinline)) static void shade_row(const Scene *restrict s, const T
         } bits = {footprint};
         int32_t level = bits.i >> 23;
         level = (level < 127 ? 127 : (level > max_level ? max_level : level)) - 127;
-        const int32_t texel = s->mip_offsets[s->state_mip[state] + level] + ((texel_v >> level) << texture_bits) +
-                              (texel_u >> level);
-        const int32_t albedo = s->atlas[texel];
+        texel_out[t] = s->mip_offsets[s->state_mip[state] + level] + ((texel_v >> level) << texture_bits) +
+                       (texel_u >> level);
         const float light = s->cell_light[cell] * s->state_brightness[state];
-        const float brightness = light * exposure / (depth * depth_falloff + 1.0f);
-        colour[t] = (float)(albedo & 0xFF) * brightness;
-        colour[TILE + t] = (float)((albedo >> 8) & 0xFF) * brightness;
-        colour[2 * TILE + t] = (float)((albedo >> 16) & 0xFF) * brightness;
+        brightness_out[t] = light * exposure / (depth * depth_falloff + 1.0f);
         depth_out[t] = depth;
         state_out[t] = state;
+    }
+}
+
+/* The rest of Renderer._shade for one row of a tile: the noise-free colour [3][TILE] of texels `texel` lit by
+ * `brightness`. */
+__attribute__((noinline)) static void colour_row(const Scene *restrict s, const int32_t *restrict texel,
+                                                 const float *restrict brightness, float *restrict colour) {
+#pragma omp simd
+    for (int t = 0; t < TILE; ++t) {
+        const int32_t albedo = s->atlas[texel[t]];
+        colour[t] = (float)(albedo & 0xFF) * brightness[t];
+        colour[TILE + t] = (float)((albedo >> 8) & 0xFF) * brightness[t];
+        colour[2 * TILE + t] = (float)((albedo >> 16) & 0xFF) * brightness[t];
     }
 }
 
@@ -258,26 +275,36 @@ __attribute__((noinline)) static void store_row(const Scene *restrict s, const f
 }
 
 /* Renderer._shade and _output's noise and clamp for a tile of `count` columns from ray `first` (all of one
- * frame); hid and units [H * TILE] hold each pixel's hit key, row by row. Rows outermost, so the writes of the
- * images stay contiguous. */
-static void shade(const Scene *s, const Batch *b, int64_t first, int count, const int32_t *hid,
-                  const int32_t *units) {
+ * frame) whose pixels' hit keys are keys[v * TILE + t]. Two passes over the rows: the first finds every pixel's
+ * texel and prefetches it, so the second's texture fetches (the atlas is far larger than the caches) overlap
+ * instead of waiting one row at a time. Rows outermost, so the writes of the images stay contiguous. `work`
+ * holds 4 * H * TILE words of scratch. */
+static void shade(const Scene *s, const Batch *b, int64_t first, int count, const int64_t *keys, int32_t *work) {
     const int64_t frame = first / s->width, u0 = first % s->width;
+    const int height = s->height;
     const float *noise = b->noise ? b->noise + b->noise_start[frame] : NULL;
     TileRays rays;
     for (int t = 0; t < TILE; ++t) {
         const int64_t ray = first + (t < count ? t : 0);
         rays.px[t] = b->px[ray], rays.py[t] = b->py[ray], rays.dir_x[t] = b->dir_x[ray], rays.dir_y[t] = b->dir_y[ray];
     }
-    float depth[TILE], colour[3 * TILE];
+    int32_t *state = work, *texel = work + height * TILE;
+    float *depth = (float *)(work + 2 * height * TILE), *brightness = (float *)(work + 3 * height * TILE);
+    for (int v = 0; v < height; ++v) {
+        const int row = v * TILE;
+        shade_row(s, &rays, v, b->exposure[frame], keys + row, depth + row, state + row, texel + row,
+                  brightness + row);
+        for (int t = 0; t < TILE; ++t) __builtin_prefetch(s->atlas + texel[row + t]);
+    }
+    float colour[3 * TILE];
     static const float no_noise[3 * TILE] = {0.0f};
-    int32_t state[TILE];
-    for (int v = 0; v < s->height; ++v) {
-        shade_row(s, &rays, v, b->exposure[frame], hid + v * TILE, units + v * TILE, depth, state, colour);
-        const int64_t row_pixel = (frame * s->height + v) * s->width + u0;
+    for (int v = 0; v < height; ++v) {
+        const int row = v * TILE;
+        colour_row(s, texel + row, brightness + row, colour);
+        const int64_t row_pixel = (frame * height + v) * s->width + u0;
         const float *row_noise = noise ? noise + ((int64_t)v * s->width + u0) * 3 : NULL;
         if (count == TILE) {
-            store_row(s, colour, row_noise ? row_noise : no_noise, depth, state, b->rgb + row_pixel * 3,
+            store_row(s, colour, row_noise ? row_noise : no_noise, depth + row, state + row, b->rgb + row_pixel * 3,
                       b->labels + row_pixel, b->material ? b->material + row_pixel : NULL,
                       b->material ? b->surface + row_pixel : NULL, b->depth + row_pixel);
             continue;
@@ -289,27 +316,14 @@ static void shade(const Scene *s, const Batch *b, int64_t first, int count, cons
                 if (row_noise) c += row_noise[t * 3 + ch];
                 b->rgb[pixel * 3 + ch] = (uint8_t)clampf(c, 0.0f, 255.0f);
             }
-            b->labels[pixel] = s->state_label[state[t]];
+            b->labels[pixel] = s->state_label[state[row + t]];
             if (b->material) {
-                b->material[pixel] = s->state_material[state[t]];
-                b->surface[pixel] = s->state_surface[state[t]];
+                b->material[pixel] = s->state_material[state[row + t]];
+                b->surface[pixel] = s->state_surface[state[row + t]];
             }
-            b->depth[pixel] = depth[t];
+            b->depth[pixel] = depth[row + t];
         }
     }
-}
-
-/* Renders the tile of `count` columns from ray `first` (all of one frame). */
-static void render_tile(const Scene *s, const Batch *b, int64_t first, int count, int64_t *keys, int32_t *hid,
-                        int32_t *units) {
-    march(s, b, first, count, keys);
-    for (int t = 0; t < TILE; ++t)
-        for (int v = 0; v < s->height; ++v) {
-            const int64_t key = keys[t * (s->height + 1) + v];
-            hid[v * TILE + t] = (int32_t)(key & 0xFFFFFFFF);
-            units[v * TILE + t] = (int32_t)(key >> 32);
-        }
-    shade(s, b, first, count, hid, units);
 }
 
 /* Renders the whole batch, tile by tile (TILE columns of one frame each), taking the next tile from the shared
@@ -318,12 +332,13 @@ static void render_tile(const Scene *s, const Batch *b, int64_t first, int count
  * not depend on which thread rendered which tile. */
 void render_tiles(const Scene *s, const Batch *b, int64_t *next_tile) {
     int64_t keys[(s->height + 1) * TILE];
-    int32_t hid[s->height * TILE], units[s->height * TILE];
+    int32_t work[4 * s->height * TILE];
     const int64_t tiles_per_frame = (s->width + TILE - 1) / TILE, tiles = b->rays / s->width * tiles_per_frame;
     for (int64_t tile = __atomic_fetch_add(next_tile, 1, __ATOMIC_RELAXED); tile < tiles;
          tile = __atomic_fetch_add(next_tile, 1, __ATOMIC_RELAXED)) {
         const int64_t frame = tile / tiles_per_frame, column = tile % tiles_per_frame * TILE;
         const int count = (int)(s->width - column < TILE ? s->width - column : TILE);
-        render_tile(s, b, frame * s->width + column, count, keys, hid, units);
+        march(s, b, frame * s->width + column, count, keys);
+        shade(s, b, frame * s->width + column, count, keys, work);
     }
 }
