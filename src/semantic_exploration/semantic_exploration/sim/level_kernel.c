@@ -57,21 +57,23 @@ typedef struct {
     const int32_t *todo, *base;
 } Lanes;
 
-/* One crossing of every ray of a tile (Renderer._events): per lane the entered cell's hit id, entry depth in key
- * units and covered row (the overflow row where the lane has no crossing left); accumulates the lanes' full-
- * height flags and highest visible rows. Kept out of line: inlined into march, GCC no longer vectorizes it. */
-__attribute__((noinline)) static void crossing_step(const Scene *restrict s, const Lanes *restrict l, int axis, int k,
-                                                    int32_t *restrict units, int32_t *restrict hid,
-                                                    int32_t *restrict level, int32_t *restrict full,
-                                                    float *restrict top_row_min) {
+/* Where one crossing of every ray of a tile lies (the first half of Renderer._events): per lane the entered
+ * cell, its entry depth and exit depth. */
+typedef struct {
+    float entry[TILE], exit_[TILE];
+    int32_t cell[TILE];
+} Crossings;
+
+#define LOOKAHEAD 16 /* crossings of a tile located (and their cells prefetched) before their heights are read */
+
+/* Locates crossing k of every ray of a tile. Kept out of line (like `crossing_level`): inlined into march,
+ * GCC no longer vectorizes it. */
+__attribute__((noinline)) static void crossing_cells(const Scene *restrict s, const Lanes *restrict l, int axis,
+                                                     int k, Crossings *restrict out) {
     const float max_row = (float)(s->rows - 1), max_col = (float)(s->cols - 1), cols = (float)s->cols;
-    const float height = (float)s->height, inv_cell = s->inv_cell, mount_height = s->mount_height, cy = s->cy;
-    const float fx = s->fx, key_scale = s->key_scale;
-    const float *restrict cell_height = s->cell_height;
-    const int32_t overflow_row = s->height;
+    const float inv_cell = s->inv_cell;
 #pragma omp simd
     for (int t = 0; t < TILE; ++t) {
-        const int valid = k < l->todo[t];
         const float index = l->begin[t] + (float)k;
         const float step = l->step[t], across_first = l->across_first[t], across_step = l->across_step[t];
         const float raw = l->first[t] + index * step;
@@ -83,7 +85,28 @@ __attribute__((noinline)) static void crossing_step(const Scene *restrict s, con
         const float own = l->own_cell[t] + l->own_sign[t] * (index + 1.0f);
         const float row = clampf(axis == 0 ? across_cell : own, 0.0f, max_row);
         const float col = clampf(axis == 0 ? own : across_cell, 0.0f, max_col);
-        const int32_t cell = l->base[t] + (int32_t)(row * cols + col);
+        out->entry[t] = entry;
+        out->exit_[t] = exit_;
+        out->cell[t] = l->base[t] + (int32_t)(row * cols + col);
+    }
+}
+
+/* The rest of Renderer._events for crossing k (located in `c`) of every ray of a tile: per lane the entered
+ * cell's hit id, entry depth in key units and covered row (the overflow row where the lane has no crossing
+ * left); accumulates the lanes' full-height flags and highest visible rows. */
+__attribute__((noinline)) static void crossing_level(const Scene *restrict s, const Lanes *restrict l, int axis, int k,
+                                                     const Crossings *restrict c, int32_t *restrict units,
+                                                     int32_t *restrict hid, int32_t *restrict level,
+                                                     int32_t *restrict full, float *restrict top_row_min) {
+    const float height = (float)s->height, mount_height = s->mount_height, cy = s->cy;
+    const float fx = s->fx, key_scale = s->key_scale;
+    const float *restrict cell_height = s->cell_height;
+    const int32_t overflow_row = s->height;
+#pragma omp simd
+    for (int t = 0; t < TILE; ++t) {
+        const int valid = k < l->todo[t];
+        const float entry = c->entry[t], exit_ = c->exit_[t];
+        const int32_t cell = c->cell[t];
         const float top = cell_height[cell];
         /* Cells at least as tall as the camera show their near top edge, lower ones their far top edge. */
         const float above_camera = top - mount_height;
@@ -143,16 +166,26 @@ static void march(const Scene *s, const Batch *b, int64_t first, int count, int6
                 todo[t] = done[t] || stop_[t] <= begin_[t] ? 0 : (int32_t)(stop_[t] - begin_[t]);
                 if (todo[t] > steps) steps = todo[t];
             }
-            for (int k = 0; k < steps; ++k) {
-                int32_t units[TILE], hid[TILE], level[TILE];
-                crossing_step(s, &lanes, axis, k, units, hid, level, full, top_row_min);
-                /* Each lane updates a slot of its own column: no two lanes collide, so this is a vector
-                 * gather, min and scatter, with no branch to mispredict. */
+            /* The crossings are located LOOKAHEAD at a time and their cells' heights prefetched, so that the
+             * height reads (the grids are far larger than the caches) overlap instead of stalling each step. */
+            Crossings ahead[LOOKAHEAD];
+            for (int k0 = 0; k0 < steps; k0 += LOOKAHEAD) {
+                const int chunk = steps - k0 < LOOKAHEAD ? steps - k0 : LOOKAHEAD;
+                for (int i = 0; i < chunk; ++i) {
+                    crossing_cells(s, &lanes, axis, k0 + i, &ahead[i]);
+                    for (int t = 0; t < TILE; ++t) __builtin_prefetch(s->cell_height + ahead[i].cell[t]);
+                }
+                for (int i = 0; i < chunk; ++i) {
+                    int32_t units[TILE], hid[TILE], level[TILE];
+                    crossing_level(s, &lanes, axis, k0 + i, &ahead[i], units, hid, level, full, top_row_min);
+                    /* Each lane updates a slot of its own column: no two lanes collide, so this is a vector
+                     * gather, min and scatter, with no branch to mispredict. */
 #pragma omp simd
-                for (int t = 0; t < TILE; ++t) {
-                    const int64_t key = ((int64_t)units[t] << s->key_depth_shift) | (uint32_t)hid[t];
-                    int64_t *slot = best + level[t] * TILE + t;
-                    *slot = key < *slot ? key : *slot;
+                    for (int t = 0; t < TILE; ++t) {
+                        const int64_t key = ((int64_t)units[t] << s->key_depth_shift) | (uint32_t)hid[t];
+                        int64_t *slot = best + level[t] * TILE + t;
+                        *slot = key < *slot ? key : *slot;
+                    }
                 }
             }
             for (int t = 0; t < TILE; ++t)
