@@ -1,11 +1,14 @@
 """Builds and loads the library's fused C kernels with the system C compiler: the renderer's
 (``sim/level_kernel.c``), the floor projection's (``mapping/projection_kernel.c``), the lattice crops'
-(``mapping/crops_kernel.c``) and the in-place map update's (``mapping/maps_kernel.c``).
+(``mapping/crops_kernel.c``) and the in-place map update's (``mapping/maps_kernel.c``), and the driver that
+runs them on several threads (``parallel_kernel.c``).
 
 They are compiled into one shared library, once per version (sources, flags, compiler and CPU), into a
 cache directory, and loaded through ctypes (which drops the GIL during a call); without a compiler their
-callers keep their torch paths. The bootstrap builds it ahead (``python -m semantic_exploration.native``)
-so no test or node pays the compile. Each caller declares the ctypes mirror of its own structs.
+callers keep their torch paths. The library is built with OpenMP and binds to the libgomp torch has already
+loaded (same soname), so kernels and torch ops share one pool of threads. The bootstrap builds it ahead
+(``python -m semantic_exploration.native``) so no test or node pays the compile. Each caller declares the
+ctypes mirror of its own structs.
 """
 
 from __future__ import annotations
@@ -14,7 +17,6 @@ import ctypes
 import functools
 import hashlib
 import logging
-import math
 import os
 import platform
 import shutil
@@ -22,7 +24,6 @@ import subprocess
 import sys
 import tempfile
 from collections.abc import Callable
-from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import torch
@@ -32,17 +33,21 @@ SOURCES = (
     Path(__file__).parent / "mapping" / "projection_kernel.c",
     Path(__file__).parent / "mapping" / "crops_kernel.c",
     Path(__file__).parent / "mapping" / "maps_kernel.c",
+    Path(__file__).parent / "parallel_kernel.c",
 )
 """The kernels' C sources."""
 CACHE_ENV = "SEMEXP_KERNEL_CACHE"
 """Environment variable naming the directory the compiled kernels are cached in."""
 # Strict IEEE float32 (no contraction into FMAs, no fast-math) so the kernels match the torch paths bit for bit;
-# -fno-trapping-math lets GCC if-convert the lanes' selects and -fopenmp-simd honours `omp simd` (no OpenMP
-# runtime). -march=native: the library is built on the machine that runs it (its CPU is in the cache key).
+# -fno-trapping-math lets GCC if-convert the lanes' selects. -march=native: the library is built on the machine
+# that runs it (its CPU is in the cache key). -fopenmp: `omp simd` and the driver's `omp parallel`; where the
+# compiler has no OpenMP runtime, -fopenmp-simd keeps the former and the kernels run on the calling thread.
 _FLAGS = (
     "-O3", "-march=native", "-std=c11", "-ffp-contract=off", "-fno-math-errno", "-fno-trapping-math",
-    "-fopenmp-simd", "-fPIC", "-shared",
+    "-fPIC", "-shared",
 )  # fmt: skip
+_THREADING = (("-fopenmp",), ("-fopenmp-simd",))
+"""OpenMP flags tried in turn: with the runtime, else SIMD pragmas only."""
 
 _log = logging.getLogger(__name__)
 _loaded: dict[Path | None, ctypes.CDLL | None] = {}
@@ -82,10 +87,10 @@ def _cpu() -> str:
     return "\n".join(dict.fromkeys(lines)) or platform.machine()
 
 
-def library_path(compiler: str) -> Path:
-    """The cached library of this version of the kernels built by ``compiler``."""
+def library_path(compiler: str, threading: tuple[str, ...] = _THREADING[0]) -> Path:
+    """The cached library of this version of the kernels built by ``compiler`` with OpenMP flags ``threading``."""
     digest = hashlib.sha256()
-    parts = (*(source.read_bytes() for source in SOURCES), " ".join(_FLAGS), _version(compiler), _cpu())
+    parts = (*(source.read_bytes() for source in SOURCES), " ".join(_FLAGS + threading), _version(compiler), _cpu())
     for part in parts:
         part = part.encode() if isinstance(part, str) else part
         digest.update(part)
@@ -98,24 +103,33 @@ def build() -> Path:
     compiler = _compiler()
     if compiler is None:
         raise RuntimeError("no C compiler (cc, gcc or clang) on PATH")
-    target = library_path(compiler)
-    if target.is_file():
-        return target
+    errors = []
+    for threading in _THREADING:
+        target = library_path(compiler, threading)
+        if target.is_file():
+            return target
+        try:
+            _compile(compiler, threading, target)
+            return target
+        except RuntimeError as error:
+            errors.append(str(error))
+    raise RuntimeError("\n".join(errors))
+
+
+def _compile(compiler: str, threading: tuple[str, ...], target: Path) -> None:
     target.parent.mkdir(parents=True, exist_ok=True)
     # Compile beside the target and rename: concurrent builders never load a half-written library.
     fd, partial = tempfile.mkstemp(suffix=".so.partial", dir=target.parent)
     os.close(fd)
     try:
-        run = subprocess.run(
-            [compiler, *_FLAGS, "-o", partial, *map(str, SOURCES), "-lm"], capture_output=True, text=True, timeout=300
-        )
+        command = [compiler, *_FLAGS, *threading, "-o", partial, *map(str, SOURCES), "-lm"]
+        run = subprocess.run(command, capture_output=True, text=True, timeout=300)
         if run.returncode != 0:
-            raise RuntimeError(f"{compiler} failed on the kernels:\n{run.stderr.strip()}")
+            raise RuntimeError(f"{compiler} {' '.join(threading)} failed on the kernels:\n{run.stderr.strip()}")
         os.replace(partial, target)
     finally:
         if os.path.exists(partial):
             os.unlink(partial)
-    return target
 
 
 def load() -> ctypes.CDLL | None:
@@ -128,27 +142,51 @@ def load() -> ctypes.CDLL | None:
         _loaded[None] = None
         return None
     if path not in _loaded:
-        _loaded[path] = ctypes.CDLL(str(path))
+        library = ctypes.CDLL(str(path))
+        library.run_ranges.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_int64, ctypes.c_int64, ctypes.c_int32]
+        library.run_ranges.restype = None
+        _loaded[path] = library
+        runtimes = _openmp_runtimes()
+        if len(runtimes) > 1:
+            _log.warning("two OpenMP runtimes in this process (%s): kernels and torch ops may oversubscribe the cores",
+                         ", ".join(runtimes))  # fmt: skip
     return _loaded[path]
 
 
-@functools.cache
+def _openmp_runtimes() -> list[str]:
+    """Paths of the OpenMP runtimes mapped into this process (Linux; empty elsewhere)."""
+    try:
+        maps = Path("/proc/self/maps").read_text()
+    except OSError:
+        return []
+    names = ("libgomp", "libomp", "libiomp")
+    return sorted({line.split()[-1] for line in maps.splitlines() if any(name in line for name in names)})
+
+
 def range_function(name: str, struct: type[ctypes.Structure]) -> Callable[..., None] | None:
     """The library's ``void name(const struct *call, int64_t begin, int64_t end)`` (a kernel over the items
     begin .. end - 1 of a call), typed for ctypes; None where the library cannot be had."""
     library = load()
     if library is None:
         return None
-    function = getattr(library, name)
+    function = getattr(library, name)  # ctypes caches it on the library, so typing it again is harmless
     function.argtypes = [ctypes.POINTER(struct), ctypes.c_int64, ctypes.c_int64]
     function.restype = None
     return function
 
 
-def run_ranges(function: Callable[..., None], call: ctypes.Structure, total: int, chunks: int) -> None:
-    """A ``range_function`` over items 0 .. total - 1 of ``call``, in ``chunks`` ranges on the kernel threads."""
-    reference = ctypes.byref(call)
-    run_in_chunks(lambda begin, end: function(reference, begin, end), total, chunks)
+def run_ranges(
+    function: Callable[..., None], call: ctypes.Structure, total: int, chunks: int, threads: int | None = None
+) -> None:
+    """A ``range_function`` over items 0 .. total - 1 of ``call`` in ``chunks`` ranges, shared out one at a time
+    to the free threads among up to ``threads`` (default: ``chunks``, at most ``torch.get_num_threads()``) of
+    torch's OpenMP pool."""
+    library = load()
+    if library is None:  # a range_function exists only where the library does
+        raise RuntimeError("the C kernels are unavailable")
+    chunks = max(1, min(chunks, total))
+    threads = max(1, min(torch.get_num_threads(), chunks if threads is None else threads))
+    library.run_ranges(ctypes.cast(function, ctypes.c_void_p), ctypes.byref(call), total, chunks, threads)
 
 
 def pointer(tensor: torch.Tensor, ctype: type) -> ctypes._Pointer:
@@ -156,35 +194,6 @@ def pointer(tensor: torch.Tensor, ctype: type) -> ctypes._Pointer:
     if not tensor.is_contiguous() or tensor.device.type != "cpu":
         raise ValueError("the C kernels need contiguous CPU tensors")
     return ctypes.cast(tensor.data_ptr(), ctypes.POINTER(ctype))
-
-
-_pool: tuple[tuple[int, int], ThreadPoolExecutor] | None = None
-"""The kernel threads and the (thread count, process id) they were made for."""
-
-
-def run_in_chunks(function: Callable[[int, int], None], total: int, chunks: int) -> None:
-    """``function(begin, end)`` over ``chunks`` consecutive ranges of 0 .. total - 1, on up to
-    ``torch.get_num_threads()`` threads (a kernel called through ctypes runs without the GIL)."""
-    global _pool
-    threads = max(1, torch.get_num_threads())
-    chunks = max(1, min(chunks, total))
-    if chunks == 1 or threads == 1:
-        function(0, total)
-        return
-    if _pool is None or _pool[0] != (threads, os.getpid()):  # a forked child has none of the parent's threads
-        if _pool is not None and _pool[0][1] == os.getpid():
-            _pool[1].shutdown(wait=False)
-        _pool = ((threads, os.getpid()), ThreadPoolExecutor(threads, thread_name_prefix="kernel"))
-    size = math.ceil(total / chunks)
-    jobs = [_pool[1].submit(function, lo, min(lo + size, total)) for lo in range(0, total, size)]
-    for job in jobs:
-        job.result()
-
-
-def run_on_threads(function: Callable[[], None], count: int) -> None:
-    """``function()`` once on each of ``count`` kernel threads (at most ``torch.get_num_threads()`` at once),
-    for kernels that share their work out themselves."""
-    run_in_chunks(lambda _begin, _end: function(), count, count)
 
 
 def main() -> int:

@@ -1,12 +1,13 @@
 /* Fused CPU kernel of the level-camera renderer (sim/render.py). It takes a tile of TILE neighbouring image
  * columns at a time: marches their rays together through the grid, one crossing of every ray per step in SIMD
- * lanes, then shades the tile row by row (lanes = columns), with no per-crossing or per-pixel temporaries.
+ * lanes, then shades the tile row by row (lanes = columns) in two passes, with no per-crossing or per-pixel
+ * temporaries beyond the tile's.
  *
  * It computes exactly what Renderer._march and Renderer._shade compute with torch ops, in the same float32
  * operations and order (torch's addcmul is one fused multiply-add on CPUs with FMA, hence ADDCMUL), so both
  * paths give identical images; tests/sim/test_render_native.py holds them to that. Functions name the torch
- * methods they mirror. Built by native.py with the system C compiler and called through ctypes (which
- * drops the GIL, so Python threads render in parallel, each taking the next tile from a shared counter).
+ * methods they mirror. Built by native.py with the system C compiler and called through ctypes (which drops
+ * the GIL); parallel_kernel.c's run_ranges shares the tiles out to the threads one at a time.
  */
 #include <math.h>
 #include <stdint.h>
@@ -359,16 +360,21 @@ static void shade(const Scene *s, const Batch *b, int64_t first, int count, cons
     }
 }
 
-/* Renders the whole batch, tile by tile (TILE columns of one frame each), taking the next tile from the shared
- * counter `next_tile` until none is left: every thread calling it with the same counter renders a share that
- * ends when the work does, however unequal the columns' depths. Columns are independent, so the images do
- * not depend on which thread rendered which tile. */
-void render_tiles(const Scene *s, const Batch *b, int64_t *next_tile) {
+/* One render call: the scene and the batch. */
+typedef struct {
+    const Scene *scene;
+    const Batch *batch;
+} RenderCall;
+
+/* Renders tiles begin .. end - 1 of the batch (TILE columns of one frame each, frame by frame). Columns are
+ * independent, so the images do not depend on which thread rendered which tile. */
+void render_tiles(const RenderCall *call, int64_t begin, int64_t end) {
+    const Scene *s = call->scene;
+    const Batch *b = call->batch;
     int64_t keys[(s->height + 1) * TILE];
     int32_t work[4 * s->height * TILE];
-    const int64_t tiles_per_frame = (s->width + TILE - 1) / TILE, tiles = b->rays / s->width * tiles_per_frame;
-    for (int64_t tile = __atomic_fetch_add(next_tile, 1, __ATOMIC_RELAXED); tile < tiles;
-         tile = __atomic_fetch_add(next_tile, 1, __ATOMIC_RELAXED)) {
+    const int64_t tiles_per_frame = (s->width + TILE - 1) / TILE;
+    for (int64_t tile = begin; tile < end; ++tile) {
         const int64_t frame = tile / tiles_per_frame, column = tile % tiles_per_frame * TILE;
         const int count = (int)(s->width - column < TILE ? s->width - column : TILE);
         march(s, b, frame * s->width + column, count, keys);

@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import ctypes
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -154,11 +155,19 @@ class Batch(ctypes.Structure):
     ]
 
 
-_MIN_CHUNK_PIXELS = 1 << 15
-"""Fewest pixels per thread the kernel is given: below this a hand-off to another thread (whose core torch's
-OpenMP workers may still be spinning on) costs more than it gains. Measured on the 2-core VM with the threads
-taking tiles from a shared counter: one 128x128 frame renders faster on one thread, one 257x257 frame as
-fast on either, 32 frames of 64x64 (a lite training step) in 4.1 ms on two threads against 6.7-8.6 on one."""
+class RenderCall(ctypes.Structure):
+    """Mirror of the kernel's ``RenderCall``: the scene and the batch of one call."""
+
+    _fields_ = [("scene", ctypes.POINTER(Scene)), ("batch", ctypes.POINTER(Batch))]
+
+
+_TILE_COLUMNS = 16
+"""Image columns the kernel renders together (its TILE)."""
+_MIN_CHUNK_PIXELS = 1 << 13
+"""Fewest pixels per thread the kernel is given: below this a hand-off to another thread costs more than it
+gains. Measured on the 2-core VM with the kernel on torch's OpenMP threads (medians of 60 renders, ms on one
+thread -> two): one 128x128 frame 0.75 -> 0.62-0.80, one 257x257 frame 1.24 -> 0.92, 8 frames of 64x64
+1.19 -> 0.86, 32 frames of 64x64 (a lite training step) 3.07 -> 1.96-2.00."""
 
 
 @dataclass
@@ -292,7 +301,7 @@ class Renderer:
         self.noise_bank = torch.from_numpy(np.clip(np.round(bank), -127, 127).astype(np.float32)).to(self.device)
         self._kernel, self._scene = self._native_kernel(backend)
 
-    def _native_kernel(self, backend: str) -> tuple[ctypes.CDLL | None, Scene | None]:
+    def _native_kernel(self, backend: str) -> tuple[Callable[..., None] | None, Scene | None]:
         """The fused kernel and its scene description, or (None, None) where the torch path renders."""
         if backend == "torch":
             return None, None
@@ -301,10 +310,7 @@ class Renderer:
             if backend == "native":
                 raise ValueError("the native render kernel draws level cameras on the CPU only")
             return None, None
-        kernel = native.load()
-        if kernel is not None:
-            kernel.render_tiles.argtypes = [ctypes.POINTER(Scene), ctypes.POINTER(Batch), ctypes.POINTER(_i64)]
-            kernel.render_tiles.restype = None
+        kernel = native.range_function("render_tiles", RenderCall)
         if kernel is None:
             if backend == "native":
                 raise RuntimeError("the native render kernel could not be built (see the logged warning)")
@@ -513,14 +519,10 @@ class Renderer:
             surface=None if out.surface is None else native.pointer(out.surface, u8),
             depth=native.pointer(out.depth, f32),
         )
-        scene, kernel, next_tile = ctypes.byref(self._scene), self._kernel, ctypes.c_int64(0)
-
-        def render_tiles() -> None:
-            kernel.render_tiles(scene, ctypes.byref(call), ctypes.byref(next_tile))
-
-        # Every thread takes tiles from the shared counter until the batch is done.
-        threads = min(torch.get_num_threads(), max(1, call.rays * cam.height // _MIN_CHUNK_PIXELS))
-        native.run_on_threads(render_tiles, threads)
+        # Threads take one tile at a time, however unequal the columns' depths; a small batch stays on fewer.
+        tiles = batch * -(-cam.width // _TILE_COLUMNS)
+        render_call = RenderCall(ctypes.pointer(self._scene), ctypes.pointer(call))
+        native.run_ranges(self._kernel, render_call, tiles, tiles, threads=call.rays * cam.height // _MIN_CHUNK_PIXELS)
         return out
 
     @torch.no_grad()
