@@ -34,15 +34,18 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).parent))
 from machine import machine_info  # noqa: E402
 
+from semantic_exploration.config import LITE  # noqa: E402
+
 RESULTS = Path(__file__).parent / "results" / "graph.json"
 HOP_TOPIC = "/bench/image"
-RING_BYTES = (64 * 64 * 3, 64 * 64 * 4, 2 * 65 * 65, 48)
+_PIXELS, _CROP_CELLS = LITE.camera.width * LITE.camera.height, LITE.map.crop_cells**2
+RING_BYTES = (_PIXELS * 3, _PIXELS * 4, len(LITE.map.crop_scales) * _CROP_CELLS, 48)
 """Payload of each hop of the empty ring, as lite's graph sends them: image, confidence, crops, command."""
 
 
-STAGE_TOPICS = ("/cmd_vel", "/camera/image_raw", "/floor_confidence", "/policy/crop_s5")
+STAGE_TOPICS = ("/cmd_vel", "/camera/image_raw", "/floor_confidence", f"/policy/crop_s{LITE.map.crop_scales[-1]}")
 """Where each stage of a lock-step step ends, as an observer hears it: sim (command -> image), sem_seg
-(image -> confidence), mapper (confidence -> crop_s5, lite's second and last-published crop), policy
+(image -> confidence), mapper (confidence -> lite's last-published crop), policy
 (crop -> command)."""
 STAGE_NAMES = (
     "sim (cmd_vel -> image)",

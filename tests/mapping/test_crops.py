@@ -14,7 +14,7 @@ from semantic_exploration.config import LITE
 from semantic_exploration.mapping import crops as crops_module
 from semantic_exploration.mapping.crops import egocentric_crops, window_crop_gradient
 
-MAP = dataclasses.replace(LITE.map, size_cells=161, crop_cells=33, crop_scales=(1, 3, 5))
+MAP = dataclasses.replace(LITE.map, cell_m=0.05, size_cells=161, crop_cells=33, crop_scales=(1, 3, 5))
 CENTRE = (MAP.size_cells - 1) // 2
 MID = (MAP.crop_cells - 1) // 2
 

@@ -119,7 +119,7 @@ def test_crop_grid_geometry_puts_each_cell_in_place(scale: int, pose: tuple[floa
 
 
 def test_published_crop_shows_the_map_in_place() -> None:
-    map_cfg = dataclasses.replace(LITE.map, size_cells=101, crop_cells=21, crop_scales=(1,))
+    map_cfg = dataclasses.replace(LITE.map, cell_m=0.05, size_cells=101, crop_cells=21, crop_scales=(1,))
     aem = torch.zeros((1, map_cfg.size_cells, map_cfg.size_cells))
     aem[0, 50 + 6, 50 + 3] = -100.0  # odom (0.15, 0.30)
     pose = (0.1, 0.05, 2.0)

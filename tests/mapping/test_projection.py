@@ -15,12 +15,13 @@ from semantic_exploration import native
 from semantic_exploration.config import LITE, CameraConfig, MapConfig
 from semantic_exploration.mapping.projection import FloorProjector, ground_to_camera_matrix
 
-MAP = LITE.map
+MAP = dataclasses.replace(LITE.map, cell_m=0.05, size_cells=641)
+"""The paper's 5 cm grid, which this module's geometry is written for."""
 POSE = (0.37, -0.21, 0.3)
 
 
 def camera(pitch_deg: float) -> CameraConfig:
-    return dataclasses.replace(LITE.camera, pitch_deg=pitch_deg)
+    return dataclasses.replace(LITE.camera, width=64, height=64, pitch_deg=pitch_deg)
 
 
 def camera_axes_in_body(cam: CameraConfig) -> np.ndarray:

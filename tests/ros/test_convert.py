@@ -1,5 +1,6 @@
 """Message <-> array conversions and their validation."""
 
+import dataclasses
 import math
 
 import numpy as np
@@ -11,6 +12,8 @@ from semantic_exploration.mapping.occupancy import window_origin_xy
 from semantic_exploration.ros import convert
 
 HEADER = convert.header(Time(sec=3, nanosec=7), "camera_optical_frame")
+MAP = dataclasses.replace(LITE.map, cell_m=0.05, size_cells=641)
+"""The paper's 5 cm grid, which the window tests' numbers are written for."""
 
 
 @pytest.mark.parametrize(
@@ -69,7 +72,7 @@ def test_occupancy_grid_round_trip() -> None:
     "window", [(slice(0, 641), slice(0, 641)), (slice(300, 341), slice(310, 388)), (slice(5, 6), slice(7, 8))]
 )
 def test_map_window_round_trip(window: tuple[slice, slice]) -> None:
-    map_cfg = LITE.map
+    map_cfg = MAP
     codes = np.random.default_rng(4).choice(np.array([-1, 0, 100], np.int8), (map_cfg.size_cells,) * 2)
     rows, cols = window
     origin = (*window_origin_xy(map_cfg, rows.start, cols.start), 0.0)
@@ -95,10 +98,10 @@ def test_map_window_round_trip(window: tuple[slice, slice]) -> None:
     ],
 )
 def test_map_window_rejects_grids_that_are_no_window_of_the_map(resolution, origin, shape, error) -> None:
-    x, y = window_origin_xy(LITE.map, 320, 320)
+    x, y = window_origin_xy(MAP, 320, 320)
     msg = convert.occupancy_grid_msg(np.zeros(shape, np.int8), resolution, (x + origin[0], y, origin[2]), HEADER)
     with pytest.raises(convert.BadMessage, match=error):
-        convert.map_window_from_grid(msg, LITE.map)
+        convert.map_window_from_grid(msg, MAP)
 
 
 def test_camera_info_matches_the_camera() -> None:

@@ -18,7 +18,7 @@ from semantic_exploration.ros import convert, qos
 
 PRESET = with_overrides(
     LITE,
-    {"camera.width": 32, "camera.height": 32, "map.size_cells": 161, "map.crop_cells": 33,
+    {"camera.width": 32, "camera.height": 32, "map.cell_m": 0.05, "map.size_cells": 161, "map.crop_cells": 33,
      "map.projection_range_m": 2.0},
 )  # fmt: skip
 
@@ -27,7 +27,8 @@ def test_maps_match_the_library_and_bad_input_is_dropped(ros: Harness) -> None:
     ros.add(MapperNode(cli_args=["--ros-args", *TINY]))
     maps = ros.collect(OccupancyGrid, "/map", qos.LATCHED_MAP)
     aems = ros.collect(OccupancyGrid, "/aem", qos.LATCHED_MAP)
-    crops = {s: ros.collect(OccupancyGrid, f"/policy/crop_s{s}", qos.LOCKSTEP) for s in (1, 5)}
+    crops = {s: ros.collect(OccupancyGrid, f"/policy/crop_s{s}", qos.LOCKSTEP) for s in PRESET.map.crop_scales}
+    last_crop = crops[PRESET.map.crop_scales[-1]]  # the mapper publishes it last
     paths = ros.collect(Path, "/trajectory", qos.LATCHED_MAP)
     conf_pub = ros.probe.create_publisher(Image, "/floor_confidence", qos.LOCKSTEP)
     odom_pub = ros.probe.create_publisher(Odometry, "/odom", qos.LOCKSTEP)
@@ -59,7 +60,7 @@ def test_maps_match_the_library_and_bad_input_is_dropped(ros: Harness) -> None:
         feedback_pub.publish(feedback)
         odom_pub.publish(convert.odometry_msg(pose, header))
         conf_pub.publish(convert.image_msg(confidence, "32FC1", header))
-        assert ros.spin_until(lambda n=index: len(crops[5]) > n and len(maps) > n), f"no output for frame {index}"
+        assert ros.spin_until(lambda n=index: len(last_crop) > n and len(maps) > n), f"no output for frame {index}"
         move = MoveReport(torch.tensor([action]), torch.tensor([collided]), torch.tensor([start]))
         with torch.no_grad():
             expected, _, policy_input = agent.map_step(
@@ -75,7 +76,7 @@ def test_maps_match_the_library_and_bad_input_is_dropped(ros: Harness) -> None:
         np.testing.assert_array_equal(
             convert.array_from_occupancy_grid(aems[index]), encode_aem(expected.aem[0].numpy(), 40.0)
         )
-        for scale_index, scale in enumerate((1, 5)):
+        for scale_index, scale in enumerate(PRESET.map.crop_scales):
             grid = crop_to_grid_rows(convert.array_from_occupancy_grid(crops[scale][index]))
             np.testing.assert_array_equal(grid, torch.round(policy_input[0, scale_index] * 127).to(torch.int8).numpy())
     assert expected.bumped.any()  # the refused move was marked

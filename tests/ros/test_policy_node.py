@@ -17,7 +17,8 @@ from semantic_exploration.ros import convert, qos
 def test_action_matches_the_library_and_bad_crops_are_dropped(ros: Harness) -> None:
     ros.add(PolicyNode(cli_args=["--ros-args", *TINY, "-p", "greedy:=true", "-p", "seed:=5"]))
     received = ros.collect(Twist, "/cmd_vel", qos.LOCKSTEP)
-    pubs = {s: ros.probe.create_publisher(OccupancyGrid, f"/policy/crop_s{s}", qos.LOCKSTEP) for s in (1, 5)}
+    scales = LITE.map.crop_scales
+    pubs = {s: ros.probe.create_publisher(OccupancyGrid, f"/policy/crop_s{s}", qos.LOCKSTEP) for s in scales}
     for pub in pubs.values():
         ros.wait_for_subscribers(pub)
     rng = np.random.default_rng(1)
@@ -26,7 +27,7 @@ def test_action_matches_the_library_and_bad_crops_are_dropped(ros: Harness) -> N
 
     pubs[1].publish(convert.occupancy_grid_msg(np.zeros((5, 5), np.int8), 0.05, (0, 0, 0), header))  # mis-sized
     ros.spin_for(0.3)
-    for index, scale in enumerate((1, 5)):
+    for index, scale in enumerate(scales):
         grid = crop_to_grid_rows(codes[index])
         pubs[scale].publish(convert.occupancy_grid_msg(grid, 0.05 * scale, (0, 0, 0), header))
     assert ros.spin_until(lambda: len(received) == 1)
