@@ -198,10 +198,10 @@ PAPER = Preset(name="paper")
 
 LITE = Preset(
     name="lite",
-    camera=CameraConfig(width=64, height=64),
-    map=MapConfig(size_cells=641, crop_cells=65, crop_scales=(1, 5)),
+    camera=CameraConfig(width=32, height=32),
+    map=MapConfig(cell_m=0.1, size_cells=321, crop_cells=65, crop_scales=(1, 3)),
     network=NetworkConfig(
-        seg_backbone="lite", seg_width=16, aspp_channels=32, aspp_rates=(2, 4, 6), policy_trunk="lite", policy_width=16
+        seg_backbone="lite", seg_width=16, aspp_channels=32, aspp_rates=(1, 2, 3), policy_trunk="lite", policy_width=16
     ),
     reward=RewardConfig(false_free_pixel=0.2),
     train=TrainConfig(
