@@ -45,12 +45,11 @@ RESULTS = Path(__file__).parent / "results" / "train.json"
 GOAL_STEPS_PER_S = 500.0
 VARIANTS: dict[str, list[str]] = {
     "lite": [],
-    "lite, 10 cm cells": ["map.cell_m=0.1", "map.size_cells=321"],
-    "lite, crop scales (1, 3)": ["map.crop_scales=1,3"],
-    "lite, 32x32 camera": ["camera.width=32", "camera.height=32"],
-    "lite, all three": ["map.cell_m=0.1", "map.size_cells=321", "map.crop_scales=1,3", "camera.width=32",
-                        "camera.height=32"],
     "lite, float32 convolutions": ["train.precision=float32"],
+    "lite until session 5 (64x64 camera, 5 cm cells, crop scales 1 and 5)": [
+        "camera.width=64", "camera.height=64", "map.cell_m=0.05", "map.size_cells=641", "map.crop_scales=1,5",
+        "network.aspp_rates=2,4,6",
+    ],
 }
 """Configurations measured: name -> preset overrides."""
 
