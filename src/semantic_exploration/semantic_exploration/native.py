@@ -50,8 +50,9 @@ _THREADING = (("-fopenmp",), ("-fopenmp-simd",))
 """OpenMP flags tried in turn: with the runtime, else SIMD pragmas only."""
 
 _log = logging.getLogger(__name__)
-_loaded: dict[Path | None, ctypes.CDLL | None] = {}
-"""Loaded libraries by path; the key None records that building failed (warned once)."""
+_loaded: dict[str, ctypes.CDLL | None] = {}
+"""This process's library under the key "library" (None: it could not be had, warned once): looked up once,
+as every kernel call asks for it."""
 
 
 def cache_dir() -> Path:
@@ -134,23 +135,23 @@ def _compile(compiler: str, threading: tuple[str, ...], target: Path) -> None:
 
 def load() -> ctypes.CDLL | None:
     """The kernels' library (built on first use), or None with a logged warning when it cannot be had."""
+    if "library" in _loaded:
+        return _loaded["library"]
     try:
         path = build()
     except (OSError, RuntimeError, subprocess.SubprocessError) as error:
-        if None not in _loaded:
-            _log.warning("fused C kernels unavailable, computing with torch ops: %s", error)
-        _loaded[None] = None
+        _log.warning("fused C kernels unavailable, computing with torch ops: %s", error)
+        _loaded["library"] = None
         return None
-    if path not in _loaded:
-        library = ctypes.CDLL(str(path))
-        library.run_ranges.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_int64, ctypes.c_int64, ctypes.c_int32]
-        library.run_ranges.restype = None
-        _loaded[path] = library
-        runtimes = _openmp_runtimes()
-        if len(runtimes) > 1:
-            _log.warning("two OpenMP runtimes in this process (%s): kernels and torch ops may oversubscribe the cores",
-                         ", ".join(runtimes))  # fmt: skip
-    return _loaded[path]
+    library = ctypes.CDLL(str(path))
+    library.run_ranges.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_int64, ctypes.c_int64, ctypes.c_int32]
+    library.run_ranges.restype = None
+    _loaded["library"] = library
+    runtimes = _openmp_runtimes()
+    if len(runtimes) > 1:
+        _log.warning("two OpenMP runtimes in this process (%s): kernels and torch ops may oversubscribe the cores",
+                     ", ".join(runtimes))  # fmt: skip
+    return library
 
 
 def _openmp_runtimes() -> list[str]:
@@ -167,9 +168,12 @@ def range_function(name: str, struct: type[ctypes.Structure]) -> Callable[..., N
     """The library's ``void name(const struct *call, int64_t begin, int64_t end)`` (a kernel over the items
     begin .. end - 1 of a call), typed for ctypes; None where the library cannot be had."""
     library = load()
-    if library is None:
-        return None
-    function = getattr(library, name)  # ctypes caches it on the library, so typing it again is harmless
+    return None if library is None else _typed(library, name, struct)
+
+
+@functools.cache
+def _typed(library: ctypes.CDLL, name: str, struct: type[ctypes.Structure]) -> Callable[..., None]:
+    function = getattr(library, name)
     function.argtypes = [ctypes.POINTER(struct), ctypes.c_int64, ctypes.c_int64]
     function.restype = None
     return function
