@@ -132,7 +132,8 @@ class RewardConfig:
     new_free_cell: float = 1.0
     """Per BEM cell that turned free this step."""
     false_free_pixel: float = 0.0124
-    """Per image pixel predicted floor that is not floor (lite's 0.2 per 64x64-image pixel, per image area)."""
+    """Per image pixel predicted floor that is not floor (0.2 per pixel of a 64x64 image, scaled to 257x257 by
+    image area; lite keeps 0.2 per pixel of its 32x32 images)."""
     collision: float = 20.0
     """Per failed move."""
     scale: float = 0.02
