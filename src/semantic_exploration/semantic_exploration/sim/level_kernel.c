@@ -360,6 +360,9 @@ static void shade(const Scene *s, const Batch *b, int64_t first, int count, cons
     }
 }
 
+/* Image columns per tile: a frame is ceil(width / TILE) tiles (render.py asks, so the two never disagree). */
+int32_t render_tile_columns(void) { return TILE; }
+
 /* One render call: the scene and the batch. */
 typedef struct {
     const Scene *scene;

@@ -161,8 +161,6 @@ class RenderCall(ctypes.Structure):
     _fields_ = [("scene", ctypes.POINTER(Scene)), ("batch", ctypes.POINTER(Batch))]
 
 
-_TILE_COLUMNS = 16
-"""Image columns the kernel renders together (its TILE)."""
 _MIN_CHUNK_PIXELS = 1 << 13
 """Fewest pixels per thread the kernel is given: below this a hand-off to another thread costs more than it
 gains. Measured on the 2-core VM with the kernel on torch's OpenMP threads (medians of 60 renders, ms on one
@@ -315,6 +313,9 @@ class Renderer:
             if backend == "native":
                 raise RuntimeError("the native render kernel could not be built (see the logged warning)")
             return None, None
+        library = native.load()
+        assert library is not None  # the kernel came from it
+        self._tile_columns = int(library.render_tile_columns())
         cam = self.camera
         tables = {
             "cell_height": (self.height, ctypes.c_float),
@@ -520,7 +521,7 @@ class Renderer:
             depth=native.pointer(out.depth, f32),
         )
         # Threads take one tile at a time, however unequal the columns' depths; a small batch stays on fewer.
-        tiles = batch * -(-cam.width // _TILE_COLUMNS)
+        tiles = batch * -(-cam.width // self._tile_columns)
         render_call = RenderCall(ctypes.pointer(self._scene), ctypes.pointer(call))
         native.run_ranges(self._kernel, render_call, tiles, tiles, threads=call.rays * cam.height // _MIN_CHUNK_PIXELS)
         return out
