@@ -44,5 +44,5 @@ def test_overrides_and_errors() -> None:
 
 def test_precision_is_checked() -> None:
     assert with_overrides(LITE, {"train.precision": "float32"}).train.precision == "float32"
-    with pytest.raises(ValueError, match="precision must be one of float32, bfloat16"):
+    with pytest.raises(ValueError, match="precision must be one of auto, float32, bfloat16"):
         with_overrides(LITE, {"train.precision": "float16"})

@@ -140,7 +140,7 @@ class RewardConfig:
     """Multiplies the sum of the terms, so returns stay O(1) for the critic."""
 
 
-PRECISIONS = ("float32", "bfloat16")
+PRECISIONS = ("auto", "float32", "bfloat16")
 """Values of TrainConfig.precision."""
 
 
@@ -169,9 +169,9 @@ class TrainConfig:
     max_grad_norm: float = 0.5
     """Gradient clipping norm."""
     precision: str = "float32"
-    """Arithmetic of the convolutions in training: 'float32', or 'bfloat16' (autocast over the segmenter and the
-    policy trunk; weights, policy head and losses stay float32; fast on CPUs with AMX or AVX-512 BF16 and on recent
-    GPUs). Validation, evaluation and the nodes compute in float32."""
+    """Arithmetic of the convolutions in training: 'float32', 'bfloat16' (autocast over the segmenter and the
+    policy trunk; weights, policy head and losses stay float32; fast only on CPUs with AMX or AVX-512 BF16 and on
+    recent GPUs), or 'auto' (bfloat16 where it is native, see hardware.py). Evaluation and nodes use float32."""
 
     def __post_init__(self) -> None:
         if self.precision not in PRECISIONS:
@@ -206,7 +206,7 @@ LITE = Preset(
     ),
     reward=RewardConfig(false_free_pixel=0.2),
     train=TrainConfig(
-        num_envs=32, learning_rate=3e-4, entropy_coef=0.03, segmenter_policy_grad=0.1, precision="bfloat16"
+        num_envs=32, learning_rate=3e-4, entropy_coef=0.03, segmenter_policy_grad=0.1, precision="auto"
     ),
 )
 

@@ -59,6 +59,7 @@ from torch.nn.functional import cross_entropy, mse_loss
 
 from semantic_exploration.agent import NO_ACTION, ExplorationAgent, MoveReport, build_agent, select_actions
 from semantic_exploration.config import SECTIONS
+from semantic_exploration.hardware import resolve_precision
 from semantic_exploration.mapping.maps import MapState
 from semantic_exploration.sim.env import ExplorationVectorEnv
 from semantic_exploration.training.checkpoint import (
@@ -102,6 +103,9 @@ class Args:
     """Preset overrides 'section.field=value' (e.g. camera.width=32); they become part of the checkpoint's preset."""
     total_steps: int = 2_000_000
     """Env steps to train for, summed over all robots of all ranks (rounded up to whole updates)."""
+    max_minutes: float = 0.0
+    """Wall-clock budget of the whole run, pre-training included (0: none); the update that crosses it is the last,
+    and it is checkpointed and validated like the end of total_steps."""
     seed: int = 0
     """Seed of the weights, the env resets and the action sampling."""
     num_envs: int = 0
@@ -382,6 +386,7 @@ def train(args: Args) -> dict[str, Any]:
 
 
 def _train(args: Args, context: DistContext, device: torch.device) -> dict[str, Any]:
+    run_started = time.perf_counter()
     torch.set_num_threads(args.threads)
     preset = preset_with_overrides(args.preset, args.override)
     cfg = preset.train
@@ -430,7 +435,10 @@ def _train(args: Args, context: DistContext, device: torch.device) -> dict[str, 
         preset, num_envs, split="train", device=device, building_pool=args.building_pool,
         pool_start=context.rank * args.building_pool,  # each rank explores its own buildings
     )
-    stepper = Stepper(agent, env, device, timer, cfg.precision)
+    precision = resolve_precision(cfg.precision, device)
+    if context.is_main:
+        print(f"explore-train: precision {precision} (train.precision={cfg.precision!r})", file=sys.stderr)
+    stepper = Stepper(agent, env, device, timer, precision)
     log = JsonlLog(run_dir / "train.jsonl") if context.is_main else None
     val_env = None
     if context.is_main and args.eval_envs > 0:
@@ -541,7 +549,11 @@ def _train(args: Args, context: DistContext, device: torch.device) -> dict[str, 
                 })
             if progress is not None:
                 progress.update(step_count, f"reward {stats[7]:+.3f}  seg CE {stats[4]:.3f}")
-        finished = update == total_updates
+        over_budget = args.max_minutes > 0 and time.perf_counter() - run_started > 60 * args.max_minutes
+        # Every rank stops at the same update: rank 0's clock decides.
+        flag = torch.tensor([float(over_budget and context.is_main)], device=device)
+        over_budget = bool(mean_over_ranks(flag, context)[0] > 0)
+        finished = update == total_updates or over_budget
         if context.is_main and val_env is not None and log is not None and (
                 finished or (args.eval_every and update % args.eval_every == 0)):
             with timer("validation"):
@@ -553,6 +565,8 @@ def _train(args: Args, context: DistContext, device: torch.device) -> dict[str, 
                 save_checkpoint_link(run_dir, update)
         if context.is_main and log is not None and (finished or update % args.plot_every == 0):
             plot_log(log.path, run_dir / "reward.png")
+        if finished:
+            break
 
     elapsed = time.perf_counter() - started
     if progress is not None:
