@@ -154,10 +154,11 @@ def in_process_stage_ms(steps: int, seed: int, idle_s: float) -> dict[str, float
     from semantic_exploration.config import get_preset
     from semantic_exploration.evaluation.rollout import move_report
     from semantic_exploration.sim.env import ExplorationVectorEnv
+    from semantic_exploration.training.checkpoint import shipped_checkpoint
 
     torch.set_num_threads(1)
     preset = get_preset("lite")
-    agent = build_agent(preset, seed=seed)
+    agent = build_agent(preset, seed=seed, checkpoint=str(shipped_checkpoint("lite")))  # as the nodes load
     env = ExplorationVectorEnv(preset, num_envs=1, split="test", building_pool=1)
     obs, _ = env.reset(seed=seed)
     maps = agent.init_maps(1, torch.device("cpu"))
@@ -192,10 +193,11 @@ def in_process_steps_per_s(steps: int, seed: int) -> dict[str, float]:
     from semantic_exploration.config import get_preset, with_overrides
     from semantic_exploration.evaluation.rollout import policy_actions, run_episodes
     from semantic_exploration.sim.env import ExplorationVectorEnv
+    from semantic_exploration.training.checkpoint import shipped_checkpoint
 
     torch.set_num_threads(1)  # as each node process does
     preset = with_overrides(get_preset("lite"), {"train.episode_steps": steps})
-    agent = build_agent(preset, seed=seed)
+    agent = build_agent(preset, seed=seed, checkpoint=str(shipped_checkpoint("lite")))  # as the nodes load
     env = ExplorationVectorEnv(preset, num_envs=1, split="test", building_pool=1)
     start = time.perf_counter()
     run_episodes(agent, env, seed=seed, choose=policy_actions(), generator=torch.Generator().manual_seed(seed))

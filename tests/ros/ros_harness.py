@@ -14,9 +14,10 @@ from semantic_exploration.ros import qos as qos_profiles
 TINY = [
     "-p", "preset:=lite", "-p", "camera.width:=32", "-p", "camera.height:=32",
     "-p", "map.cell_m:=0.05", "-p", "map.size_cells:=161", "-p", "map.crop_cells:=33",
-    "-p", "map.projection_range_m:=2.0",
+    "-p", "map.projection_range_m:=2.0", "-p", "checkpoint:=none",
 ]  # fmt: skip
-"""Parameters that make every node small and fast (on the paper's 5 cm grid, which the tests' geometry uses)."""
+"""Parameters that make every node small and fast (on the paper's 5 cm grid, which the tests' geometry uses),
+with untrained networks (the shipped model fits lite's own sizes only)."""
 
 COLLECT_DEPTH = 1000
 

@@ -15,6 +15,7 @@ from rclpy.node import Node
 
 from semantic_exploration.agent import ExplorationAgent, build_agent
 from semantic_exploration.config import SECTIONS, Preset, field_docs, get_preset, with_overrides
+from semantic_exploration.training.checkpoint import SHIPPED, UNTRAINED, CheckpointError, resolve_checkpoint
 
 
 def declare(node: Node, name: str, default: object, description: str) -> object:
@@ -47,8 +48,13 @@ def declare_device(node: Node) -> str:
 
 
 def declare_checkpoint(node: Node) -> str:
-    """Declare ``checkpoint`` (path of trained weights; empty = initialised from ``seed``)."""
-    return str(declare(node, "checkpoint", "", "Trained checkpoint (.pt); empty = weights initialised from 'seed'."))
+    """Declare ``checkpoint``: a trained checkpoint (.pt), ``shipped`` (the default: the model shipped for the
+    preset) or ``none`` (untrained weights from ``seed``)."""
+    description = (
+        f"Trained checkpoint (.pt); '{SHIPPED}' (default, also empty) = the model shipped for the preset; "
+        f"'{UNTRAINED}' = UNTRAINED weights initialised from 'seed'."
+    )
+    return str(declare(node, "checkpoint", SHIPPED, description))
 
 
 def declare_seed(node: Node) -> int:
@@ -67,12 +73,25 @@ class NodeAgent:
 
 
 def declare_agent(node: Node, sections: tuple[str, ...], role: str) -> NodeAgent:
-    """Declare preset, device, checkpoint and seed; build the agent (loudly warning when untrained)."""
+    """Declare preset, device, checkpoint and seed; build the agent (loudly warning when untrained).
+    CheckpointError if the checkpoint cannot be found or does not fit the preset."""
     preset = declare_preset(node, sections)
     device = declare_device(node)
-    checkpoint = declare_checkpoint(node)
+    setting = declare_checkpoint(node)
     seed = declare_seed(node)
-    agent = build_agent(preset, seed, checkpoint or None, device)
-    if not checkpoint:
-        node.get_logger().warning(f"no checkpoint given: the {role} is UNTRAINED (weights from seed {seed})")
+    checkpoint = resolve_checkpoint(setting, preset.name)
+    try:
+        agent = build_agent(preset, seed, str(checkpoint) if checkpoint else None, device)
+    except CheckpointError as error:
+        if setting.strip() in ("", SHIPPED):
+            hint = f"the shipped model; checkpoint:={UNTRAINED} for untrained networks"
+            raise CheckpointError(f"{error} ({hint})") from None
+        raise
+    if checkpoint is None:
+        node.get_logger().warning(
+            f"checkpoint:={UNTRAINED}: the {role} is UNTRAINED (weights from seed {seed}); "
+            "it will not explore well"
+        )
+    else:
+        node.get_logger().info(f"{role}: trained weights from {checkpoint}")
     return NodeAgent(preset, device, seed, agent)

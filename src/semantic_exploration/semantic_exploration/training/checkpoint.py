@@ -108,3 +108,38 @@ def load_agent_part(module: nn.Module, path: str | Path, preset: Preset, prefix:
             raise
         raise CheckpointError(f"checkpoint {path}: {prefix} weights have the wrong shapes: {error}") from error
     return payload
+
+
+SHIPPED = "shipped"
+"""Checkpoint setting that names the model shipped with the package for the preset (the default)."""
+UNTRAINED = "none"
+"""Checkpoint setting for networks initialised from the seed instead of trained weights."""
+
+
+def shipped_checkpoint(preset_name: str) -> Path | None:
+    """The trained checkpoint committed with the package for ``preset_name`` (``models/<name>.pt``), if any."""
+    from importlib import resources
+
+    path = Path(str(resources.files("semantic_exploration") / "models" / f"{preset_name}.pt"))
+    return path if path.is_file() else None
+
+
+def resolve_checkpoint(setting: str, preset_name: str) -> Path | None:
+    """The checkpoint file a ``checkpoint`` setting names: ``"shipped"`` (or empty) the shipped model of the
+    preset, ``"none"`` no file (untrained networks), anything else a path. CheckpointError if the preset ships
+    no model or the path is not a file."""
+    setting = setting.strip()
+    if setting.lower() == UNTRAINED:
+        return None
+    if setting in ("", SHIPPED):
+        path = shipped_checkpoint(preset_name)
+        if path is None:
+            raise CheckpointError(
+                f"no trained model is shipped for preset {preset_name!r}: set checkpoint to a file, "
+                f"or to {UNTRAINED!r} for untrained networks"
+            )
+        return path
+    path = Path(setting).expanduser()
+    if not path.is_file():
+        raise CheckpointError(f"checkpoint {path} does not exist")
+    return path

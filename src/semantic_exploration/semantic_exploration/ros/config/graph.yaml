@@ -5,7 +5,7 @@
     preset: lite
     seed: 0
     device: cpu
-    checkpoint: ""
+    checkpoint: shipped   # the trained model shipped for the preset; "none" = untrained, or a .pt path
 sim_node:
   ros__parameters:
     split: test
