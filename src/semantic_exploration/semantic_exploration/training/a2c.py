@@ -166,6 +166,14 @@ class Advance:
     """Policy input for the next action."""
     ended: torch.Tensor
     """[N] bool: the action ended its robot's episode."""
+    obs: Obs
+    """The env's observation after the action (a new episode's first frame where one began)."""
+    info: dict[str, Any]
+    """The env's info of the step (``final_obs`` and ``final_info`` where an episode ended)."""
+    scored_maps: MapState
+    """Maps after the frame that scored the action: an ended episode's final maps (``maps`` where none ended)."""
+    scored_crops: torch.Tensor
+    """Policy input of that frame (``crops`` where no episode ended)."""
 
 
 def n_step_returns(rewards: torch.Tensor, ended: torch.Tensor, bootstrap: torch.Tensor, gamma: float) -> torch.Tensor:
@@ -252,6 +260,10 @@ class Stepper:
         """Reset the env from ``seed`` and process the first frames on empty maps: (maps, crops)."""
         with self.timer("render"):
             obs, _ = self.env.reset(seed=seed)
+        return self.start(obs)
+
+    def start(self, obs: Obs) -> tuple[MapState, torch.Tensor]:
+        """Process the first frames ``obs`` of new episodes in every env on empty maps: (maps, crops)."""
         empty = self.agent.init_maps(self.env.num_envs, self.device)
         no_actions = torch.full((self.env.num_envs,), NO_ACTION, dtype=torch.long)
         _, maps, _, crops = self.process(obs, no_actions, empty)
@@ -269,6 +281,7 @@ class Stepper:
         with self.timer("loss"):
             terms = exploration_reward(newly_free, seg_logits, labels, scored["collided"], self.agent.preset.reward)
             seg_ce = [cross_entropy(seg_logits, labels.long(), reduction="none").mean(dim=(1, 2))]
+        scored_maps, scored_crops = maps, crops
         if bool(ended.any()):
             rows = ended.nonzero().squeeze(1)
             fresh = _select_rows(obs, rows)
@@ -280,7 +293,7 @@ class Stepper:
             with self.timer("loss"):
                 start_labels = fresh["labels"].to(self.device).long()
                 seg_ce.append(cross_entropy(start_logits, start_labels, reduction="none").mean(dim=(1, 2)))
-        return Advance(terms, torch.cat(seg_ce), maps, crops, ended)
+        return Advance(terms, torch.cat(seg_ce), maps, crops, ended, obs, info, scored_maps, scored_crops)
 
 
 def act(
