@@ -18,7 +18,6 @@ cd "$ROOT"
 PYTHON="${PYTHON:-python3.11}"
 VENV="$ROOT/.venv"
 VPY="$VENV/bin/python"
-BUILD_DIR="$ROOT/build/msgs"
 JOBS="${BOOTSTRAP_JOBS:-2}"
 PY_PACKAGES=(src/semantic_exploration src/sim_node src/sem_seg_node src/mapper_node src/policy_node)
 
@@ -157,36 +156,62 @@ PY
   stamp_write repoint "$REPOINT_HASH"
 fi
 
-# ---------------------------------------------------------------- 4. exploration_msgs (plain CMake)
-mapfile -t MSG_FILES < <(find msgs -type f ! -name '*~' | LC_ALL=C sort)
-[[ ${#MSG_FILES[@]} -gt 0 ]] || die "msgs/ is empty"
-MSGS_HASH="$(hash_str "$REQ_HASH" "$SCRIPT_HASH" "$(hash_files "${MSG_FILES[@]}")")"
-if stamp_ok msgs "$MSGS_HASH"; then
-  say "exploration_msgs: up to date"
-else
-  say "exploration_msgs: configuring (cmake -S msgs -B build/msgs)"
-  rm -rf "$BUILD_DIR"  # the input changed: start clean so removed .msg files do not linger
-  # Libraries go to .venv/lib (where the wheels' own libraries live, on the loader path that the wheels'
-  # ros_wheels_bootstrapper.pth sets up); the rpath makes them loadable even without it.
+# ---------------------------------------------------------------- 4. interface packages (plain CMake)
+# build_interfaces NAME SRC STAMP: configure, build and install the rosidl package in SRC into the venv.
+# Libraries go to .venv/lib (where the wheels' own libraries live, on the loader path that the wheels'
+# ros_wheels_bootstrapper.pth sets up). Their RPATH ($ORIGIN-relative: lib/ for the libraries, ../../.. from
+# the Python extensions in site-packages/NAME) and scripts/loadable_typesupport.cmake make them loadable
+# without it, also by a ros2 CLI of another environment.
+build_interfaces() {
+  local name="$1" src="$2" stamp="$3" build="$ROOT/build/$3" log="$ROOT/build/$3"
+  say "$name: configuring (cmake -S $src -B build/$stamp)"
+  rm -rf "$build"  # the input changed: start clean so removed .msg files do not linger
   AMENT_PREFIX_PATH="$VENV" CMAKE_PREFIX_PATH="$VENV" PATH="$VENV/bin:$PATH" \
-    cmake -S msgs -B "$BUILD_DIR" \
+    cmake -S "$src" -B "$build" \
       -DCMAKE_INSTALL_PREFIX="$VENV" \
       -DCMAKE_PREFIX_PATH="$VENV" \
       -DPython3_EXECUTABLE="$VPY" \
       -DPython3_FIND_VIRTUALENV=ONLY \
       -DCMAKE_BUILD_TYPE=Release \
       -DBUILD_TESTING=OFF \
-      -DCMAKE_INSTALL_RPATH="$VENV/lib" \
+      -DCMAKE_PROJECT_INCLUDE="$ROOT/scripts/loadable_typesupport.cmake" \
+      '-DCMAKE_INSTALL_RPATH=$ORIGIN;$ORIGIN/../../..' \
       -DCMAKE_INSTALL_RPATH_USE_LINK_PATH=ON \
-      --log-level=WARNING >"$ROOT/build/msgs-configure.log" 2>&1 \
-    || { tail -n 40 "$ROOT/build/msgs-configure.log" >&2; die "cmake configure of msgs/ failed (full log: build/msgs-configure.log)"; }
-  say "exploration_msgs: building (-j$JOBS)"
-  AMENT_PREFIX_PATH="$VENV" PATH="$VENV/bin:$PATH" cmake --build "$BUILD_DIR" -j "$JOBS" >"$ROOT/build/msgs-build.log" 2>&1 \
-    || { tail -n 40 "$ROOT/build/msgs-build.log" >&2; die "building msgs/ failed (full log: build/msgs-build.log)"; }
-  say "exploration_msgs: installing into .venv"
-  cmake --install "$BUILD_DIR" >"$ROOT/build/msgs-install.log" 2>&1 \
-    || { tail -n 40 "$ROOT/build/msgs-install.log" >&2; die "installing msgs/ failed (full log: build/msgs-install.log)"; }
+      --log-level=WARNING >"$log-configure.log" 2>&1 \
+    || { tail -n 40 "$log-configure.log" >&2; die "cmake configure of $src/ failed (full log: build/$stamp-configure.log)"; }
+  say "$name: building (-j$JOBS)"
+  AMENT_PREFIX_PATH="$VENV" PATH="$VENV/bin:$PATH" cmake --build "$build" -j "$JOBS" >"$log-build.log" 2>&1 \
+    || { tail -n 40 "$log-build.log" >&2; die "building $src/ failed (full log: build/$stamp-build.log)"; }
+  say "$name: installing into .venv"
+  cmake --install "$build" >"$log-install.log" 2>&1 \
+    || { tail -n 40 "$log-install.log" >&2; die "installing $src/ failed (full log: build/$stamp-install.log)"; }
+}
+
+# exploration_msgs: msgs/ itself. msgs/tf2_msgs/ is a package of its own, nested so that colcon (which does not
+# look inside a package) never builds it over a ROS 2 install's tf2_msgs.
+TYPESUPPORT_HASH="$(hash_files scripts/loadable_typesupport.cmake)"
+mapfile -t MSG_FILES < <(find msgs -path msgs/tf2_msgs -prune -o -type f ! -name '*~' -print | LC_ALL=C sort)
+[[ ${#MSG_FILES[@]} -gt 0 ]] || die "msgs/ is empty"
+MSGS_HASH="$(hash_str "$REQ_HASH" "$SCRIPT_HASH" "$TYPESUPPORT_HASH" "$(hash_files "${MSG_FILES[@]}")")"
+if stamp_ok msgs "$MSGS_HASH"; then
+  say "exploration_msgs: up to date"
+else
+  build_interfaces exploration_msgs msgs msgs
   stamp_write msgs "$MSGS_HASH"
+  rm -f "$VENV/.stamp-verify"
+fi
+
+# tf2_msgs (for /tf and /tf_static): the PyPI wheels have none; built from its upstream message definitions
+# unless the environment already provides it.
+mapfile -t TF2_FILES < <(find msgs/tf2_msgs -type f ! -name '*~' | LC_ALL=C sort)
+TF2_HASH="$(hash_str "$REQ_HASH" "$SCRIPT_HASH" "$TYPESUPPORT_HASH" "$(hash_files "${TF2_FILES[@]}")")"
+if stamp_ok tf2_msgs "$TF2_HASH"; then
+  say "tf2_msgs: up to date"
+elif [[ ! -f "$VENV/.stamp-tf2_msgs" ]] && vpy_clean -c 'import tf2_msgs.msg' 2>/dev/null; then
+  say "tf2_msgs: provided by the environment; not built"
+else
+  build_interfaces tf2_msgs msgs/tf2_msgs tf2_msgs
+  stamp_write tf2_msgs "$TF2_HASH"
   rm -f "$VENV/.stamp-verify"
 fi
 
@@ -209,10 +234,9 @@ else
   # --no-deps: everything is pinned in requirements.txt; --no-build-isolation: use the pinned setuptools.
   vpip install --quiet --no-deps --no-build-isolation "${pip_args[@]}"
   # pip's PEP 660 editable install puts console scripts in .venv/bin and skips data_files. Add the ament
-  # layout too (what colcon would install): resource index marker, share/<pkg>/package.xml, and
-  # lib/<pkg>/<script> links to the bin/ scripts, so ament_index/`ros2 run`-style lookups also work.
+  # layout too (what colcon would install): resource index marker and share/<pkg>/package.xml (step 5c adds
+  # the lib/<pkg>/<script> entry points), so ament_index/`ros2 run` lookups also work.
   vpy_clean - "${PY_PACKAGES[@]}" <<'PY'
-import os
 import sys
 from importlib.metadata import distribution
 from pathlib import Path
@@ -227,21 +251,114 @@ for pkg in sys.argv[1:]:
     share = venv / "share" / name
     share.mkdir(parents=True, exist_ok=True)
     (share / "package.xml").write_bytes((src / "package.xml").read_bytes())
-    libexec = venv / "lib" / name
-    libexec.mkdir(parents=True, exist_ok=True)
-    for old in libexec.iterdir():
-        if old.is_symlink():
-            old.unlink()
     scripts = [ep.name for ep in distribution(name).entry_points if ep.group == "console_scripts"]
     for script in scripts:
-        target = venv / "bin" / script
-        if not target.is_file():
+        if not (venv / "bin" / script).is_file():
             sys.exit(f"console script {script} of {name} is not in {venv / 'bin'}")
-        os.symlink(os.path.relpath(target, libexec), libexec / script)
     print(f"    {name}: {', '.join(scripts)}")
 PY
   stamp_write editable "$EDIT_HASH"
   rm -f "$VENV/.stamp-verify"
+fi
+
+# ---------------------------------------------------------------- 5c. ROS 2 entry points and setup.bash
+# What an install space gives a ROS 2 user, for this venv:
+#   lib/<pkg>/<script>  `ros2 run <pkg> <script>` entry points, links to ros/bin/<script>;
+#   ros/bin/<script>    wrappers that run the venv's console script with the venv's ROS libraries first, this
+#                       prefix first on AMENT_PREFIX_PATH (the RMW is looked up there) and none of the calling
+#                       shell's PYTHONPATH/PYTHONHOME: a sourced ROS 2 of another Python (Jazzy's 3.12) would
+#                       shadow the venv's rclpy with builds it cannot load;
+#   ros/python, ros/lib our interface packages' Python modules and libraries alone, for other processes;
+#   setup.bash          appends those, the prefix and ros/bin to a shell's paths (a sourced ROS 2 keeps
+#                       precedence for whatever both provide: only what is ours is added).
+INTERFACES=(exploration_msgs)
+[[ -f "$VENV/.stamp-tf2_msgs" ]] && INTERFACES+=(tf2_msgs)
+ROSENV_HASH="$(hash_str "$EDIT_HASH" "$MSGS_HASH" "$TF2_HASH" "${INTERFACES[*]}")"
+if stamp_ok rosenv "$ROSENV_HASH"; then
+  say "ROS entry points and setup.bash: up to date"
+else
+  say "ROS entry points and setup.bash: lib/<pkg>/<script>, ros/, .venv/setup.bash (interfaces: ${INTERFACES[*]})"
+  vpy_clean - "${INTERFACES[*]}" "${PY_PACKAGES[@]}" <<'PY'
+import os
+import shlex
+import shutil
+import stat
+import sys
+import sysconfig
+from importlib.metadata import distribution
+from pathlib import Path
+
+venv = Path(sys.prefix)
+interfaces, packages = sys.argv[1].split(), [Path(p).name for p in sys.argv[2:]]
+site = Path(sysconfig.get_paths()["purelib"])
+ros = venv / "ros"
+shutil.rmtree(ros, ignore_errors=True)
+for sub in ("bin", "python", "lib"):
+    (ros / sub).mkdir(parents=True)
+prefix = shlex.quote(str(venv))
+library_path = ":".join([str(venv / "lib"), *sorted(str(p) for p in site.glob("ros_*.libs"))])
+
+WRAPPER = """#!/bin/sh
+# {script} ({package}): `ros2 run {package} {script}` entry point, generated by scripts/bootstrap.sh.
+# Runs the venv's console script with the venv's ROS libraries first, this prefix first on AMENT_PREFIX_PATH and
+# without the calling shell's PYTHONPATH/PYTHONHOME (a sourced ROS 2 of another Python would shadow rclpy).
+prefix={prefix}
+if [ -n "${{RMW_IMPLEMENTATION:-}}" ] && [ ! -e "$prefix/lib/lib$RMW_IMPLEMENTATION.so" ]; then
+  echo "{script}: RMW_IMPLEMENTATION=$RMW_IMPLEMENTATION is not installed in $prefix (it has rmw_fastrtps_cpp); unset it or set it to rmw_fastrtps_cpp" >&2
+  exit 2
+fi
+LD_LIBRARY_PATH="{library_path}${{LD_LIBRARY_PATH:+:$LD_LIBRARY_PATH}}"
+AMENT_PREFIX_PATH="$prefix${{AMENT_PREFIX_PATH:+:$AMENT_PREFIX_PATH}}"
+_ROS_WHEELS_BOOTSTRAP_COMPLETE=1
+export LD_LIBRARY_PATH AMENT_PREFIX_PATH _ROS_WHEELS_BOOTSTRAP_COMPLETE
+unset PYTHONPATH PYTHONHOME
+exec "$prefix/bin/{script}" "$@"
+"""
+for package in packages:
+    libexec = venv / "lib" / package
+    shutil.rmtree(libexec, ignore_errors=True)
+    libexec.mkdir(parents=True)
+    for entry in distribution(package).entry_points:
+        if entry.group != "console_scripts":
+            continue
+        wrapper = ros / "bin" / entry.name
+        wrapper.write_text(WRAPPER.format(script=entry.name, package=package, prefix=prefix, library_path=library_path))
+        wrapper.chmod(wrapper.stat().st_mode | stat.S_IXUSR | stat.S_IXGRP | stat.S_IXOTH)
+        os.symlink(os.path.relpath(wrapper, libexec), libexec / entry.name)
+for name in interfaces:
+    if not (site / name).is_dir():
+        sys.exit(f"interface package {name} is not in {site}")
+    os.symlink(os.path.relpath(site / name, ros / "python"), ros / "python" / name)
+    libraries = sorted((venv / "lib").glob(f"lib{name}__*.so"))
+    if not libraries:
+        sys.exit(f"no libraries of {name} in {venv / 'lib'}")
+    for library in libraries:
+        os.symlink(os.path.relpath(library, ros / "lib"), ros / "lib" / library.name)
+
+(venv / "setup.bash").write_text(f"""# Source this file (bash, zsh or sh) to use this venv's ROS 2 packages from any shell, alone or next to a sourced
+# ROS 2 Jazzy, as an install space's setup.bash: `ros2 run sim_node sim_node`, `ros2 interface show
+# exploration_msgs/msg/ExplorationStatus`, `ros2 topic echo` of our types from a ros2 CLI on Python 3.11.
+# Generated by scripts/bootstrap.sh. Only this venv's own packages are added, after what is there, so a sourced
+# ROS 2 keeps precedence for what both provide (tf2_msgs, the common messages).
+_semexp_prefix={prefix}
+_semexp_append() {{  # _semexp_append VARIABLE DIRECTORY: DIRECTORY at the end of the path list, once
+  eval "_semexp_value=\\${{$1:-}}"
+  case ":$_semexp_value:" in
+    *":$2:"*) ;;
+    ::) eval "$1=\\$2; export $1" ;;
+    *) eval "$1=\\$_semexp_value:\\$2; export $1" ;;
+  esac
+}}
+_semexp_append AMENT_PREFIX_PATH "$_semexp_prefix"
+_semexp_append LD_LIBRARY_PATH "$_semexp_prefix/ros/lib"
+_semexp_append PYTHONPATH "$_semexp_prefix/ros/python"
+_semexp_append PATH "$_semexp_prefix/ros/bin"
+unset -f _semexp_append
+unset _semexp_prefix _semexp_value
+""")
+print(f"    {venv / 'setup.bash'}; entry points of {', '.join(packages)}; interfaces {', '.join(interfaces)}")
+PY
+  stamp_write rosenv "$ROSENV_HASH"
 fi
 
 # ---------------------------------------------------------------- 5b. the fused C kernels
