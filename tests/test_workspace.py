@@ -280,9 +280,10 @@ def test_console_scripts_are_in_the_venv_bin(pkg: str) -> None:
         assert path.is_file() and os.access(path, os.X_OK), f"{path} missing or not executable"
         shebang = path.read_text().splitlines()[0]
         assert shebang.startswith("#!") and Path(shebang[2:].split()[0]).parent == VENV / "bin", shebang
-        # the colcon layout (`ros2 run <pkg> <script>`) is mirrored by bootstrap.sh
+        # the colcon layout (`ros2 run <pkg> <script>`) is mirrored by bootstrap.sh: a wrapper that runs bin/<script>
         link = VENV / "lib" / pkg / script
-        assert link.resolve() == path.resolve(), f"{link} does not point at {path}"
+        assert link.resolve() == (VENV / "ros" / "bin" / script).resolve(), f"{link} is not the ros/bin wrapper"
+        assert f'exec "$prefix/bin/{script}" "$@"' in link.read_text()
     assert (VENV / "share" / "ament_index" / "resource_index" / "packages" / pkg).is_file()
     assert (VENV / "share" / pkg / "package.xml").is_file()
 
