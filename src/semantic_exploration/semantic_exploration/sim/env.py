@@ -166,18 +166,27 @@ class ExplorationVectorEnv:
             self.episode[i] += 1
         self.odometry.reset(envs)
 
-    def _observe(
-        self, poses: np.ndarray, buildings: np.ndarray, odom: np.ndarray, collided: np.ndarray, starts: np.ndarray
-    ) -> dict[str, torch.Tensor]:
-        dev = self.device
+    def render_at(self, poses: np.ndarray, buildings: np.ndarray | None = None) -> dict[str, torch.Tensor]:
+        """rgb, labels, fine_labels and depth seen from world ``poses`` [N, 3] in ``buildings`` [N] (default:
+        each env's current building, N = num_envs), with the episodes' sensor noise: for a robot that moves
+        continuously between the discrete steps (``sim.continuous``)."""
+        buildings = self.building_index if buildings is None else np.asarray(buildings, np.int64)
         view = self.renderer.render(
-            torch.from_numpy(buildings), torch.from_numpy(poses).float(), self._render_generator
+            torch.from_numpy(buildings), torch.from_numpy(np.asarray(poses, np.float64)).float(), self._render_generator
         )
         return {
             "rgb": view.rgb,
             "labels": self._fine_to_super[view.labels.long()],
             "fine_labels": view.labels,
             "depth": view.depth,
+        }
+
+    def _observe(
+        self, poses: np.ndarray, buildings: np.ndarray, odom: np.ndarray, collided: np.ndarray, starts: np.ndarray
+    ) -> dict[str, torch.Tensor]:
+        dev = self.device
+        return {
+            **self.render_at(poses, buildings),
             "odom": torch.from_numpy(odom.copy()).to(dev, torch.float64),
             "collided": torch.from_numpy(np.asarray(collided, bool).copy()).to(dev),
             "episode_start": torch.from_numpy(np.asarray(starts, bool).copy()).to(dev),
