@@ -16,21 +16,16 @@ from geometry_msgs.msg import Twist
 from nav_msgs.msg import OccupancyGrid
 from rclpy.node import Node
 from sensor_msgs.msg import CameraInfo, Image
+from tf2_msgs.msg import TFMessage
 
 from semantic_exploration.actions import action_from_twist
 from semantic_exploration.mapping.occupancy import decode_bem
-from semantic_exploration.ros import convert, qos, topics
+from semantic_exploration.ros import convert, frames, qos, topics
 from semantic_exploration.ros.ground_truth import ground_truth_grid
 from semantic_exploration.ros.node_main import run_node
 from semantic_exploration.ros.parameters import declare, declare_preset, declare_seed
 from semantic_exploration.sim.env import ExplorationVectorEnv
 from semantic_exploration.sim.score import OdomMapScorer
-
-try:  # tf2_msgs is not among the PyPI wheels; on a full ROS install the sim also feeds /tf.
-    from geometry_msgs.msg import TransformStamped
-    from tf2_msgs.msg import TFMessage
-except ImportError:  # pragma: no cover - depends on the installation
-    TFMessage = None
 
 FRAME_PERIOD_NS = 100_000_000
 """Stamps of consecutive frames are this far apart (the lock-step clock)."""
@@ -77,12 +72,14 @@ class SimNode(Node):
         self.feedback_pub = self.create_publisher(MoveFeedback, topics.MOVE_FEEDBACK, qos.LOCKSTEP)
         self.status_pub = self.create_publisher(ExplorationStatus, topics.STATUS, qos.LOCKSTEP)
         self.gt_pub = self.create_publisher(OccupancyGrid, topics.GROUND_TRUTH_MAP, qos.LATCHED_MAP)
-        self.tf_pub = self.create_publisher(TFMessage, "/tf", qos.LOCKSTEP) if TFMessage is not None else None
+        self.tf_pub = self.create_publisher(TFMessage, topics.TF, qos.TF)
+        self.tf_static_pub = self.create_publisher(TFMessage, topics.TF_STATIC, qos.TF_STATIC)
         self.cmd_sub = self.create_subscription(Twist, topics.CMD_VEL, self.on_cmd_vel, qos.LOCKSTEP)
         self.map_sub = self.create_subscription(OccupancyGrid, topics.MAP, self.on_map, qos.EVERY_MAP)
 
         self.frame_index = 0
         self.stamp_base_ns = self.get_clock().now().nanoseconds
+        self.tf_static_pub.publish(frames.camera_mount(self.preset.camera, convert.stamp_of_ns(self.stamp_base_ns)))
         self.frames: dict[int, FrameRecord] = {}
         self.scorer: OdomMapScorer  # the current episode's, made when it starts
         self.collisions = 0
@@ -204,21 +201,12 @@ class SimNode(Node):
             outputs.append(
                 (self.semantic_pub, convert.image_msg(obs["labels"][0].cpu().numpy(), "mono8", camera_header))
             )
-        if self.tf_pub is not None:
-            outputs.append((self.tf_pub, self.odom_transform(obs["odom"][0].cpu().numpy(), odom_header)))
+        outputs.append((self.tf_pub, frames.odom_to_base(obs["odom"][0].cpu().numpy(), stamp)))
         for publisher, msg in outputs:
             publisher.publish(msg)
         self.last_frame = outputs
         self.last_frame_ns = self.get_clock().now().nanoseconds
         return stamp_ns
-
-    @staticmethod
-    def odom_transform(pose: np.ndarray, odom_header: Any) -> Any:
-        """The odom -> base_link transform of a planar pose, as a TFMessage."""
-        transform = TransformStamped(header=odom_header, child_frame_id=topics.BASE_FRAME)
-        transform.transform.translation.x, transform.transform.translation.y = float(pose[0]), float(pose[1])
-        transform.transform.rotation = convert.quaternion_of_yaw(float(pose[2]))
-        return TFMessage(transforms=[transform])
 
     def publish_ground_truth(self) -> None:
         building = self.env.building_of(0)

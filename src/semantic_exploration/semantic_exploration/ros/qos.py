@@ -33,3 +33,13 @@ def deeper(profile: QoSProfile, depth: int) -> QoSProfile:
 # Reading maps that must each be seen (the sim scores every one): with depth 1 a map that arrives while the
 # reader is busy rendering the next frame would be replaced by the following one before it is taken.
 EVERY_MAP = deeper(LATCHED_MAP, 10)
+
+# tf2_ros's profiles, so tf2 listeners (RViz, tf2_echo) match: /tf keeps the last 100, /tf_static the last one,
+# latched (a static broadcaster sends all its transforms in one message).
+TF = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=100,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.VOLATILE,
+)
+TF_STATIC = LATCHED_MAP
