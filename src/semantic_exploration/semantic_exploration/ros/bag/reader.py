@@ -75,6 +75,9 @@ class BagProblem:
     complete_chunks: int
     last_good_time_ns: int | None
     """Log time of the last readable message (the end time of the last complete chunk in chunked files)."""
+    cut_short: bool = False
+    """The file just stops at or inside the record at ``offset`` (a killed writer, a power loss): nothing of the
+    file exists past its end. False when damaged bytes are followed by more of the file."""
 
     def __str__(self) -> str:
         if self.last_good_time_ns is None:
@@ -120,11 +123,17 @@ class _FileScan:
         self.complete_chunks = 0
         self.last_good_time_ns: int | None = None
 
-    def _fail(self, offset: int, reason: str) -> None:
-        self.problem = BagProblem(self.path.name, offset, reason, self.complete_chunks, self.last_good_time_ns)
+    def _fail(self, offset: int, reason: str, cut_short: bool = False) -> None:
+        self.problem = BagProblem(
+            self.path.name, offset, reason, self.complete_chunks, self.last_good_time_ns, cut_short
+        )
 
     def records(self) -> Iterator[McapRecord]:
-        """Schemas, channels, messages and metadata in file order, the contents of each chunk once it checks out."""
+        """The header, then schemas, channels, messages and metadata in file order.
+
+        Each chunk is yielded once it checks out (CRC included), followed by the records it holds; the summary
+        section's repeated schemas and channels come again at the end.
+        """
         with open(self.path, "rb") as file:
             size = os.fstat(file.fileno()).st_size
             magic = file.read(len(MCAP_MAGIC))
@@ -135,10 +144,10 @@ class _FileScan:
             while True:
                 header = file.read(_RECORD_HEADER.size)
                 if not header:
-                    self._fail(offset, "the file ends without a footer (the recording did not finish)")
+                    self._fail(offset, "the file ends without a footer (the recording did not finish)", True)
                     return
                 if len(header) < _RECORD_HEADER.size:
-                    self._fail(offset, "the file ends inside a record header")
+                    self._fail(offset, "the file ends inside a record header", True)
                     return
                 opcode, length = _RECORD_HEADER.unpack(header)
                 name = Opcode(opcode).name if opcode in _KNOWN_OPCODES else f"0x{opcode:02x}"
@@ -147,7 +156,7 @@ class _FileScan:
                     self._fail(offset, f"corrupt record header (reserved opcode {name})")
                     return
                 if length > available:
-                    self._fail(offset, f"{name} record of {length} bytes is cut off after {available} bytes")
+                    self._fail(offset, f"{name} record of {length} bytes is cut off after {available} bytes", True)
                     return
                 record_type = _PARSED_RECORDS.get(opcode)
                 if record_type is None:
@@ -161,15 +170,18 @@ class _FileScan:
                         return
                     if isinstance(record, Footer):
                         if file.read(len(MCAP_MAGIC)) != MCAP_MAGIC:
-                            self._fail(offset + _RECORD_HEADER.size + length, "the closing magic bytes are missing")
+                            self._fail(
+                                offset + _RECORD_HEADER.size + length, "the closing magic bytes are missing", True
+                            )
                             return
                         self.complete = True
                         return
                     if isinstance(record, Chunk):
                         self.complete_chunks += 1
                         self.last_good_time_ns = record.message_end_time
+                        yield record
                         yield from inner
-                    elif not isinstance(record, Header | DataEnd):
+                    elif not isinstance(record, DataEnd):
                         if isinstance(record, Message):
                             # Unchunked files (rosbag2's "fastwrite" preset) keep messages at the top level.
                             self.last_good_time_ns = max(record.log_time, self.last_good_time_ns or 0)
@@ -203,6 +215,49 @@ class _BytesReader:
         return bytes(chunk)
 
 
+def bag_files(directory: Path) -> tuple[list[Path], BagMetadata | None, str | None]:
+    """The MCAP files of a bag directory, its parsed metadata.yaml (None if absent or unreadable) and a note on it.
+
+    The files are those metadata.yaml lists where they exist, else every ``*.mcap`` in sorted order.
+    """
+    recorded: BagMetadata | None = None
+    note: str | None = None
+    metadata_path = directory / METADATA_FILENAME
+    if metadata_path.is_file():
+        try:
+            recorded = parse_metadata(metadata_path.read_text(encoding="utf-8"))
+        except (OSError, UnicodeDecodeError, MetadataError) as error:
+            note = f"{METADATA_FILENAME} ignored: {error}"
+            _LOG.warning("%s: %s", directory, note)
+    else:
+        note = f"no {METADATA_FILENAME} (the recording did not finish); read from the MCAP file"
+    listed = [directory / entry.path for entry in recorded.files] if recorded else []
+    files = [path for path in listed if path.is_file()] or sorted(directory.glob("*.mcap"))
+    if not files:
+        raise BagError(f"no .mcap file in {directory}")
+    return files, recorded, note
+
+
+def topic_info(channel: Channel, schema: Schema | None, recorded: TopicMetadata | None) -> TopicInfo:
+    """A channel's topic with no messages counted yet; what the MCAP lacks is taken from metadata.yaml's entry."""
+    type_name = schema.name if schema is not None and schema.name else (recorded.type if recorded else "")
+    if schema is None:
+        definition = MessageDefinition("unknown", "")
+    else:
+        definition = MessageDefinition(schema.encoding, schema.data.decode("utf-8", "replace"))
+    return TopicInfo(
+        name=channel.topic,
+        type=type_name,
+        serialization_format=channel.message_encoding,
+        offered_qos_profiles=channel.metadata.get("offered_qos_profiles")
+        or (recorded.offered_qos_profiles if recorded else ""),
+        type_description_hash=channel.metadata.get("topic_type_hash")
+        or (recorded.type_description_hash if recorded else ""),
+        message_count=0,
+        definition=definition,
+    )
+
+
 class BagReader:
     """Reads a rosbag2 directory (or one ``.mcap`` file) written by ``BagWriter``, ``ros2 bag record`` or others.
 
@@ -217,7 +272,7 @@ class BagReader:
         self.recorded_metadata: BagMetadata | None = None
         self.metadata_problem: str | None = None
         if self.path.is_dir():
-            self.files = self._files_of_directory(self.path)
+            self.files, self.recorded_metadata, self.metadata_problem = bag_files(self.path)
         elif self.path.is_file():
             self.files = [self.path]
         else:
@@ -232,22 +287,6 @@ class BagReader:
         self._index()
         if not self._topics and self.problems and self.problems[0].offset == 0:
             raise BagError(str(self.problems[0]))
-
-    def _files_of_directory(self, directory: Path) -> list[Path]:
-        metadata_path = directory / METADATA_FILENAME
-        if metadata_path.is_file():
-            try:
-                self.recorded_metadata = parse_metadata(metadata_path.read_text(encoding="utf-8"))
-            except (OSError, UnicodeDecodeError, MetadataError) as error:
-                self.metadata_problem = f"{METADATA_FILENAME} ignored: {error}"
-                _LOG.warning("%s: %s", directory, self.metadata_problem)
-        else:
-            self.metadata_problem = f"no {METADATA_FILENAME} (the recording did not finish); read from the MCAP file"
-        listed = [directory / entry.path for entry in self.recorded_metadata.files] if self.recorded_metadata else []
-        files = [path for path in listed if path.is_file()] or sorted(directory.glob("*.mcap"))
-        if not files:
-            raise BagError(f"no .mcap file in {directory}")
-        return files
 
     @property
     def truncated(self) -> bool:
@@ -302,25 +341,8 @@ class BagReader:
             self.complete = self.complete and scan.complete
 
     def _add_channel(self, channel: Channel, schema: Schema | None) -> None:
-        if channel.topic in self._topics:
-            return
-        recorded = self._recorded_topic(channel.topic)
-        type_name = schema.name if schema is not None and schema.name else (recorded.type if recorded else "")
-        if schema is None:
-            definition = MessageDefinition("unknown", "")
-        else:
-            definition = MessageDefinition(schema.encoding, schema.data.decode("utf-8", "replace"))
-        self._topics[channel.topic] = TopicInfo(
-            name=channel.topic,
-            type=type_name,
-            serialization_format=channel.message_encoding,
-            offered_qos_profiles=channel.metadata.get("offered_qos_profiles")
-            or (recorded.offered_qos_profiles if recorded else ""),
-            type_description_hash=channel.metadata.get("topic_type_hash")
-            or (recorded.type_description_hash if recorded else ""),
-            message_count=0,
-            definition=definition,
-        )
+        if channel.topic not in self._topics:
+            self._topics[channel.topic] = topic_info(channel, schema, self._recorded_topic(channel.topic))
 
     def _count_message(self, topic: str, log_time_ns: int) -> None:
         self._topics[topic].message_count += 1
