@@ -17,6 +17,7 @@ from mcap.reader import make_reader
 from mcap.writer import Writer
 
 from semantic_exploration.ros.bag.cli import main
+from semantic_exploration.ros.bag.metadata import parse_metadata
 from semantic_exploration.ros.bag.reader import BagError, BagReader
 from semantic_exploration.ros.bag.writer import BagWriter
 
@@ -140,13 +141,15 @@ def test_sigkill_during_recording_leaves_complete_chunks(tmp_path: Path) -> None
     time.sleep(0.3)
     os.kill(process.pid, signal.SIGKILL)
     process.wait(timeout=10)
-    assert not (tmp_path / "killed" / "metadata.yaml").exists()
+    # Only the provisional metadata.yaml of the start is there, which lists no message.
+    assert parse_metadata((tmp_path / "killed" / "metadata.yaml").read_text()).message_count == 0
 
     reader = BagReader(tmp_path / "killed")
     messages = list(reader)
     assert len(messages) >= 50 and reader.truncated and reader.problems[0].complete_chunks >= 5
     assert [data for _, _, data, _ in messages] == [index.to_bytes(4, "little") * 100 for index in range(len(messages))]
     assert reader.problems[0].last_good_time_ns == messages[-1].log_time_ns
+    assert reader.metadata_problem == f"metadata.yaml lists 0 messages, {len(messages)} are readable"
 
 
 def test_truncated_unchunked_file_keeps_messages_before_the_cut(tmp_path: Path) -> None:

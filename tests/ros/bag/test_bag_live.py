@@ -189,4 +189,4 @@ def test_cli_recorder_discovers_late_topics_and_survives_signals(
         offered = yaml.safe_load(next(t for t in reader.topics() if t.name == "/bag_cli/late").offered_qos_profiles)
         assert offered[0]["durability"] == "transient_local"
     else:
-        assert not (bag / "metadata.yaml").exists() and reader.truncated
+        assert _counts(bag) == {} and reader.truncated  # the provisional metadata.yaml of the start

@@ -313,6 +313,20 @@ def test_compressed_chunks_are_read_by_us_and_rosbags(tmp_path: Path, compressio
     assert len(decoded) == 5 and bytes(decoded[0].data) == bytes(message.data)
 
 
+def test_provisional_metadata_until_close(tmp_path: Path) -> None:
+    # As rosbag2 does, the directory is a bag from the start; close() replaces the provisional metadata atomically.
+    writer = BagWriter(tmp_path / "bag")
+    provisional = parse_metadata((tmp_path / "bag" / "metadata.yaml").read_text())
+    assert (provisional.message_count, provisional.topics, provisional.version) == (0, [], 9)
+    assert [entry.path for entry in provisional.files] == ["bag_0.mcap"]
+    writer.add_topic("/sample", "std_msgs/msg/String")
+    writer.write("/sample", b"\x00\x01\x00\x00\x01\x00\x00\x00\x00", T0_NS)
+    writer.close()
+    final = parse_metadata((tmp_path / "bag" / "metadata.yaml").read_text())
+    assert final.message_count == 1 and final.topics[0][1] == 1
+    assert sorted(entry.name for entry in (tmp_path / "bag").iterdir()) == ["bag_0.mcap", "metadata.yaml"]
+
+
 def test_writer_refuses_existing_bag_and_unknown_topic(tmp_path: Path) -> None:
     with BagWriter(tmp_path / "bag") as writer, pytest.raises(KeyError):
         writer.write("/never_added", b"", 0)

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import yaml
@@ -108,6 +110,39 @@ class BagMetadata:
         return dump_yaml({"rosbag2_bagfile_information": self.to_dict()}) + "\n"
 
 
+def write_metadata_file(directory: str | os.PathLike[str], metadata: BagMetadata) -> Path:
+    """Write ``directory/metadata.yaml`` atomically (a temporary file, synced, then renamed over it).
+
+    A process killed while writing leaves the previous metadata.yaml, never half of one.
+    """
+    path = Path(directory) / METADATA_FILENAME
+    temporary = path.with_name(f".{METADATA_FILENAME}.partial")
+    try:
+        with open(temporary, "w", encoding="utf-8") as file:
+            file.write(metadata.to_yaml())
+            file.flush()
+            os.fsync(file.fileno())
+        os.replace(temporary, path)
+    finally:
+        temporary.unlink(missing_ok=True)
+    return path
+
+
+def parse_serialized_metadata(text: str) -> BagMetadata:
+    """Read the document of an MCAP ``rosbag2`` metadata record (metadata.yaml without its top-level key)."""
+    document = _load(text)
+    if not isinstance(document, dict):
+        raise MetadataError("the rosbag2 metadata record holds no mapping")
+    return _metadata_from_mapping(document)
+
+
+def _load(text: str) -> Any:
+    try:
+        return yaml.safe_load(text)
+    except yaml.YAMLError as error:
+        raise MetadataError(f"not valid YAML: {error}") from error
+
+
 def _nanoseconds(node: Any, key: str) -> int:
     return int(node.get(key, 0) or 0) if isinstance(node, dict) else 0
 
@@ -121,13 +156,14 @@ def _qos_string(value: Any) -> str:
 
 def parse_metadata(text: str) -> BagMetadata:
     """Read metadata.yaml of any rosbag2 version from 4 on; raises ``MetadataError`` when it is not one."""
-    try:
-        document = yaml.safe_load(text)
-    except yaml.YAMLError as error:
-        raise MetadataError(f"not valid YAML: {error}") from error
+    document = _load(text)
     info = document.get("rosbag2_bagfile_information") if isinstance(document, dict) else None
     if not isinstance(info, dict):
         raise MetadataError("no rosbag2_bagfile_information mapping")
+    return _metadata_from_mapping(info)
+
+
+def _metadata_from_mapping(info: dict[str, Any]) -> BagMetadata:
     try:
         topics = []
         for entry in info.get("topics_with_message_count") or []:

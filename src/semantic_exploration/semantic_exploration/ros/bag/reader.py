@@ -287,6 +287,12 @@ class BagReader:
         self._index()
         if not self._topics and self.problems and self.problems[0].offset == 0:
             raise BagError(str(self.problems[0]))
+        recorded_count = self.recorded_metadata.message_count if self.recorded_metadata is not None else None
+        if recorded_count is not None and recorded_count != self.message_count:
+            # A recorder writes a provisional metadata.yaml at start; one killed before its clean stop leaves it.
+            self.metadata_problem = (
+                f"{METADATA_FILENAME} lists {recorded_count} messages, {self.message_count} are readable"
+            )
 
     @property
     def truncated(self) -> bool:

@@ -19,6 +19,7 @@ from semantic_exploration.ros.bag.metadata import (
     BagMetadata,
     FileInformation,
     TopicMetadata,
+    write_metadata_file,
 )
 from semantic_exploration.ros.bag.reader import metadata_from_mcap
 from semantic_exploration.ros.bag.schema import (
@@ -70,9 +71,11 @@ class BagWriter:
     """A rosbag2 (Jazzy, storage ``mcap``) writer for serialized messages.
 
     ``path`` is the bag directory; it must not exist or be empty. Messages go into chunks of about ``chunk_size``
-    bytes; a process killed mid-recording leaves a file readable up to its last complete chunk. ``close()``
-    writes the summary, the footer and metadata.yaml. After an ``OSError`` (e.g. a full disk) the writer keeps
-    what reached the disk: ``close()`` then skips the summary and describes the readable part in metadata.yaml.
+    bytes; a process killed mid-recording leaves a file readable up to its last complete chunk. A provisional
+    metadata.yaml (no messages yet) is written at once, as rosbag2 does, so that the directory is a bag from the
+    start; ``close()`` writes the summary, the footer and the final metadata.yaml. After an ``OSError`` (e.g. a
+    full disk) the writer keeps what reached the disk: ``close()`` then skips the summary and describes the
+    readable part in metadata.yaml.
     """
 
     def __init__(
@@ -109,6 +112,7 @@ class BagWriter:
         self._failure: OSError | None = None
         self._closed = False
         self._guard(lambda: self._mcap.start(profile=PROFILE, library=LIBRARY))
+        self._write_metadata_file(self.metadata())
 
     @property
     def message_count(self) -> int:
@@ -254,10 +258,18 @@ class BagWriter:
         if self._failure is not None:
             # Part of what was accepted never reached the disk: describe what a reader can actually get back.
             metadata = metadata_from_mcap(self.mcap_path, self.custom_data)
+        self._write_metadata_file(metadata)
+
+    def _write_metadata_file(self, metadata: BagMetadata) -> None:
         try:
-            (self.path / METADATA_FILENAME).write_text(metadata.to_yaml(), encoding="utf-8")
+            write_metadata_file(self.path, metadata)
         except OSError as error:
-            _LOG.error("could not write %s (%s); readers rebuild it from the MCAP file", METADATA_FILENAME, error)
+            _LOG.error(
+                "could not write %s (%s); `explore-bag reindex %s` rebuilds it from the MCAP file",
+                METADATA_FILENAME,
+                error,
+                self.path,
+            )
 
     def __enter__(self) -> Self:
         return self
