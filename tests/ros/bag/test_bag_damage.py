@@ -113,9 +113,9 @@ def test_info_and_play_of_damaged_bags_give_clear_errors(
     not_mcap = tmp_path / "garbage"
     not_mcap.mkdir()
     (not_mcap / "garbage_0.mcap").write_bytes(b"this is not an mcap file")
-    assert main(["info", str(not_mcap)]) == 1
+    assert main(["info", str(not_mcap)]) == 2
     assert "bad magic" in capsys.readouterr().err
-    assert main(["play", str(tmp_path / "missing")]) == 1
+    assert main(["play", str(tmp_path / "missing")]) == 2
     assert "no bag at" in capsys.readouterr().err
     with pytest.raises(BagError):
         BagReader(tmp_path / "missing")

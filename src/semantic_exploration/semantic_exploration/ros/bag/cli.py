@@ -1,4 +1,5 @@
-"""``explore-bag record | play | info``: a rosbag2-compatible bag tool on rclpy (``ros2 bag`` is not on PyPI)."""
+"""``explore-bag record | play | info | reindex``: a rosbag2-compatible bag tool on rclpy (``ros2 bag`` is not on
+PyPI)."""
 
 from __future__ import annotations
 
@@ -15,6 +16,7 @@ from rclpy.signals import SignalHandlerOptions
 from semantic_exploration.ros.bag.player import Player
 from semantic_exploration.ros.bag.reader import BagError, BagReader, format_time
 from semantic_exploration.ros.bag.recorder import Recorder
+from semantic_exploration.ros.bag.reindex import reindex
 from semantic_exploration.ros.bag.writer import DEFAULT_CHUNK_SIZE
 
 _LABEL_WIDTH = 19
@@ -58,12 +60,19 @@ def format_info(reader: BagReader) -> str:
         lines.append(_line("Note", reader.metadata_problem))
     for problem in reader.problems:
         lines.append(_line("Damaged", str(problem)))
+    if reader.problems or reader.metadata_problem:
+        lines.append(_line("Repair", f"explore-bag reindex {reader.path}"))
     return "\n".join(lines)
 
 
 def _info(args: argparse.Namespace) -> int:
     reader = BagReader(args.bag)
     print(format_info(reader))
+    return 0
+
+
+def _reindex(args: argparse.Namespace) -> int:
+    print(reindex(args.bag, args.output, salvage=not args.drop_partial))
     return 0
 
 
@@ -169,17 +178,34 @@ def _parser() -> argparse.ArgumentParser:
     info = commands.add_parser("info", help="summarise a bag like `ros2 bag info`")
     info.add_argument("bag", help="bag directory or .mcap file")
     info.set_defaults(run=_info)
+
+    repair = commands.add_parser(
+        "reindex",
+        help="rebuild a damaged or unfinished bag: summary, indexes, footer and metadata.yaml (`ros2 bag reindex`)",
+    )
+    repair.add_argument("bag", help="bag directory (an .mcap file needs --output)")
+    repair.add_argument(
+        "-o",
+        "--output",
+        help="write the rebuilt bag into this new directory and leave the original as it is (default: in place)",
+    )
+    repair.add_argument(
+        "--drop-partial",
+        action="store_true",
+        help="drop the chunk a cut file ends in (default: keep its complete messages)",
+    )
+    repair.set_defaults(run=_reindex)
     return parser
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of ``explore-bag``; returns the exit status."""
+    """Entry point of ``explore-bag``; returns the exit status (2 for a bag or argument it cannot use)."""
     args = _parser().parse_args(argv)
     try:
         return int(args.run(args))
     except (BagError, OSError, ValueError) as error:
         print(f"explore-bag {args.command}: {error}", file=sys.stderr)
-        return 1
+        return 2
 
 
 if __name__ == "__main__":

@@ -51,7 +51,10 @@ class Player(Node):
         super().__init__(node_name, **node_kwargs)
         self.reader = BagReader(bag)
         if self.reader.error:
-            self.get_logger().warning(f"playing only the readable part: {self.reader.error}")
+            self.get_logger().warning(
+                f"playing only the readable part: {self.reader.error}; `explore-bag reindex {self.reader.path}` "
+                "rebuilds the bag from it for other tools"
+            )
         self.rate = rate
         self.loop = loop
         self.clock_hz = clock_hz
