@@ -277,20 +277,20 @@ def _partial_chunk_records(
         position = start + length
         try:
             if opcode == Opcode.SCHEMA:
-                record: McapRecord = Schema.read(stream)
+                records.append(Schema.read(stream))
             elif opcode == Opcode.CHANNEL:
-                record = Channel.read(stream)
-                known.setdefault(record.id, record)
+                channel = Channel.read(stream)
+                known.setdefault(channel.id, channel)
+                records.append(channel)
             elif opcode == Opcode.MESSAGE and length >= _MESSAGE_FIXED_FIELDS:
-                record = Message.read(stream, length)
-                if record.channel_id not in known or not start_ns <= record.log_time <= end_ns:
+                message = Message.read(stream, length)
+                if message.channel_id not in known or not start_ns <= message.log_time <= end_ns:
                     break
+                records.append(message)
                 messages += 1
-            else:
-                continue  # other records inside chunks are skipped, as every reader does
+            # Other records inside chunks are skipped, as every reader does.
         except _DECODE_ERRORS:
             break
-        records.append(record)
     return True, records, messages
 
 
