@@ -70,11 +70,26 @@ class GraphRun:
     bag: Path
 
 
-@pytest.fixture(scope="module")
-def graph_run(tmp_path_factory: pytest.TempPathFactory) -> GraphRun:
-    tmp_path = tmp_path_factory.mktemp("graph")
-    actions, free, statuses = run_graph(tmp_path)
+def launched_run(tmp_path_factory: pytest.TempPathFactory, compose: bool) -> GraphRun:
+    tmp_path = tmp_path_factory.mktemp("composed" if compose else "graph")
+    actions, free, statuses = run_graph(tmp_path, compose)
     return GraphRun(tmp_path, actions, free, statuses, tmp_path / "bag")
+
+
+@pytest.fixture(scope="module")
+def four_process_run(tmp_path_factory: pytest.TempPathFactory) -> GraphRun:
+    return launched_run(tmp_path_factory, compose=False)
+
+
+@pytest.fixture(scope="module")
+def composed_run(tmp_path_factory: pytest.TempPathFactory) -> GraphRun:
+    """The same graph with the four nodes in one process on one executor (explore-launch --compose)."""
+    return launched_run(tmp_path_factory, compose=True)
+
+
+@pytest.fixture(scope="module", params=["four_process_run", "composed_run"])
+def graph_run(request: pytest.FixtureRequest) -> GraphRun:
+    return request.getfixturevalue(request.param)
 
 
 def recorded(bag: Path, topic: str, msg_type: type) -> list:
@@ -82,8 +97,14 @@ def recorded(bag: Path, topic: str, msg_type: type) -> list:
     return [deserialize_message(m.data, msg_type) for m in BagReader(bag).messages(topics=[topic])]
 
 
-def run_graph(tmp_path: Path) -> tuple[list[int | None], np.ndarray, list[ExplorationStatus]]:
-    """Launch the four nodes and record a bag; return the actions taken, the final BEM and the statuses.
+def recorded_topics(bag: Path) -> dict[str, tuple[str, str, str]]:
+    """Each recorded topic's type, type hash and offered QoS."""
+    return {t.name: (t.type, t.type_description_hash, t.offered_qos_profiles) for t in BagReader(bag).topics()}
+
+
+def run_graph(tmp_path: Path, compose: bool = False) -> tuple[list[int | None], np.ndarray, list[ExplorationStatus]]:
+    """Launch the four nodes (in one process with ``compose``) and record a bag; return the actions taken, the
+    final BEM and the statuses.
 
     Everything is read back from the recording: the launcher holds the sim until the recorder listens, so
     the bag has every message from the first frame on (a probe subscribing here could join late)."""
@@ -91,6 +112,7 @@ def run_graph(tmp_path: Path) -> tuple[list[int | None], np.ndarray, list[Explor
         [
             str(Path(sys.executable).parent / "explore-launch"),
             *("--params", str(params_file(tmp_path)), "--timeout", "150", "--record", str(tmp_path / "bag")),
+            *(["--compose"] if compose else []),
         ],
         timeout=180,
     )
@@ -126,6 +148,16 @@ def test_graph_reproduces_the_in_process_episode(graph_run: GraphRun) -> None:
     assert episode.bem[0].sum() > 100  # the comparison above is not between two empty maps
     assert [s.step for s in statuses] == list(range(OVERRIDES["train.episode_steps"] + 1))
     assert final.explored_free_area_m2 + final.falsely_free_area_m2 > 0
+
+
+def test_the_composed_graph_takes_the_four_process_graphs_actions(
+    four_process_run: GraphRun, composed_run: GraphRun
+) -> None:
+    assert composed_run.actions == four_process_run.actions
+    np.testing.assert_array_equal(composed_run.final_free, four_process_run.final_free)
+    composed_scores = [(s.step, s.score_m2, s.collisions) for s in composed_run.statuses]
+    assert composed_scores == [(s.step, s.score_m2, s.collisions) for s in four_process_run.statuses]
+    assert recorded_topics(composed_run.bag) == recorded_topics(four_process_run.bag)  # same types and QoS
 
 
 def test_replaying_the_bag_into_segmentation_and_mapping_reproduces_the_recorded_maps(graph_run: GraphRun) -> None:

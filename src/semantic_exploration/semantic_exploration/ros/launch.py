@@ -19,7 +19,9 @@ from importlib import resources
 from pathlib import Path
 
 NODES = ("sim_node", "sem_seg_node", "mapper_node", "policy_node")
-COLOURS = {"sim_node": 36, "sem_seg_node": 35, "mapper_node": 33, "policy_node": 32, "recorder": 34}
+COLOURS = {"sim_node": 36, "sem_seg_node": 35, "mapper_node": 33, "policy_node": 32, "recorder": 34, "composed": 36}
+COMPOSED = "composed"
+"""The one process of ``--compose`` (ros.compose): all of NODES on one executor."""
 
 
 def default_params_file() -> Path:
@@ -49,6 +51,7 @@ class Child:
 def build_commands(args: argparse.Namespace) -> list[tuple[str, list[str]]]:
     """The command line of each process to start."""
     commands = []
+    composed = ["--ros-args", "--params-file", str(args.params)]
     for node in NODES:
         # Node-scoped (-p node:name:=value) so they win over the params file, wildcard or per-node entries.
         overrides = list(args.param)
@@ -61,7 +64,11 @@ def build_commands(args: argparse.Namespace) -> list[tuple[str, list[str]]]:
         ros_args = ["--ros-args", "--params-file", str(args.params)]
         for assignment in overrides:
             ros_args += ["-p", f"{node}:{assignment}"]
-        commands.append((node, [executable(node), *ros_args]))
+            composed += ["-p", f"{node}:{assignment}"]
+        if not args.compose:
+            commands.append((node, [executable(node), *ros_args]))
+    if args.compose:
+        commands.append((COMPOSED, [sys.executable, "-m", "semantic_exploration.ros.compose", *composed]))
     if args.record:
         recorder = [executable("explore-bag"), "record", "-o", str(args.record), "-a"]
         commands.insert(0, ("recorder", [*recorder, "--compression", args.record_compression]))
@@ -93,7 +100,7 @@ def run(args: argparse.Namespace) -> int:
         selector.register(process.stdout, selectors.EVENT_READ, name)  # type: ignore[arg-type]
         if name == "recorder":
             time.sleep(1.0)  # the recorder should see the topics from their first message on
-    sim = next(c for c in children if c.name == "sim_node")
+    sim = next(c for c in children if c.name in ("sim_node", COMPOSED))
     colour = sys.stdout.isatty()
     interrupted = False
     deadline = time.monotonic() + args.timeout if args.timeout else None
@@ -143,6 +150,9 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         "--record-compression", default="zstd", choices=["none", "lz4", "zstd"], help="MCAP chunk compression"
     )
     parser.add_argument("--timeout", type=float, default=0.0, help="stop after this many seconds (0 = never)")
+    parser.add_argument(
+        "--compose", action="store_true", help="all four nodes in one process on one executor (a component container)"
+    )
     return parser.parse_args(argv)
 
 

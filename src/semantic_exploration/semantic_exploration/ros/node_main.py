@@ -4,10 +4,11 @@ from __future__ import annotations
 
 import os
 import sys
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 
 import rclpy
 import torch
+from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
@@ -22,15 +23,53 @@ def run_node(
 
     A node that cannot start (a missing or mismatched checkpoint, a bad parameter) says why in one
     line on stderr and exits with status 2, instead of a traceback."""
+    run_nodes([make_node], args, until)
+
+
+def run_nodes(
+    makers: Sequence[Callable[[], Node]], args: list[str] | None = None, until: Callable[[Node], bool] | None = None
+) -> None:
+    """Build the nodes in one process and spin them on one executor until Ctrl-C, shutdown or ``until`` of the
+    first one; a node that cannot start ends the process with one line and status 2 (see :func:`run_node`)."""
     rclpy.init(args=args)
-    torch.set_num_threads(1)  # one node per process, several processes per machine
+    torch.set_num_threads(1)  # one node per process, several processes per machine (see apply_thread_settings)
+    nodes: list[Node] = []
     try:
-        node = make_node()
+        for make_node in makers:
+            nodes.append(make_node())
+        apply_thread_settings(nodes)
     except (CheckpointError, ValueError) as error:
         print(f"[FATAL] {error}", file=sys.stderr)
+        for node in nodes:
+            node.destroy_node()
         rclpy.try_shutdown()
         sys.exit(2)
-    spin(node, until)
+    spin(nodes, until)
+
+
+THREADS_PARAMETER = "threads"
+
+
+def apply_thread_settings(nodes: Sequence[Node]) -> int:
+    """Declare ``threads`` on every node (torch's intra-op threads, which the C kernels share) and set the
+    process's to the largest asked for; returns it. The default 1 keeps several node processes on a few cores
+    from spinning OpenMP workers against each other (see the README's graph benchmark)."""
+    descriptor = ParameterDescriptor(
+        description="Torch intra-op (OpenMP) threads of this node's process (the largest of a process's nodes).",
+        read_only=True,
+        dynamic_typing=True,  # a wrong type gets this module's one-line error, not rclpy's exception
+    )
+    wanted = []
+    for node in nodes:
+        if not node.has_parameter(THREADS_PARAMETER):
+            node.declare_parameter(THREADS_PARAMETER, 1, descriptor)
+        value = node.get_parameter(THREADS_PARAMETER).value
+        if not isinstance(value, int) or isinstance(value, bool) or value < 1:
+            raise ValueError(f"{node.get_name()}: parameter {THREADS_PARAMETER} must be an integer >= 1, got {value!r}")
+        wanted.append(value)
+    threads = max(wanted, default=1)
+    torch.set_num_threads(threads)
+    return threads
 
 
 def make_executor(kind: str = "") -> Executor:
@@ -45,16 +84,19 @@ def make_executor(kind: str = "") -> Executor:
     raise ValueError(f"unknown executor {kind!r}: expected 'events' or 'single'")
 
 
-def spin(node: Node, until: Callable[[Node], bool] | None = None) -> None:
-    """Spin ``node`` until Ctrl-C, shutdown or ``until(node)``, then clean up quietly."""
+def spin(nodes: Node | Sequence[Node], until: Callable[[Node], bool] | None = None) -> None:
+    """Spin ``nodes`` on one executor until Ctrl-C, shutdown or ``until(first node)``, then clean up quietly."""
+    nodes = [nodes] if isinstance(nodes, Node) else list(nodes)
     executor = make_executor()
-    executor.add_node(node)
+    for node in nodes:
+        executor.add_node(node)
     try:
-        while rclpy.ok() and not (until is not None and until(node)):
+        while rclpy.ok() and not (until is not None and until(nodes[0])):
             executor.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
         executor.shutdown()
-        node.destroy_node()
+        for node in nodes:
+            node.destroy_node()
         rclpy.try_shutdown()

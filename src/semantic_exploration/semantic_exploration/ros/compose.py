@@ -1,0 +1,43 @@
+"""The four nodes in one process on one executor (``explore-launch --compose``): the rclpy counterpart of a
+component container. Same node classes, names, topics, QoS and parameters as the four-process graph (one
+params file, ``-p node:name:=value`` per node); messages still pass through the middleware, but no hop has to
+wake another process.
+
+Usage: python -m semantic_exploration.ros.compose --ros-args --params-file graph.yaml [-p sim_node:episodes:=1]
+"""
+
+from __future__ import annotations
+
+import importlib
+from collections.abc import Callable
+
+from rclpy.node import Node
+
+from semantic_exploration.ros.node_main import run_nodes
+
+COMPONENTS: dict[str, str] = {
+    "sim_node": "sim_node.node:SimNode",
+    "sem_seg_node": "sem_seg_node.node:SemSegNode",
+    "mapper_node": "mapper_node.node:MapperNode",
+    "policy_node": "policy_node.node:PolicyNode",
+}
+"""Node name -> its class as ``module:Class``, loaded by name as a container loads components (the glue does not
+import the node packages). The sim comes first: the process ends when it has run its episode budget."""
+
+
+def load_component(spec: str) -> Callable[[], Node]:
+    """The node class that ``module:Class`` names."""
+    module_name, _, class_name = spec.partition(":")
+    component = getattr(importlib.import_module(module_name), class_name, None)
+    if not (isinstance(component, type) and issubclass(component, Node)):
+        raise ValueError(f"component {spec!r} is not a rclpy Node class")
+    return component
+
+
+def main(args: list[str] | None = None) -> None:
+    makers = [load_component(spec) for spec in COMPONENTS.values()]
+    run_nodes(makers, args, until=lambda sim: bool(getattr(sim, "finished", False)))
+
+
+if __name__ == "__main__":
+    main()
