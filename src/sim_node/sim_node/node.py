@@ -26,6 +26,7 @@ from semantic_exploration.ros.node_main import run_node
 from semantic_exploration.ros.parameters import declare, declare_preset, declare_seed
 from semantic_exploration.sim.env import ExplorationVectorEnv
 from semantic_exploration.sim.score import OdomMapScorer
+from sim_node.continuous import MOTIONS, ContinuousSimNode
 
 FRAME_PERIOD_NS = 100_000_000
 """Stamps of consecutive frames are this far apart (the lock-step clock)."""
@@ -255,5 +256,16 @@ class SimNode(Node):
         self.publish_episode_start()
 
 
+def make_sim_node(**node_options: Any) -> Node:
+    """SimNode, or with ``motion:=continuous`` the continuous-motion sim (sim_node.continuous); the parameter is
+    read by a short-lived node of the same name, so params files and ``-p`` select the mode as for any other."""
+    probe = Node("sim_node", **node_options)
+    motion = str(declare(probe, "motion", "discrete", f"How cmd_vel moves the robot: one of {MOTIONS}."))
+    probe.destroy_node()
+    if motion not in MOTIONS:
+        raise ValueError(f"motion must be one of {MOTIONS}, got {motion!r}")
+    return ContinuousSimNode(**node_options) if motion == "continuous" else SimNode(**node_options)
+
+
 def main(args: list[str] | None = None) -> None:
-    run_node(SimNode, args, until=lambda node: node.finished)
+    run_node(make_sim_node, args, until=lambda node: node.finished)  # type: ignore[attr-defined]

@@ -34,6 +34,15 @@ def deeper(profile: QoSProfile, depth: int) -> QoSProfile:
 # reader is busy rendering the next frame would be replaced by the following one before it is taken.
 EVERY_MAP = deeper(LATCHED_MAP, 10)
 
+# Streams of a real robot's drivers (camera, odometry, bumper): drivers often publish them best effort (ROS's
+# sensor-data profile); a best-effort reader matches reliable and best-effort writers alike.
+SENSOR = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=5,
+    reliability=ReliabilityPolicy.BEST_EFFORT,
+    durability=DurabilityPolicy.VOLATILE,
+)
+
 # tf2_ros's profiles, so tf2 listeners (RViz, tf2_echo) match: /tf keeps the last 100, /tf_static the last one,
 # latched (a static broadcaster sends all its transforms in one message).
 TF = QoSProfile(

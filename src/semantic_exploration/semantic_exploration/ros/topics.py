@@ -18,6 +18,18 @@ TRAJECTORY = "trajectory"
 CROP_PREFIX = "policy/crop_s"
 """Crop topics are CROP_PREFIX + scale, e.g. policy/crop_s1 and policy/crop_s3."""
 
+ACTION = "exploration/action"
+"""The policy's action for base_node, in the Twist encoding of ``actions`` (policy_node's cmd_vel, remapped),
+so that cmd_vel carries the base's real velocities."""
+FRAME_IMAGE = "frame/image_raw"
+FRAME_ODOM = "frame/odom"
+FRAME_FEEDBACK = "frame/move_feedback"
+"""base_node's lock-step frames: the first camera image after a move, the odometry at its stamp and the move's
+feedback with that stamp; sem_seg_node and mapper_node read them in place of camera/image_raw, odom and
+base/move_feedback when the base moves continuously (a real robot, or sim_node with motion:=continuous)."""
+BUMPER = "bumper"
+"""std_msgs/Bool, true while the base's bumper (or hazard sensor) reports contact."""
+
 TF = "/tf"
 TF_STATIC = "/tf_static"
 """tf2's topics: absolute, as tf2 listeners read them whatever a node's namespace."""
