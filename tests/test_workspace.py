@@ -16,7 +16,7 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 VENV = Path(sys.prefix)
-NODE_PACKAGES = ["sim_node", "sem_seg_node", "mapper_node", "policy_node"]
+NODE_PACKAGES = ["sim_node", "sem_seg_node", "mapper_node", "policy_node", "base_node"]
 PYTHON_PACKAGES = ["semantic_exploration", *NODE_PACKAGES]
 MSG_DEPENDENCIES = {"std_msgs", "geometry_msgs", "nav_msgs", "sensor_msgs", "exploration_msgs"}
 CONSOLE_SCRIPTS = {

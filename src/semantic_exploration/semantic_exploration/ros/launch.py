@@ -1,6 +1,11 @@
 """explore-launch: start the four nodes as separate processes from one params file, as `ros2 launch`
 would; stream their logs with node prefixes; stop them all on Ctrl-C or when sim_node finishes its
 episode budget. ``--record DIR`` also records every topic to a rosbag2 MCAP bag.
+
+``--base continuous`` runs the graph as on a real robot: sim_node moves continuously (motion:=continuous,
+cmd_vel a velocity), base_node executes each action closed-loop on its odometry and hands the graph one
+camera frame per action (sem_seg_node and mapper_node read base_node's frame/* topics, policy_node's command
+goes to exploration/action).
 """
 
 from __future__ import annotations
@@ -18,8 +23,22 @@ from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 
+from semantic_exploration.ros import topics
+
 NODES = ("sim_node", "sem_seg_node", "mapper_node", "policy_node")
-COLOURS = {"sim_node": 36, "sem_seg_node": 35, "mapper_node": 33, "policy_node": 32, "recorder": 34, "composed": 36}
+COLOURS = {
+    "sim_node": 36, "sem_seg_node": 35, "mapper_node": 33, "policy_node": 32, "base_node": 31, "recorder": 34,
+    "composed": 36,
+}  # fmt: skip
+BASES = ("discrete", "continuous")
+"""``--base``: sim_node executes each action at once (training-equivalent), or base_node closed-loop on a
+continuously moving sim_node."""
+CONTINUOUS_REMAPS: dict[str, tuple[tuple[str, str], ...]] = {
+    "sem_seg_node": ((topics.IMAGE, topics.FRAME_IMAGE),),
+    "mapper_node": ((topics.ODOM, topics.FRAME_ODOM), (topics.MOVE_FEEDBACK, topics.FRAME_FEEDBACK)),
+    "policy_node": ((topics.CMD_VEL, topics.ACTION),),
+}
+"""With ``--base continuous`` the graph reads base_node's frames and sends it the policy's actions."""
 COMPOSED = "composed"
 """The one process of ``--compose`` (ros.compose): all of NODES on one executor."""
 
@@ -52,12 +71,17 @@ def build_commands(args: argparse.Namespace) -> list[tuple[str, list[str]]]:
     """The command line of each process to start."""
     commands = []
     composed = ["--ros-args", "--params-file", str(args.params)]
-    for node in NODES:
+    continuous = args.base == "continuous"
+    for node in (*NODES, "base_node") if continuous else NODES:
         # Node-scoped (-p node:name:=value) so they win over the params file, wildcard or per-node entries.
         overrides = list(args.param)
-        if node == "sim_node" and args.episodes is not None:
+        if node in ("sim_node", "base_node") and args.episodes is not None:
             overrides.append(f"episodes:={args.episodes}")
-        if node == "sim_node" and args.record:
+        if node == "sim_node" and continuous:
+            overrides.append("motion:=continuous")
+        if node == "base_node" and args.record:
+            overrides += ["min_frame_subscribers:=2", "startup_delay_s:=3.0"]  # as the sim's below
+        if node == "sim_node" and args.record and not continuous:
             # sem_seg_node / mapper_node and the recorder listening, and time for the recorder to find
             # every topic, so the bag holds the episode from its first frame
             overrides += ["min_image_subscribers:=2", "startup_delay_s:=3.0"]
@@ -65,6 +89,8 @@ def build_commands(args: argparse.Namespace) -> list[tuple[str, list[str]]]:
         for assignment in overrides:
             ros_args += ["-p", f"{node}:{assignment}"]
             composed += ["-p", f"{node}:{assignment}"]
+        for old, new in CONTINUOUS_REMAPS.get(node, ()) if continuous else ():
+            ros_args += ["-r", f"{old}:={new}"]
         if not args.compose:
             commands.append((node, [executable(node), *ros_args]))
     if args.compose:
@@ -153,7 +179,17 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     parser.add_argument(
         "--compose", action="store_true", help="all four nodes in one process on one executor (a component container)"
     )
-    return parser.parse_args(argv)
+    parser.add_argument(
+        "--base",
+        choices=BASES,
+        default="discrete",
+        help="discrete: sim_node executes each action at once (the default); continuous: a continuously moving "
+        "sim_node driven by base_node, as on a real robot",
+    )
+    args = parser.parse_args(argv)
+    if args.compose and args.base != "discrete":
+        parser.error("--compose runs the discrete graph only")
+    return args
 
 
 def main(argv: list[str] | None = None) -> None:

@@ -16,3 +16,6 @@ sim_node:
 policy_node:
   ros__parameters:
     greedy: false
+base_node:  # only with explore-launch --base continuous (or on a robot)
+  ros__parameters:
+    episodes: 1
