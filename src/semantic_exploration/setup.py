@@ -19,7 +19,10 @@ setup(
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE_NAME}"]),
         (f"share/{PACKAGE_NAME}", ["package.xml"]),
     ],
-    install_requires=["setuptools"],
+    # requirements.txt pins every version; gymnasium is named here because the library registers its env on import.
+    install_requires=["setuptools", "gymnasium>=1.4,<1.5"],
+    # examples/sb3_ppo_maps.py only; no test or module of the library needs it.
+    extras_require={"sb3": ["stable-baselines3>=2.7"]},
     zip_safe=False,
     entry_points={
         "console_scripts": [
