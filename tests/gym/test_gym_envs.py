@@ -94,7 +94,7 @@ def test_an_episode_is_200_actions_never_terminated_and_ends_with_the_score() ->
     with pytest.raises(RuntimeError, match="reset"):
         env.step(0)
     _, info = env.reset()
-    assert (info["step"], info["episode"]) == (0, 1)
+    assert (info["step"], info["episode_index"]) == (0, 1)
     env.close()
     env.close()  # closing twice is allowed
 
@@ -121,6 +121,22 @@ def test_vector_spaces_dtypes_and_info_layout(level: str, mode: AutoresetMode) -
                 assert info[f"_{key}"].shape == (3,), key
                 assert len(value) == 3 or isinstance(value, dict), key
     envs.close()
+
+
+def test_gymnasium_vector_wrappers_and_sync_vectorisation_work() -> None:
+    envs = gymnasium.wrappers.vector.RecordEpisodeStatistics(make_vec(2))
+    envs.reset(seed=0)
+    returns = np.zeros(2)
+    for actions in actions_for(6, 2):
+        _, rewards, _, _, info = envs.step(actions)
+        returns += rewards
+    assert info["_episode"].all() and (info["episode"]["l"] == 6).all()
+    np.testing.assert_allclose(info["episode"]["r"], returns, rtol=1e-6)
+    # Gymnasium's own SyncVectorEnv of single envs (NEXT_STEP): a reset step follows every truncation.
+    sync = gymnasium.make_vec(ENV_ID, num_envs=2, vectorization_mode="sync", building_pool=1, overrides=SHORT)
+    sync.reset(seed=0)
+    truncations = [sync.step(a)[3].tolist() for a in actions_for(7, 2)]
+    assert truncations == [[False, False]] * 5 + [[True, True], [False, False]]
 
 
 def _rollout(envs: SemanticExplorationVectorEnv, seed: int | None, actions: np.ndarray) -> list[tuple]:
@@ -172,7 +188,7 @@ def test_autoreset_next_step_and_same_step_as_gymnasium_defines_them(level: str)
         for i in range(num_envs):
             assert data_equivalence(info_s["final_obs"][i], _row_of(obs_n, i), exact=True)
         assert data_equivalence(info_s["final_info"], info_n, exact=True)
-        assert (info_s["step"] == 0).all() and (info_s["episode"] == t // episode).all()
+        assert (info_s["step"] == 0).all() and (info_s["episode_index"] == t // episode).all()
         for key in SCORE_KEYS:
             assert info_n[f"_{key}"].all() and np.isfinite(info_n[key]).all()
             assert key not in info_s

@@ -33,7 +33,9 @@ Autoreset (vector env, ``autoreset_mode``, as Gymnasium 1.x defines it; ``metada
   observations and infos; ``info["final_obs"]`` (an object array of per-env observations) and
   ``info["final_info"]`` hold the ended ones, where ``info["_final_obs"]`` / ``info["_final_info"]`` are True.
 
-Vector infos are Gymnasium's: a dict of per-env arrays, each key ``k`` with a bool mask ``_k``. All envs of
+Infos hold the simulator's (``true_pose``, ``start_pose``, ``building_index``, ``building_seed``, ``step``,
+``start_kind``, ``episode_index``: episodes since the last reset). Vector infos are Gymnasium's: a dict of per-env
+arrays, each key ``k`` with a bool mask ``_k``. All envs of
 one simulator start together at ``reset`` and take the same number of actions, so their episodes always end
 at the same step. ``reset(seed=s)`` seeds the simulator with ``s`` exactly as ``ExplorationVectorEnv.reset``,
 the trainer and the evaluation do (one seed for the batch; each env's generator is spawned from it).
@@ -261,6 +263,8 @@ class ExplorationTask:
         kept = {key: value for key, value in sim_info.items() if not key.startswith(("final", "_"))}
         info = {key: np.array(value, copy=True) for key, value in kept.items()}
         info["start_kind"] = np.array(list(sim_info["start_kind"]), dtype=object)
+        # "episode" is where Gymnasium's RecordEpisodeStatistics puts its statistics.
+        info["episode_index"] = info.pop("episode")
         return info
 
 
