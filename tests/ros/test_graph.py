@@ -160,7 +160,10 @@ def test_the_composed_graph_takes_the_four_process_graphs_actions(
     assert recorded_topics(composed_run.bag) == recorded_topics(four_process_run.bag)  # same types and QoS
 
 
-def test_replaying_the_bag_into_segmentation_and_mapping_reproduces_the_recorded_maps(graph_run: GraphRun) -> None:
+def test_replaying_the_bag_into_segmentation_and_mapping_reproduces_the_recorded_maps(
+    four_process_run: GraphRun,
+) -> None:
+    graph_run = four_process_run
     reader = BagReader(graph_run.bag)
     assert reader.complete and not reader.problems
     recorded = [

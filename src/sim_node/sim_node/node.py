@@ -202,7 +202,8 @@ class SimNode(Node):
             outputs.append(
                 (self.semantic_pub, convert.image_msg(obs["labels"][0].cpu().numpy(), "mono8", camera_header))
             )
-        outputs.append((self.tf_pub, frames.odom_to_base(obs["odom"][0].cpu().numpy(), stamp)))
+        if self.tf_pub.get_subscription_count():  # /tf is volatile: a late listener gets the next frame's
+            outputs.append((self.tf_pub, frames.odom_to_base(obs["odom"][0].cpu().numpy(), stamp)))
         for publisher, msg in outputs:
             publisher.publish(msg)
         self.last_frame = outputs

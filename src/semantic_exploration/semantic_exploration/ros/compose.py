@@ -1,7 +1,7 @@
 """The four nodes in one process on one executor (``explore-launch --compose``): the rclpy counterpart of a
 component container. Same node classes, names, topics, QoS and parameters as the four-process graph (one
-params file, ``-p node:name:=value`` per node); messages still pass through the middleware, but no hop has to
-wake another process.
+params file, ``-p node:name:=value`` per node). Messages between the four go from node to node in-process
+(ros.local_delivery, as rclcpp's intra-process communication), and through the middleware to anyone else.
 
 Usage: python -m semantic_exploration.ros.compose --ros-args --params-file graph.yaml [-p sim_node:episodes:=1]
 """
@@ -9,10 +9,11 @@ Usage: python -m semantic_exploration.ros.compose --ros-args --params-file graph
 from __future__ import annotations
 
 import importlib
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 
 from rclpy.node import Node
 
+from semantic_exploration.ros.local_delivery import LocalDelivery
 from semantic_exploration.ros.node_main import run_nodes
 
 COMPONENTS: dict[str, str] = {
@@ -36,7 +37,12 @@ def load_component(spec: str) -> Callable[[], Node]:
 
 def main(args: list[str] | None = None) -> None:
     makers = [load_component(spec) for spec in COMPONENTS.values()]
-    run_nodes(makers, args, until=lambda sim: bool(getattr(sim, "finished", False)))
+    run_nodes(makers, args, until=lambda sim: bool(getattr(sim, "finished", False)), attach=attach_local_delivery)
+
+
+def attach_local_delivery(nodes: Sequence[Node]) -> Callable[[], bool]:
+    """Route the messages between ``nodes`` in-process; returns the spin loop's delivery work."""
+    return LocalDelivery(nodes).deliver
 
 
 if __name__ == "__main__":

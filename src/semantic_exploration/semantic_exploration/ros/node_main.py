@@ -27,10 +27,14 @@ def run_node(
 
 
 def run_nodes(
-    makers: Sequence[Callable[[], Node]], args: list[str] | None = None, until: Callable[[Node], bool] | None = None
+    makers: Sequence[Callable[[], Node]],
+    args: list[str] | None = None,
+    until: Callable[[Node], bool] | None = None,
+    attach: Callable[[Sequence[Node]], Callable[[], bool]] | None = None,
 ) -> None:
     """Build the nodes in one process and spin them on one executor until Ctrl-C, shutdown or ``until`` of the
-    first one; a node that cannot start ends the process with one line and status 2 (see :func:`run_node`)."""
+    first one; a node that cannot start ends the process with one line and status 2 (see :func:`run_node`).
+    ``attach(nodes)`` returns work to do between the executor's turns (see :func:`spin`)."""
     rclpy.init(args=args)
     torch.set_num_threads(1)  # one node per process, several processes per machine (see apply_thread_settings)
     nodes: list[Node] = []
@@ -38,13 +42,14 @@ def run_nodes(
         for make_node in makers:
             nodes.append(make_node())
         apply_thread_settings(nodes)
+        work = attach(nodes) if attach is not None else None
     except (CheckpointError, ValueError) as error:
         print(f"[FATAL] {error}", file=sys.stderr)
         for node in nodes:
             node.destroy_node()
         rclpy.try_shutdown()
         sys.exit(2)
-    spin(nodes, until)
+    spin(nodes, until, work)
 
 
 THREADS_PARAMETER = "threads"
@@ -84,15 +89,22 @@ def make_executor(kind: str = "") -> Executor:
     raise ValueError(f"unknown executor {kind!r}: expected 'events' or 'single'")
 
 
-def spin(nodes: Node | Sequence[Node], until: Callable[[Node], bool] | None = None) -> None:
-    """Spin ``nodes`` on one executor until Ctrl-C, shutdown or ``until(first node)``, then clean up quietly."""
+def spin(
+    nodes: Node | Sequence[Node],
+    until: Callable[[Node], bool] | None = None,
+    work: Callable[[], bool] | None = None,
+) -> None:
+    """Spin ``nodes`` on one executor until Ctrl-C, shutdown or ``until(first node)``, then clean up quietly.
+    ``work()`` runs before each turn of the executor (e.g. intra-process deliveries); while it says more is
+    waiting, the executor's turn does not wait for events."""
     nodes = [nodes] if isinstance(nodes, Node) else list(nodes)
     executor = make_executor()
     for node in nodes:
         executor.add_node(node)
     try:
         while rclpy.ok() and not (until is not None and until(nodes[0])):
-            executor.spin_once(timeout_sec=0.1)
+            busy = work() if work is not None else False
+            executor.spin_once(timeout_sec=0.0 if busy else 0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:

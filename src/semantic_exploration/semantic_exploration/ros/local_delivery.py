@@ -1,0 +1,101 @@
+"""Intra-process delivery between nodes of one process, the rclpy counterpart of rclcpp's intra-process
+communication in a component container (rclpy has none of its own).
+
+A message published on a topic that a node of the same process subscribes to (same name and type) is handed to
+that subscription's callback as it is, from a queue that the process's spin loop drains, so the middleware
+neither serialises it nor wakes a reader for it. Everything else stays as it was: every publisher and
+subscription still exists in the middleware (``ros2 topic info``, counts and QoS matching are unchanged), a
+message also goes through the middleware whenever a subscriber outside the process listens, and always on
+transient-local topics, so a late subscriber still gets the latched message. The middleware's copy of such a
+message reaches the local subscriptions too and is dropped there (they had it already); messages from
+publishers in other processes are delivered as usual.
+
+Messages are shared, not copied (as rclcpp passes a shared pointer to const): subscribers treat them as
+read-only, and a publisher does not change a message after publishing it.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from collections.abc import Callable, Sequence
+from typing import Any
+
+from rclpy.node import Node
+from rclpy.publisher import Publisher
+from rclpy.qos import DurabilityPolicy
+from rclpy.subscription import Subscription
+
+BATCH = 16
+"""Local messages delivered between two turns of the executor, so that timers and middleware messages keep
+being served while a lock-step loop keeps the queue full."""
+
+
+ECHOES_KEPT = 100
+"""Messages per local subscription whose middleware copy may still come (more than any reader's history)."""
+
+
+class LocalDelivery:
+    """Routes the messages between ``nodes`` in-process; :meth:`deliver` runs the queued callbacks."""
+
+    def __init__(self, nodes: Sequence[Node]) -> None:
+        self.queue: deque[tuple[Callable[[Any], None], Any]] = deque()
+        self.local_topics: list[str] = []
+        subscriptions: dict[tuple[str, type], list[Subscription]] = {}
+        for node in nodes:
+            for subscription in node.subscriptions:
+                if not subscription.raw:
+                    subscriptions.setdefault((subscription.topic_name, subscription.msg_type), []).append(subscription)
+        for node in nodes:
+            for publisher in node.publishers:
+                local = subscriptions.get((publisher.topic_name, publisher.msg_type), [])
+                if local:
+                    self._route(publisher, local)
+                    self.local_topics.append(publisher.topic_name)
+
+    def _route(self, publisher: Publisher, local: list[Subscription]) -> None:
+        middleware_publish = publisher.publish
+        callbacks = [subscription.callback for subscription in local]
+        echoes: list[deque[Any]] = []  # per local subscription: our messages the middleware will also hand it
+        for subscription, callback in zip(local, callbacks, strict=True):
+            pending: deque[Any] = deque()
+            echoes.append(pending)
+            subscription.callback = self._from_middleware(callback, pending)
+        latched = publisher.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL
+        queue = self.queue
+
+        def publish(msg: Any) -> None:
+            for callback in callbacks:
+                queue.append((callback, msg))
+            if latched or publisher.get_subscription_count() > len(local):
+                for pending in echoes:
+                    pending.append(msg)
+                    if len(pending) > ECHOES_KEPT:
+                        pending.popleft()
+                middleware_publish(msg)
+
+        publisher.publish = publish  # type: ignore[method-assign]
+
+    @staticmethod
+    def _from_middleware(callback: Callable[[Any], None], echoes: deque[Any]) -> Callable[[Any], None]:
+        """The callback for what the middleware delivers: a copy of a message delivered locally is dropped."""
+
+        def receive(msg: Any) -> None:
+            # Echoes come in publish order, but a keep-last reader may have dropped some: the ones before a
+            # match will never come.
+            for index, sent in enumerate(echoes):
+                if sent == msg:
+                    for _ in range(index + 1):
+                        echoes.popleft()
+                    return
+            callback(msg)
+
+        return receive
+
+    def deliver(self) -> bool:
+        """Run up to BATCH queued callbacks in publish order; whether more are waiting."""
+        for _ in range(BATCH):
+            if not self.queue:
+                break
+            callback, msg = self.queue.popleft()
+            callback(msg)
+        return bool(self.queue)
