@@ -90,6 +90,7 @@ class BaseNode(Node):
         self.shutdown_requested = False
         self.actions_done = 0
         self.action_time_s = 0.0
+        self.episode_started_ns = 0
         self.create_timer(WATCHDOG_PERIOD_S, self.on_watchdog)
         self.create_timer(0.5, self.resend_if_stalled)
 
@@ -197,6 +198,7 @@ class BaseNode(Node):
         self.pending_frame = None
         if report.episode_start:
             self.mover.reset()  # a new episode starts where the robot stands
+            self.episode_started_ns = stamp_ns
             self.get_logger().info(f"episode {report.episode}: first frame")
         odom_header = convert.header(image.header.stamp, topics.ODOM_FRAME)
         # The image first: segmenting it is the next step of the lock-step loop; the rest is needed later.
@@ -209,9 +211,11 @@ class BaseNode(Node):
             publisher.publish(msg)
         self.last_frame, self.last_frame_ns = outputs, self.now_ns()
         if report.episode_end:
-            mean = self.action_time_s / max(self.actions_done, 1)
+            actions = max(self.actions_done, 1)
+            elapsed_s = (stamp_ns - self.episode_started_ns) / 1e9
             self.get_logger().info(
-                f"episode {report.episode} done: {self.actions_done} actions, {mean:.2f} s per action on average"
+                f"episode {report.episode} done: {self.actions_done} actions in {elapsed_s:.1f} s "
+                f"({elapsed_s / actions:.2f} s per action, moving {self.action_time_s / actions:.2f} s of it)"
             )
             self.actions_done, self.action_time_s = 0, 0.0
             if self.gate.finished:
