@@ -1,0 +1,1 @@
+"""Non-learned exploration baselines: classical frontier exploration."""
