@@ -39,6 +39,8 @@ CONTINUOUS_REMAPS: dict[str, tuple[tuple[str, str], ...]] = {
     "policy_node": ((topics.CMD_VEL, topics.ACTION),),
 }
 """With ``--base continuous`` the graph reads base_node's frames and sends it the policy's actions."""
+BRIDGE = "foxglove"
+"""The Foxglove WebSocket bridge of ``--foxglove`` (ros.foxglove_bridge)."""
 COMPOSED = "composed"
 """The one process of ``--compose`` (ros.compose): all of NODES on one executor."""
 
@@ -95,6 +97,9 @@ def build_commands(args: argparse.Namespace) -> list[tuple[str, list[str]]]:
             commands.append((node, [executable(node), *ros_args]))
     if args.compose:
         commands.append((COMPOSED, [sys.executable, "-m", "semantic_exploration.ros.compose", *composed]))
+    if args.foxglove:
+        bridge = ["--ros-args", "--params-file", str(args.params), "-p", f"foxglove_bridge:port:={args.foxglove_port}"]
+        commands.append((BRIDGE, [sys.executable, "-m", "semantic_exploration.ros.foxglove_bridge", *bridge]))
     if args.record:
         recorder = [executable("explore-bag"), "record", "-o", str(args.record), "-a"]
         commands.insert(0, ("recorder", [*recorder, "--compression", args.record_compression]))
@@ -179,6 +184,10 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     parser.add_argument(
         "--compose", action="store_true", help="all four nodes in one process on one executor (a component container)"
     )
+    parser.add_argument(
+        "--foxglove", action="store_true", help="also serve the graph to Foxglove on ws://127.0.0.1:PORT (live view)"
+    )
+    parser.add_argument("--foxglove-port", type=int, default=8765, metavar="PORT", help="the bridge's port")
     parser.add_argument(
         "--base",
         choices=BASES,
