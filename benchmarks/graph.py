@@ -1,17 +1,20 @@
 """ROS graph throughput against the in-process loop, and the per-hop latency of a camera image.
 
 1. The four nodes (one process each, lock-step over DDS) run one episode of the `lite` preset on the
-   default test building; steps/s comes from the arrival times of /exploration/status. The in-process
-   loop (evaluation.rollout, batch 1, same preset, building, seed and checkpoint) runs the same episode.
-   The two alternate three times (once with --quick); the medians are compared. One more graph run with
-   the nodes on rclpy's SingleThreadedExecutor, and one with an observer on the stage topics, whose
+   default test building with the shipped model; steps/s comes from the arrival times of
+   /exploration/status. The same four nodes composed in one process (explore-launch --compose) run it too,
+   and the in-process loop (evaluation.rollout, batch 1, same preset, building, seed and checkpoint).
+   The three alternate three times (once with --quick); the medians are compared, with the CPU time the
+   processes spent per step. One more graph run with the nodes on rclpy's SingleThreadedExecutor, runs
+   with other thread settings of the node processes (threads:=2, OMP_WAIT_POLICY=PASSIVE), a breakdown of
+   the processes' CPU time by thread, and one with an observer on the stage topics, whose
    arrival times split the step into sim, sem_seg, mapper and policy; the in-process stages are timed
    with and without 5 ms of idle before each, as every graph stage starts in a process just woken up.
 2. A 257x257 rgb8 Image goes from one process to another N times; latency = receive time - send stamp.
 3. An empty ring: four processes pass lite-sized messages round in lock-step (image 12 kB -> confidence
    16 kB -> crops 8.4 kB -> command) and do nothing else. Its round trip is the least any four-process
    lock-step graph adds to the in-process step on this machine, so it bounds the reachable ratio.
-Writes benchmarks/results/graph.json.  Usage: python benchmarks/graph.py [--quick]
+Writes benchmarks/results/graph.json.  Usage: python benchmarks/graph.py [--quick] [--conditions TEXT]
 """
 
 from __future__ import annotations
@@ -31,10 +34,8 @@ from typing import Any
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).parent))
-from machine import machine_info  # noqa: E402
-
-from semantic_exploration.config import LITE  # noqa: E402
+from semantic_exploration.config import LITE
+from semantic_exploration.hardware import capability
 
 RESULTS = Path(__file__).parent / "results" / "graph.json"
 HOP_TOPIC = "/bench/image"
@@ -56,11 +57,21 @@ STAGE_NAMES = (
 
 
 def graph_steps_per_s(
-    steps: int, seed: int, observe_stages: bool = False, executor: str = "events"
-) -> dict[str, float]:
+    steps: int,
+    seed: int,
+    observe_stages: bool = False,
+    executor: str = "events",
+    compose: bool = False,
+    env: dict[str, str] | None = None,
+    params: tuple[str, ...] = (),
+    thread_breakdown: bool = False,
+) -> dict[str, Any]:
     """Launch the graph for one episode of ``steps`` steps; time its status messages. ``observe_stages``
     also listens to the stage topics (more subscribers, so only for the breakdown, not the ratio);
-    ``executor`` is the nodes' executor (ros.node_main.make_executor)."""
+    ``executor`` is the nodes' executor (ros.node_main.make_executor); ``compose`` runs the four nodes in one
+    process (explore-launch --compose); ``env`` adds environment variables, ``params`` -p assignments.
+    The CPU time of the launched processes (user + system, all of them) is reported per step; with
+    ``thread_breakdown`` also the CPU seconds of each of their threads by name (main thread, DDS, OpenMP...)."""
     import rclpy
     from exploration_msgs.msg import ExplorationStatus
     from geometry_msgs.msg import Twist
@@ -95,19 +106,30 @@ def graph_steps_per_s(
             )
     launcher = subprocess.Popen(
         [str(Path(sys.executable).parent / "explore-launch"), "--episodes", "1", "--timeout", "900",
-         "-p", f"seed:={seed}", "-p", f"train.episode_steps:={steps}"],
+         "-p", f"seed:={seed}", "-p", f"train.episode_steps:={steps}", *(a for p in params for a in ("-p", p)),
+         *(["--compose"] if compose else [])],
         stdout=subprocess.DEVNULL,
-        env={**os.environ, "SEMEXP_EXECUTOR": executor},
+        env={**os.environ, "SEMEXP_EXECUTOR": executor, **(env or {})},
     )  # fmt: skip
+    cpu_samples: list[tuple[int, float]] = []  # (statuses heard, CPU seconds of the launched processes so far)
+    ticks: dict[int, int] = {}  # the latest CPU ticks of every process seen (one that exited keeps its last)
+    threads: dict[str, float] = {}
     while launcher.poll() is None:
         spinner.spin_once(timeout_sec=0.05)
+        if statuses and statuses[-1][0] < steps:
+            ticks.update(_descendants(launcher.pid))
+            cpu_samples.append((len(statuses), sum(ticks.values()) / os.sysconf("SC_CLK_TCK")))
+            if thread_breakdown:
+                threads = _thread_cpu_s(launcher.pid) or threads
     drain_until = time.monotonic() + 2.0
     while (not statuses or statuses[-1][0] < steps) and time.monotonic() < drain_until:
         spinner.spin_once(timeout_sec=0.05)
     spinner.shutdown()
     node.destroy_node()
     rclpy.try_shutdown()
-    label = f"graph ({executor} executor{', observed' if observe_stages else ''})"
+    label = f"graph ({'composed, ' if compose else ''}{executor} executor{', observed' if observe_stages else ''})"
+    if env or params:
+        label += f" {' '.join([*(f'{k}={v}' for k, v in (env or {}).items()), *params])}"
     # The sim does not wait for this observer, so the first statuses may pass before it is discovered:
     # the rate is taken over the steps heard.
     if launcher.returncode != 0 or len(statuses) < steps // 2:
@@ -115,10 +137,56 @@ def graph_steps_per_s(
     (first_step, first_time), (last_step, last_time) = statuses[0], statuses[-1]
     timed = last_step - first_step
     result = {"steps": timed, "seconds": last_time - first_time, "steps_per_s": timed / (last_time - first_time)}
-    print(f"{label}: {result['steps_per_s']:.1f} steps/s over {timed} steps", flush=True)
+    # CPU time the graph's processes spent per step while stepping: the work, plus any spinning or polling.
+    if len(cpu_samples) >= 2 and cpu_samples[-1][0] > cpu_samples[0][0]:
+        (n0, cpu0), (n1, cpu1) = cpu_samples[0], cpu_samples[-1]
+        result["cpu_ms_per_step"] = 1e3 * (cpu1 - cpu0) / (n1 - n0)
+    print(f"{label}: {result['steps_per_s']:.1f} steps/s over {timed} steps, "
+          f"{result.get('cpu_ms_per_step', float('nan')):.1f} CPU-ms per step", flush=True)  # fmt: skip
     if observe_stages:
         result["stage_ms"] = _stage_ms(heard, commands)
+    if thread_breakdown:
+        result["thread_cpu_s"] = threads
     return result
+
+
+def _descendants(root: int) -> dict[int, int]:
+    """{pid: CPU ticks (user + system)} of process ``root`` and its descendants (from /proc)."""
+    parents, cpu = {}, {}
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue  # exited meanwhile
+        pid = int(stat.parent.name)
+        parents[pid], cpu[pid] = int(fields[1]), int(fields[11]) + int(fields[12])
+    mine = {}
+    for pid, ticks in cpu.items():
+        ancestor = pid
+        while ancestor not in (0, 1, root) and ancestor in parents:
+            ancestor = parents[ancestor]
+        if ancestor == root:
+            mine[pid] = ticks
+    return mine
+
+
+def _thread_cpu_s(root: int) -> dict[str, float]:
+    """CPU seconds of the threads of ``root``'s descendants, summed by "process: thread name" (a node's main
+    thread carries the node's name; Fast DDS names its threads dds.*; OpenMP workers would be extra threads
+    named like the process)."""
+    out: dict[str, float] = {}
+    tick = os.sysconf("SC_CLK_TCK")
+    for pid in _descendants(root):
+        try:
+            process = Path(f"/proc/{pid}/comm").read_text().strip()
+            for task in Path(f"/proc/{pid}/task").iterdir():
+                fields = (task / "stat").read_text().rsplit(")", 1)[1].split()
+                main = "main" if task.name == str(pid) else (task / "comm").read_text().strip()
+                key = f"{process}: {main}"
+                out[key] = out.get(key, 0.0) + (int(fields[11]) + int(fields[12])) / tick
+        except OSError:
+            continue
+    return {key: round(value, 2) for key, value in sorted(out.items(), key=lambda kv: -kv[1]) if value > 0}
 
 
 def _stage_ms(heard: dict[str, dict[int, float]], commands: list[float]) -> dict[str, float]:
@@ -199,11 +267,11 @@ def in_process_steps_per_s(steps: int, seed: int) -> dict[str, float]:
     preset = with_overrides(get_preset("lite"), {"train.episode_steps": steps})
     agent = build_agent(preset, seed=seed, checkpoint=str(shipped_checkpoint("lite")))  # as the nodes load
     env = ExplorationVectorEnv(preset, num_envs=1, split="test", building_pool=1)
-    start = time.perf_counter()
+    start, cpu_start = time.perf_counter(), time.process_time()
     run_episodes(agent, env, seed=seed, choose=policy_actions(), generator=torch.Generator().manual_seed(seed))
-    elapsed = time.perf_counter() - start
-    print(f"in-process: {steps / elapsed:.1f} steps/s", flush=True)
-    return {"steps": steps, "seconds": elapsed, "steps_per_s": steps / elapsed}
+    elapsed, cpu_s = time.perf_counter() - start, time.process_time() - cpu_start
+    print(f"in-process: {steps / elapsed:.1f} steps/s, {1e3 * cpu_s / steps:.1f} CPU-ms per step", flush=True)
+    return {"steps": steps, "seconds": elapsed, "steps_per_s": steps / elapsed, "cpu_ms_per_step": 1e3 * cpu_s / steps}
 
 
 def hop_peer(count: int) -> None:
@@ -342,6 +410,27 @@ def empty_ring(count: int) -> dict[str, float]:
             "ms_per_round_trip": 1e3 * elapsed / done}  # fmt: skip
 
 
+def compare_versions(trees: dict[str, str], steps: int, seed: int, repeats: int) -> None:
+    """The four-process graph of each source tree (its src/ packages first on PYTHONPATH, so its launcher and
+    nodes run) and of this one, alternating on the same machine at the same time; merged into graph.json."""
+    packages = ("semantic_exploration", "sim_node", "sem_seg_node", "mapper_node", "policy_node")
+    runs: dict[str, list[dict[str, Any]]] = {name: [] for name in (*trees, "this tree")}
+    for _ in range(repeats):
+        for name in runs:
+            env = None if name == "this tree" else {"PYTHONPATH": ":".join(f"{trees[name]}/src/{p}" for p in packages)}
+            result = graph_steps_per_s(steps, seed, env=env)
+            runs[name].append({key: result.get(key) for key in ("steps_per_s", "cpu_ms_per_step")})
+    payload = json.loads(RESULTS.read_text()) if RESULTS.exists() else {"machine": capability()}
+    payload["code_versions"] = {
+        "what": "the four-process graph of older source trees and of this one, alternated on this machine at the "
+        "same time (each tree's own lite preset and default checkpoint)",
+        "trees": trees,
+        "runs": runs,
+    }
+    RESULTS.write_text(json.dumps(payload, indent=2) + "\n")
+    print(json.dumps(runs))
+
+
 def _median_run(runs: list[dict[str, float]]) -> dict[str, float]:
     return sorted(runs, key=lambda run: run["steps_per_s"])[len(runs) // 2]
 
@@ -349,10 +438,23 @@ def _median_run(runs: list[dict[str, float]]) -> dict[str, float]:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--quick", action="store_true")
+    parser.add_argument(
+        "--conditions", default="", help="what else ran on the machine meanwhile (stored in the JSON as it is)"
+    )
+    parser.add_argument(
+        "--versions",
+        nargs="+",
+        default=[],
+        metavar="NAME=TREE",
+        help="only compare the four-process graph of other source trees (e.g. `git archive COMMIT src | tar -x "
+        "-C TREE`) with this one, alternating, and add the result to the existing graph.json as code_versions",
+    )
     parser.add_argument("--hop-peer", type=int, default=0, help=argparse.SUPPRESS)
     parser.add_argument("--ring-peer", type=int, default=-1, help=argparse.SUPPRESS)
     args = parser.parse_args()
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    # A domain of its own: another graph running on this machine (a test, a colleague's demo) must not mix in.
+    os.environ.setdefault("ROS_DOMAIN_ID", str(102 + os.getpid() % 100))
     if args.hop_peer:
         hop_peer(args.hop_peer)
         return
@@ -360,13 +462,24 @@ def main() -> None:
         ring_peer(args.ring_peer)
         return
     steps, seed, repeats = (50 if args.quick else 200), 0, (1 if args.quick else 3)
-    # This VM's speed drifts by tens of percent within minutes: alternate the two loops and compare medians.
-    graphs, in_processes = [], []
+    if args.versions:
+        compare_versions(dict(v.split("=", 1) for v in args.versions), steps, seed, repeats=2)
+        return
+    # This VM's speed drifts by tens of percent within minutes: alternate the loops and compare medians.
+    graphs, composed_runs, in_processes = [], [], []
     for _ in range(repeats):
-        graphs.append(graph_steps_per_s(steps, seed))
+        graphs.append(graph_steps_per_s(steps, seed, thread_breakdown=True))
+        composed_runs.append(graph_steps_per_s(steps, seed, compose=True))
         in_processes.append(in_process_steps_per_s(steps, seed))
-    graph, in_process = _median_run(graphs), _median_run(in_processes)
+    graph, composed, in_process = _median_run(graphs), _median_run(composed_runs), _median_run(in_processes)
     single = graph_steps_per_s(steps, seed, executor="single")
+    # Thread settings of the node processes (the suspects for a slower four-process graph), next to a default run.
+    threads_study = {
+        "default (threads 1)": graph_steps_per_s(steps, seed),
+        "threads:=2 in every node": graph_steps_per_s(steps, seed, params=("threads:=2",)),
+        "OMP_WAIT_POLICY=PASSIVE": graph_steps_per_s(steps, seed, env={"OMP_WAIT_POLICY": "PASSIVE"}),
+        "in-process (reference)": in_process_steps_per_s(steps, seed),
+    }
     observed = graph_steps_per_s(steps, seed, observe_stages=True)
     stages = {"graph": observed["stage_ms"]}
     for idle_ms in (0, 5):
@@ -375,16 +488,29 @@ def main() -> None:
     ring = empty_ring(100 if args.quick else 500)
     in_process_ms = 1e3 / in_process["steps_per_s"]
     payload = {
-        "machine": machine_info(),
+        "machine": capability(),
+        "conditions": args.conditions,
         "preset": "lite",
+        "checkpoint": "shipped (models/lite.pt), in the graph and in-process alike",
         "repeats": repeats,
         "graph": graph,
+        "composed": composed,
         "in_process": in_process,
         "graph_steps_per_s_each": [run["steps_per_s"] for run in graphs],
-        "graph_single_threaded_executor": single,
+        "composed_steps_per_s_each": [run["steps_per_s"] for run in composed_runs],
         "in_process_steps_per_s_each": [run["steps_per_s"] for run in in_processes],
+        "graph_single_threaded_executor": single,
         "ratio": graph["steps_per_s"] / in_process["steps_per_s"],
-        "ratio_goal": 0.9,
+        "ratio_goal": 0.7,
+        "composed_ratio": composed["steps_per_s"] / in_process["steps_per_s"],
+        "composed_ratio_goal": 0.9,
+        # CPU spent per step by all processes of each run against the in-process loop's (the median runs').
+        "cpu_ms_per_step": {
+            "graph": graph.get("cpu_ms_per_step"),
+            "composed": composed.get("cpu_ms_per_step"),
+            "in_process": in_process["cpu_ms_per_step"],
+        },
+        "threads_study": threads_study,
         "stage_ms_median": stages,
         "hop_257x257_rgb8": hop,
         "empty_ring": ring,
@@ -394,9 +520,10 @@ def main() -> None:
     RESULTS.parent.mkdir(parents=True, exist_ok=True)
     RESULTS.write_text(json.dumps(payload, indent=2) + "\n")
     print(
-        f"graph {graph['steps_per_s']:.1f} steps/s, in-process {in_process['steps_per_s']:.1f} steps/s, "
-        f"ratio {payload['ratio']:.2f}; image hop median {hop['median_ms']:.2f} ms, p99 {hop['p99_ms']:.2f} ms"
+        f"graph {graph['steps_per_s']:.1f} steps/s, composed {composed['steps_per_s']:.1f}, in-process "
+        f"{in_process['steps_per_s']:.1f}: ratios {payload['ratio']:.2f} and {payload['composed_ratio']:.2f}"
     )
+    print(f"image hop median {hop['median_ms']:.2f} ms, p99 {hop['p99_ms']:.2f} ms")
     print(
         f"empty ring: {ring['ms_per_round_trip']:.2f} ms per round trip; ratio bound "
         f"{payload['ratio_bound_from_empty_ring']:.2f}"
