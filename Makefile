@@ -4,6 +4,7 @@
 #   make lint    bootstrap, ruff check
 #   make demo    bootstrap, .venv/bin/explore-demo $(ARGS)
 #   make bench   bootstrap, .venv/bin/python benchmarks/run_all.py $(ARGS)
+#   make eval    bootstrap, explore-evaluate at its defaults (Table 1 + noise tables) into out/eval $(ARGS)
 #   make clean   remove .venv, build/ and caches
 SHELL := /bin/bash
 .SHELLFLAGS := -eu -o pipefail -c
@@ -14,7 +15,7 @@ VENV := .venv
 VPY := $(VENV)/bin/python
 ARGS ?=
 
-.PHONY: help venv bootstrap test lint format demo bench clean
+.PHONY: help venv bootstrap test lint format demo bench eval clean
 
 help:
 	@sed -n 's/^#   //p' $(firstword $(MAKEFILE_LIST))
@@ -44,6 +45,9 @@ demo: venv
 
 bench: venv
 	$(VPY) benchmarks/run_all.py $(ARGS)
+
+eval: venv
+	$(VENV)/bin/explore-evaluate --out out/eval $(ARGS)
 
 clean:
 	rm -rf $(VENV) build .pytest_cache .ruff_cache

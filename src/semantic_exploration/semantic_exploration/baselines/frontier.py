@@ -59,6 +59,9 @@ class FrontierConfig:
     """Frontiers smaller than this are ignored (explore_lite min_frontier_size; m-explore-ros2 ships 0.75 m)."""
     progress_timeout_steps: int = 10
     """A goal whose distance has not shrunk for this many steps is blacklisted (explore_lite progress_timeout 30 s)."""
+    travel_point: str = "middle"
+    """The target point of a frontier (explore_lite's frontier_travel_point): 'centroid', 'closest' (its cell nearest
+    the robot) or 'middle' (its cell nearest its centroid; a ring-shaped frontier's centroid lies in free space)."""
     blacklist_radius_m: float = 0.5
     """Frontiers whose target lies this close to a blacklisted target are skipped."""
     same_goal_m: float = 0.3
@@ -218,8 +221,8 @@ class FrontierExplorer:
         ordered = sorted(groups, key=lambda g: cfg.potential_scale * g.distance_m - cfg.gain_scale * g.size_m)
         centre = (self.map_cfg.size_cells - 1) / 2.0
         for group in ordered:
-            target = ((group.centroid_rc[1] + origin[1] - centre) * cell,
-                      (group.centroid_rc[0] + origin[0] - centre) * cell)
+            point = group.travel_point(cfg.travel_point, robot_rc)
+            target = ((point[1] + origin[1] - centre) * cell, (point[0] + origin[0] - centre) * cell)
             if any(math.dist(target, b) < cfg.blacklist_radius_m for b in state.blacklist):
                 continue
             distance = group.distance_m
@@ -254,6 +257,16 @@ class FrontierGroup:
     """Cells x cell edge, as explore_lite measures size."""
     distance_m: float
     """From the robot's cell to the group's nearest cell."""
+
+    def travel_point(self, kind: str, robot_rc: np.ndarray) -> tuple[float, float]:
+        """(row, col) of the group's target point: 'centroid', 'closest' or 'middle' (FrontierConfig.travel_point)."""
+        if kind == "centroid":
+            return self.centroid_rc
+        anchor = np.asarray(robot_rc if kind == "closest" else self.centroid_rc, np.float64)
+        if kind not in ("closest", "middle"):
+            raise ValueError(f"travel_point must be 'centroid', 'closest' or 'middle', not {kind!r}")
+        nearest = self.cells[int(np.argmin(((self.cells - anchor) ** 2).sum(axis=1)))]
+        return float(nearest[0]), float(nearest[1])
 
 
 _CROSS = np.array([[0, 1, 0], [1, 1, 1], [0, 1, 0]], np.uint8)

@@ -1,109 +1,511 @@
-"""explore-evaluate: the paper's score on held-out test buildings, from starts in rooms and corridors.
+"""explore-evaluate: the paper's Table 1 and noise tables on held-out buildings, with classical frontier exploration.
 
-Score = free map area that is truly free minus falsely-free area (m^2) after one episode, averaged
-over starts; the Random baseline uses the same segmentation network and maps as the policy.
+Every method runs from the same starts (same env seeds): ``--starts`` per start kind (rooms, corridors) drawn over
+``--buildings`` buildings of ``--split``. Each step of each episode is measured: the paper's score (correctly free
+minus falsely free m^2), both areas, %Cov (the share of the free area reachable from the start that the map marks
+free) and collisions. Means come with 95% intervals from a bootstrap over buildings, and every method with its
+paired difference to ``ours`` on the same starts. The noise tables rerun ``ours``, ``frontier`` and ``random``
+with odometry noise (no retraining). Writes one JSON (atomically), Markdown tables and PNG figures.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
+import dataclasses
+import datetime
+import hashlib
 import json
+import os
+import platform
+import subprocess
 import sys
 import time
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import torch
 
 from semantic_exploration.agent import build_agent
-from semantic_exploration.config import get_preset
-from semantic_exploration.evaluation.rollout import policy_actions, run_episodes, uniform_random_actions
+from semantic_exploration.config import Preset, get_preset, with_overrides
+from semantic_exploration.evaluation.methods import METHODS, get_method
+from semantic_exploration.evaluation.rollout import MethodEpisodes, run_method_episodes
+from semantic_exploration.evaluation.statistics import curve_band, interval, ratio_interval
+from semantic_exploration.hardware import capability
 from semantic_exploration.sim.env import ExplorationVectorEnv
-from semantic_exploration.training.checkpoint import CheckpointError
+from semantic_exploration.training.checkpoint import CheckpointError, preset_fingerprint, resolve_checkpoint
 
 START_KINDS = ("room", "corridor")
+TABLE1_METHODS = ("ours", "random", "random-seg", "frontier", "frontier-gt")
+NOISE_METHODS = ("ours", "frontier", "random")
 
 
-def evaluate(
-    preset_name: str,
-    checkpoint: str | None,
-    starts: int,
-    batch: int,
-    buildings: int,
-    seed: int,
-    methods: tuple[str, ...] = ("policy", "random"),
-    greedy: bool = False,
-) -> dict[str, dict[str, dict[str, float]]]:
-    """{method: {start kind: {mean, std, n, correct, false}}} over ``starts`` episodes per start kind."""
-    preset = get_preset(preset_name)
-    agent = build_agent(preset, seed=seed, checkpoint=checkpoint)
-    results: dict[str, dict[str, dict[str, float]]] = {}
-    for method in methods:
-        choose = policy_actions(greedy) if method == "policy" else uniform_random_actions
-        results[method] = {}
+@dataclass(frozen=True)
+class NoiseRow:
+    """One row of the paper's noise tables: per-step odometry errors (Gaussian, mean and std)."""
+
+    name: str
+    trans_mean_cm: float = 0.0
+    trans_std_cm: float = 0.0
+    rot_mean_deg: float = 0.0
+    rot_std_deg: float = 0.0
+
+    def overrides(self) -> dict[str, object]:
+        """Preset overrides of this row."""
+        return {
+            "robot.odom_trans_mean_m": self.trans_mean_cm / 100,
+            "robot.odom_trans_std_m": self.trans_std_cm / 100,
+            "robot.odom_rot_mean_deg": self.rot_mean_deg,
+            "robot.odom_rot_std_deg": self.rot_std_deg,
+        }
+
+
+NOISE_ROWS = (
+    NoiseRow("translation 0/3 cm", trans_std_cm=3),
+    NoiseRow("translation 0/5 cm", trans_std_cm=5),
+    NoiseRow("translation 2/3 cm", trans_mean_cm=2, trans_std_cm=3),
+    NoiseRow("translation 2/5 cm", trans_mean_cm=2, trans_std_cm=5),
+    NoiseRow("orientation 0/0.5 deg", rot_std_deg=0.5),
+    NoiseRow("orientation 0.2/0.5 deg", rot_mean_deg=0.2, rot_std_deg=0.5),
+    NoiseRow("orientation 0/0.5 deg + translation 0/2 cm", trans_std_cm=2, rot_std_deg=0.5),
+    NoiseRow("orientation 0.2/0.5 deg + translation 0/2 cm", trans_std_cm=2, rot_mean_deg=0.2, rot_std_deg=0.5),
+)
+"""The paper's Tables 2-3 (the 0/0 rows are Table 1). Translation error: along each executed move (its length),
+not on turns or refused moves; orientation error: on every step, turns included (sim/robot.py Odometry)."""
+
+
+@dataclass(frozen=True)
+class Job:
+    """One batch of episodes: a method from one start kind under one noise row, one seed round."""
+
+    method: str
+    kind: str
+    noise: str
+    round_index: int
+    overrides: tuple[tuple[str, object], ...]
+    keep_maps: bool
+
+
+@dataclass
+class SuiteArgs:
+    """What one evaluation run does."""
+
+    preset: str = "lite"
+    checkpoint: str = "shipped"
+    methods: tuple[str, ...] = TABLE1_METHODS
+    split: str = "test"
+    starts: int = 200
+    buildings: int = 20
+    batch: int = 25
+    seed: int = 0
+    overrides: dict[str, object] = field(default_factory=dict)
+    noise_tables: bool = True
+    noise_starts: int = 100
+    workers: int = 1
+    threads: int = 1
+    progress: bool = True
+
+
+# --- running -------------------------------------------------------------------------------------------------
+
+_WORKER: dict[str, Any] = {}
+
+
+def _worker_init(
+    preset: Preset, checkpoint: str | None, split: str, buildings: int, batch: int, threads: int, seed: int
+) -> None:
+    torch.set_num_threads(threads)
+    _WORKER.update(
+        preset=preset,
+        checkpoint=checkpoint,
+        split=split,
+        buildings=buildings,
+        batch=batch,
+        seed=seed,
+        envs={},
+        agent=build_agent(preset, seed=seed, checkpoint=checkpoint),
+    )
+
+
+def _run_job(job: Job) -> dict[str, Any]:
+    preset = with_overrides(_WORKER["preset"], dict(job.overrides))
+    key = (job.kind, job.overrides)
+    if key not in _WORKER["envs"]:
+        _WORKER["envs"] = {
+            key: ExplorationVectorEnv(
+                preset,
+                num_envs=_WORKER["batch"],
+                split=_WORKER["split"],
+                start_kind=job.kind,
+                building_pool=_WORKER["buildings"],
+            )
+        }
+    env = _WORKER["envs"][key]
+    started = time.process_time()
+    episodes = run_method_episodes(
+        _WORKER["agent"], env, get_method(job.method), _WORKER["seed"] + 1000 * job.round_index
+    )
+    return {"job": job, "cpu_s": time.process_time() - started, **_compact(episodes, env, job.keep_maps)}
+
+
+def _compact(episodes: MethodEpisodes, env: ExplorationVectorEnv, keep_maps: bool) -> dict[str, Any]:
+    """What the parent keeps of a batch: final values, curves, and (for pictures) maps and trajectories."""
+    result = {
+        "building_seed": episodes.building_seed,
+        "start_pose": episodes.start_pose,
+        "score": episodes.score_m2,
+        "correct": episodes.correct_m2,
+        "false": episodes.false_m2,
+        "coverage": episodes.coverage,
+        "collisions": episodes.collisions,
+        "reachable_m2": episodes.reachable_m2,
+    }
+    if keep_maps:
+        from semantic_exploration.evaluation.rollout import EpisodeGroundTruth
+
+        info = {
+            "start_pose": episodes.start_pose,
+            "building_index": [
+                next(i for i, b in enumerate(env.buildings) if b.seed == s) for s in episodes.building_seed
+            ],
+        }
+        truth = EpisodeGroundTruth(env, info, env.preset.map).truly_free.numpy()
+        result.update(
+            bem=np.packbits(episodes.bem, axis=-1),
+            truth=np.packbits(truth, axis=-1),
+            odom_poses=episodes.odom_poses.astype(np.float32),
+        )
+    return result
+
+
+def plan_jobs(args: SuiteArgs) -> list[Job]:
+    """Every batch the run needs: Table 1 (all methods) and, if asked, the noise rows (NOISE_METHODS present)."""
+    jobs = []
+    rounds = -(-args.starts // args.batch)
+    base = tuple(sorted(args.overrides.items()))
+    for method in args.methods:
         for kind in START_KINDS:
-            env = ExplorationVectorEnv(preset, num_envs=batch, split="test", start_kind=kind, building_pool=buildings)
-            scores, correct, false = [], [], []
-            for round_index in range(-(-starts // batch)):
-                # Same seeds for every method: each method starts from exactly the same poses.
-                episode = run_episodes(agent, env, seed=seed + 1000 * round_index, choose=choose)
-                scores.extend(episode.score_m2.tolist())
-                correct.extend(episode.correct_m2.tolist())
-                false.extend(episode.false_m2.tolist())
-            scores, correct, false = scores[:starts], correct[:starts], false[:starts]
-            results[method][kind] = {
-                "mean_score_m2": float(np.mean(scores)),
-                "std_score_m2": float(np.std(scores)),
-                "mean_correct_m2": float(np.mean(correct)),
-                "mean_false_m2": float(np.mean(false)),
-                "episodes": len(scores),
-            }
-    return results
+            for r in range(rounds):
+                jobs.append(Job(method, kind, "none", r, base, keep_maps=(method == "ours" or r == 0)))
+    if args.noise_tables:
+        noise_rounds = -(-args.noise_starts // args.batch)
+        for row in NOISE_ROWS:
+            overrides = tuple(sorted({**args.overrides, **row.overrides()}.items()))
+            for method in (m for m in NOISE_METHODS if m in args.methods):
+                for kind in START_KINDS:
+                    for r in range(noise_rounds):
+                        jobs.append(Job(method, kind, row.name, r, overrides, keep_maps=False))
+    return jobs
 
 
-def format_table(results: dict[str, dict[str, dict[str, float]]]) -> str:
-    """The paper's Table 1 layout: mean score per method and start kind."""
-    lines = ["| Method | Start in rooms (m^2) | Start in corridors (m^2) |", "|---|---|---|"]
-    for method, by_kind in results.items():
-        cells = [f"{by_kind[k]['mean_score_m2']:.2f} ± {by_kind[k]['std_score_m2']:.2f}" for k in START_KINDS]
-        lines.append(f"| {method} | " + " | ".join(cells) + " |")
-    return "\n".join(lines)
+def run_suite(args: SuiteArgs) -> tuple[dict[str, Any], dict[str, Any]]:
+    """Run every job (over ``args.workers`` processes) and summarise: (JSON payload, sample maps)."""
+    preset = with_overrides(get_preset(args.preset), args.overrides)
+    path = resolve_checkpoint(args.checkpoint, args.preset)
+    checkpoint = str(path) if path is not None else None
+    build_agent(preset, seed=args.seed, checkpoint=checkpoint)  # fail early on a mismatched checkpoint
+    jobs = sorted(plan_jobs(args), key=lambda j: (str(j.overrides), j.kind, j.method, j.round_index))
+    initargs = (preset, checkpoint, args.split, args.buildings, args.batch, args.threads, args.seed)
+    bar = _progress_bar(len(jobs) * args.batch * preset.train.episode_steps, args.progress)
+    started = time.perf_counter()
+    results: list[dict[str, Any]] = []
+    if args.workers <= 1:
+        _worker_init(*initargs)
+        for job in jobs:
+            results.append(_run_job(job))
+            bar.update(args.batch * preset.train.episode_steps)
+    else:
+        import multiprocessing
+
+        with ProcessPoolExecutor(
+            args.workers, mp_context=multiprocessing.get_context("spawn"), initializer=_worker_init, initargs=initargs
+        ) as pool:
+            for result in pool.map(_run_job, jobs):
+                results.append(result)
+                bar.update(args.batch * preset.train.episode_steps)
+    bar.close()
+    wall = time.perf_counter() - started
+    return summarise(args, preset, checkpoint, results, wall)
+
+
+def _progress_bar(total: int, enabled: bool) -> Any:
+    from tqdm import tqdm
+
+    return tqdm(
+        total=total,
+        unit="robot-step",
+        unit_scale=True,
+        disable=not enabled,
+        file=sys.stderr,
+        desc="explore-evaluate",
+        smoothing=0.05,
+    )
+
+
+# --- summarising ---------------------------------------------------------------------------------------------
+
+
+def _gather(results: list[dict[str, Any]], method: str, kind: str, noise: str, starts: int) -> dict[str, np.ndarray]:
+    parts = sorted(
+        (r for r in results if (r["job"].method, r["job"].kind, r["job"].noise) == (method, kind, noise)),
+        key=lambda r: r["job"].round_index,
+    )
+    keys = ("building_seed", "score", "correct", "false", "coverage", "collisions", "reachable_m2", "start_pose")
+    return {k: np.concatenate([p[k] for p in parts])[:starts] for k in keys}
+
+
+def _summary(
+    data: dict[str, np.ndarray], reference: dict[str, np.ndarray] | None, random: dict[str, np.ndarray] | None
+) -> dict[str, Any]:
+    clusters = data["building_seed"]
+    final = {name: data[name][:, -1] for name in ("score", "correct", "false", "collisions")}
+    coverage = 100 * data["coverage"]
+    summary: dict[str, Any] = {
+        "episodes": len(clusters),
+        "buildings": len(np.unique(clusters)),
+        "score_m2": interval(final["score"], clusters).as_dict(),
+        "correct_m2": interval(final["correct"], clusters).as_dict(),
+        "false_m2": interval(final["false"], clusters).as_dict(),
+        "coverage_pct": interval(coverage[:, -1], clusters).as_dict(),
+        "coverage_auc_pct": interval(coverage.mean(axis=1), clusters).as_dict(),
+        "collisions": interval(final["collisions"], clusters).as_dict(),
+        "curves": {"score_m2": curve_band(data["score"], clusters), "coverage_pct": curve_band(coverage, clusters)},
+        "per_episode": {
+            "building_seed": clusters.tolist(),
+            "score_m2": final["score"].round(4).tolist(),
+            "coverage_pct": coverage[:, -1].round(3).tolist(),
+        },
+    }
+    for name, other in (("vs_ours", reference), ("vs_random", random)):
+        if other is not None:
+            if not np.array_equal(other["building_seed"], clusters) or not np.allclose(
+                other["start_pose"], data["start_pose"]
+            ):
+                raise RuntimeError("methods did not run from the same starts")
+            summary[f"difference_{name}_m2"] = interval(final["score"] - other["score"][:, -1], clusters).as_dict()
+            summary[f"ratio_{name}"] = ratio_interval(final["score"], other["score"][:, -1], clusters).as_dict()
+    return summary
+
+
+def summarise(
+    args: SuiteArgs, preset: Preset, checkpoint: str | None, results: list[dict[str, Any]], wall_s: float
+) -> tuple[dict[str, Any], dict[str, Any]]:
+    """The JSON payload of a run, and the sample maps for its figures."""
+    table: dict[str, dict[str, Any]] = {}
+    gathered = {(m, k): _gather(results, m, k, "none", args.starts) for m in args.methods for k in START_KINDS}
+    for method in args.methods:
+        table[method] = {}
+        for kind in START_KINDS:
+            reference = gathered.get(("ours", kind)) if method != "ours" else None
+            random = gathered.get(("random", kind)) if method != "random" else None
+            table[method][kind] = _summary(gathered[(method, kind)], reference, random)
+    noise: dict[str, dict[str, dict[str, Any]]] = {}
+    if args.noise_tables:
+        for row in NOISE_ROWS:
+            noise[row.name] = {"setting": dataclasses.asdict(row)}
+            for method in (m for m in NOISE_METHODS if m in args.methods):
+                noise[row.name][method] = {}
+                for kind in START_KINDS:
+                    data = _gather(results, method, kind, row.name, args.noise_starts)
+                    reference = (
+                        _gather(results, "ours", kind, row.name, args.noise_starts)
+                        if method != "ours" and "ours" in args.methods
+                        else None
+                    )
+                    entry = _summary(data, reference, None)
+                    entry.pop("curves")
+                    entry.pop("per_episode")
+                    noise[row.name][method][kind] = entry
+    cpu = {m: sum(r["cpu_s"] for r in results if r["job"].method == m) for m in args.methods}
+    steps = {m: sum(r["score"].size - len(r["score"]) for r in results if r["job"].method == m) for m in args.methods}
+    return {
+        "provenance": provenance(args, preset, checkpoint),
+        "protocol": {
+            "split": args.split,
+            "starts_per_kind": args.starts,
+            "buildings": args.buildings,
+            "noise_starts_per_kind": args.noise_starts,
+            "batch": args.batch,
+            "seed": args.seed,
+            "episode_steps": preset.train.episode_steps,
+            "interval": "95% cluster bootstrap over buildings",
+            "noise": "translation error along each executed move; orientation error on every step",
+        },
+        "methods": {m: METHODS[m].description for m in args.methods},
+        "table1": table,
+        "noise": noise,
+        "timing": {
+            "wall_s": wall_s,
+            "workers": args.workers,
+            "threads_per_worker": args.threads,
+            "cpu_ms_per_robot_step": {m: 1000 * cpu[m] / max(steps[m], 1) for m in args.methods},
+        },
+    }, _samples(results, args)
+
+
+def _samples(results: list[dict[str, Any]], args: SuiteArgs) -> dict[str, Any]:
+    """Maps for the figures: the first start of each kind for every method, and the worst episodes of ours."""
+    samples: dict[str, Any] = {"first": {}, "worst_ours": []}
+    for kind in START_KINDS:
+        for method in args.methods:
+            part = next(
+                (r for r in results if r["job"] == Job(method, kind, "none", 0, r["job"].overrides, True)), None
+            )
+            if part is not None:
+                samples["first"].setdefault(kind, {})[method] = _episode_sample(part, 0)
+        ours = [r for r in results if (r["job"].method, r["job"].kind, r["job"].noise) == ("ours", kind, "none")]
+        flat = [(float(r["score"][i, -1]), r, i) for r in ours for i in range(len(r["score"]))]
+        for _, part, i in sorted(flat, key=lambda item: item[0])[:2]:
+            samples["worst_ours"].append({"kind": kind, **_episode_sample(part, i)})
+    return samples
+
+
+def _episode_sample(part: dict[str, Any], i: int) -> dict[str, Any]:
+    return {
+        "building_seed": int(part["building_seed"][i]),
+        "score_m2": float(part["score"][i, -1]),
+        "bem": part["bem"][i],
+        "truth": part["truth"][i],
+        "odom_poses": part["odom_poses"][i],
+    }
+
+
+def provenance(args: SuiteArgs, preset: Preset, checkpoint: str | None) -> dict[str, Any]:
+    """Where the numbers come from: commit, checkpoint hash, preset fingerprint, command, machine, date."""
+
+    def git(*cmd: str) -> str | None:
+        try:
+            return subprocess.run(
+                ["git", *cmd], capture_output=True, text=True, check=True, cwd=Path(__file__).parent
+            ).stdout.strip()
+        except (OSError, subprocess.CalledProcessError):
+            return None
+
+    digest = hashlib.sha256(Path(checkpoint).read_bytes()).hexdigest() if checkpoint else None
+    fingerprint = json.dumps(preset_fingerprint(preset), sort_keys=True, default=list)
+    return {
+        "git_commit": git("rev-parse", "HEAD"),
+        "git_dirty": bool(git("status", "--porcelain", "--untracked-files=no")),
+        "checkpoint": checkpoint,
+        "checkpoint_sha256": digest,
+        "preset": preset.name,
+        "preset_sha256": hashlib.sha256(fingerprint.encode()).hexdigest(),
+        "overrides": args.overrides,
+        "command": " ".join([Path(sys.argv[0]).name, *sys.argv[1:]]),
+        "machine": {**capability(), "hostname": platform.node()},
+        "date": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
+    }
+
+
+def write_json_atomically(payload: dict[str, Any], path: Path) -> None:
+    """Write ``payload`` so that a killed run leaves the previous file or none, never half of one."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    try:
+        tmp.write_text(json.dumps(payload, indent=1, default=_json_default))
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
+
+
+def _json_default(value: Any) -> Any:
+    if isinstance(value, np.generic):
+        return value.item()
+    raise TypeError(f"not JSON serialisable: {type(value).__name__}")
+
+
+# --- command line --------------------------------------------------------------------------------------------
+
+
+def _parse_override(text: str) -> tuple[str, object]:
+    key, sep, value = text.partition("=")
+    if not sep or not key:
+        raise argparse.ArgumentTypeError(f"an override is section.field=value, not {text!r}")
+    parsed: object = value
+    with contextlib.suppress(json.JSONDecodeError):
+        parsed = json.loads(value)
+    return key, parsed
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The explore-evaluate command line."""
+    parser = argparse.ArgumentParser(prog="explore-evaluate", description=__doc__.split("\n\n")[0])
+    parser.add_argument("--preset", default="lite")
+    parser.add_argument("--checkpoint", default="shipped", help="'shipped' (default), a file, or 'none' (untrained)")
+    parser.add_argument(
+        "--methods",
+        nargs="+",
+        default=list(TABLE1_METHODS),
+        choices=list(METHODS),
+        metavar="METHOD",
+        help=f"any of {', '.join(METHODS)} (default: all)",
+    )
+    parser.add_argument("--split", default="test", choices=["train", "val", "test"])
+    parser.add_argument("--starts", type=int, default=200, help="episodes per start kind (Table 1)")
+    parser.add_argument("--buildings", type=int, default=20, help="buildings of the split the starts are drawn in")
+    parser.add_argument("--batch", type=int, default=25, help="robots simulated at once")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument(
+        "--override",
+        action="append",
+        default=[],
+        type=_parse_override,
+        metavar="SECTION.FIELD=VALUE",
+        help="preset override for every method, e.g. camera.pixel_noise_std=8 (repeatable)",
+    )
+    parser.add_argument(
+        "--noise-tables",
+        action=argparse.BooleanOptionalAction,
+        default=True,
+        help="also the paper's odometry-noise tables for ours, frontier and random",
+    )
+    parser.add_argument("--noise-starts", type=int, default=100, help="episodes per start kind per noise row")
+    parser.add_argument("--workers", type=int, default=max(1, (os.cpu_count() or 1)), help="processes")
+    parser.add_argument("--threads", type=int, default=1, help="torch threads per process")
+    parser.add_argument("--out", type=Path, default=Path("out/eval"), help="JSON, tables and figures go here")
+    parser.add_argument("--no-progress", action="store_true")
+    return parser
 
 
 def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(prog="explore-evaluate", description=__doc__.split("\n\n")[0])
-    parser.add_argument("--preset", default="lite")
-    parser.add_argument("--checkpoint", default=None, help="trained checkpoint; omit for the untrained agent")
-    parser.add_argument("--starts", type=int, default=100, help="episodes per start kind")
-    parser.add_argument("--batch", type=int, default=25, help="robots simulated at once")
-    parser.add_argument("--buildings", type=int, default=10, help="test buildings to start in")
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--greedy", action="store_true", help="most likely action instead of sampling")
-    parser.add_argument("--methods", nargs="+", default=["policy", "random"], choices=["policy", "random"])
-    parser.add_argument("--json", type=Path, default=None, help="also write the results here")
-    parser.add_argument("--threads", type=int, default=2)
-    args = parser.parse_args(argv)
-    torch.set_num_threads(args.threads)
-    started = time.perf_counter()
+    """explore-evaluate entry point."""
+    parser = build_parser()
+    ns = parser.parse_args(argv)
+    for name in ("starts", "buildings", "batch", "noise_starts", "workers", "threads"):
+        if getattr(ns, name) < 1:
+            parser.error(f"--{name.replace('_', '-')} must be at least 1")
+    args = SuiteArgs(
+        preset=ns.preset,
+        checkpoint=ns.checkpoint,
+        methods=tuple(dict.fromkeys(ns.methods)),
+        split=ns.split,
+        starts=ns.starts,
+        buildings=ns.buildings,
+        batch=ns.batch,
+        seed=ns.seed,
+        overrides=dict(ns.override),
+        noise_tables=ns.noise_tables,
+        noise_starts=ns.noise_starts,
+        workers=ns.workers,
+        threads=ns.threads,
+        progress=not ns.no_progress,
+    )
     try:
-        results = evaluate(
-            args.preset,
-            args.checkpoint,
-            args.starts,
-            args.batch,
-            args.buildings,
-            args.seed,
-            tuple(args.methods),
-            args.greedy,
-        )
-    except CheckpointError as error:
-        sys.exit(f"explore-evaluate: {error}")
-    print(format_table(results))
-    print(f"({args.starts} starts per kind on {args.buildings} test buildings, {time.perf_counter() - started:.0f} s)")
-    if args.json:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        payload = {"args": {k: str(v) for k, v in vars(args).items()}, "results": results}
-        args.json.write_text(json.dumps(payload, indent=2))
+        with_overrides(get_preset(args.preset), args.overrides)
+        payload, samples = run_suite(args)
+    except (CheckpointError, ValueError, TypeError) as error:
+        print(f"explore-evaluate: error: {error}", file=sys.stderr)
+        sys.exit(2)
+    from semantic_exploration.evaluation.report import write_report
+
+    json_path = ns.out / "evaluation.json"
+    write_json_atomically(payload, json_path)
+    write_report(payload, samples, ns.out)
+    print((ns.out / "tables.md").read_text())
+    print(f"wrote {json_path}, {ns.out / 'tables.md'} and figures in {ns.out} ({payload['timing']['wall_s']:.0f} s)")
 
 
 if __name__ == "__main__":

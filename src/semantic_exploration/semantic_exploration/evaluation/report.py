@@ -1,0 +1,278 @@
+"""Markdown tables and matplotlib figures from an evaluation JSON (explore-evaluate writes both).
+
+``python -m semantic_exploration.evaluation.report out/eval/evaluation.json --readme README.md`` regenerates the
+tables from the JSON and replaces the README's block between ``<!-- evaluation:begin -->`` and
+``<!-- evaluation:end -->``, so the README's figures always come from a run's JSON.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+KIND_NAMES = {"room": "rooms", "corridor": "corridors"}
+PAPER_TABLE1 = {
+    "random": (57.34, 102.80),
+    "rgb-lstm": (102.55, 118.51),
+    "depth-lstm-8m": (137.40, 161.17),
+    "ours": (153.49, 179.27),
+    "depth-lstm": (178.85, 197.85),
+}
+"""The paper's Table 1 (m^2 on S3DIS, rooms / corridors; its Random uses ground-truth maps). Its m^2 are not
+comparable with ours (other buildings, other sizes), its ratios to Random are."""
+
+
+def _cell(entry: dict[str, Any], key: str = "score_m2", digits: int = 1) -> str:
+    value = entry[key]
+    return f"{value['mean']:.{digits}f} [{value['low']:.{digits}f}, {value['high']:.{digits}f}]"
+
+
+def table1_markdown(payload: dict[str, Any]) -> str:
+    """Table 1: score, %Cov and the paired difference to ours, rooms and corridors."""
+    protocol = payload["protocol"]
+    lines = [
+        "| Method | rooms: score m² | rooms: %Cov | rooms: − ours m² | corridors: score m² | corridors: %Cov "
+        "| corridors: − ours m² |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for method, by_kind in payload["table1"].items():
+        cells = []
+        for kind in ("room", "corridor"):
+            entry = by_kind[kind]
+            diff = _cell(entry, "difference_vs_ours_m2") if "difference_vs_ours_m2" in entry else "—"
+            cells += [_cell(entry), _cell(entry, "coverage_pct"), diff]
+        lines.append(f"| {method} | " + " | ".join(cells) + " |")
+    ratio_lines = [
+        "",
+        "| Method | × Random, rooms | × Random, corridors | paper: × Random, rooms / corridors "
+        "| collisions, rooms | collisions, corridors |",
+        "|---|---|---|---|---|---|",
+    ]
+    for method, by_kind in payload["table1"].items():
+        ratios = [
+            (_cell(by_kind[k], "ratio_vs_random", 2) if "ratio_vs_random" in by_kind[k] else "1")
+            for k in ("room", "corridor")
+        ]
+        paper = PAPER_TABLE1.get(method)
+        base = PAPER_TABLE1["random"]
+        paper_cell = f"{paper[0] / base[0]:.2f} / {paper[1] / base[1]:.2f}" if paper else "—"
+        collisions = [_cell(by_kind[k], "collisions") for k in ("room", "corridor")]
+        ratio_lines.append(f"| {method} | " + " | ".join([*ratios, paper_cell, *collisions]) + " |")
+    note = (
+        f"\n{protocol['starts_per_kind']} starts per kind over {protocol['buildings']} `{protocol['split']}` "
+        f"buildings, {protocol['episode_steps']} steps; mean [{protocol['interval']}]."
+    )
+    return "\n".join(lines + ratio_lines) + note
+
+
+def noise_markdown(payload: dict[str, Any]) -> str:
+    """The noise tables: score per method and start kind under each odometry-noise row."""
+    if not payload.get("noise"):
+        return ""
+    methods = [m for m in next(iter(payload["noise"].values())) if m != "setting"]
+    header = (
+        "| Odometry noise (mean/std per step) | "
+        + " | ".join(f"{m}, {KIND_NAMES[k]}" for m in methods for k in ("room", "corridor"))
+        + " |"
+    )
+    lines = [header, "|---|" + "---|" * (2 * len(methods))]
+    table1 = payload["table1"]
+    lines.append(
+        "| none | "
+        + " | ".join(_cell(table1[m][k]) for m in methods for k in ("room", "corridor") if m in table1)
+        + " |"
+    )
+    for name, row in payload["noise"].items():
+        lines.append(
+            f"| {name} | " + " | ".join(_cell(row[m][k]) for m in methods for k in ("room", "corridor")) + " |"
+        )
+    protocol = payload["protocol"]
+    return "\n".join(lines) + (
+        f"\n\n{protocol['noise_starts_per_kind']} starts per kind per row (the same starts "
+        f"for every method; the 'none' row is Table 1's); {protocol['noise']}."
+    )
+
+
+def write_report(payload: dict[str, Any], samples: dict[str, Any] | None, out: Path) -> None:
+    """tables.md, curves.png and (with samples) maps.png and worst.png in ``out``."""
+    out.mkdir(parents=True, exist_ok=True)
+    text = ["## Table 1", "", table1_markdown(payload)]
+    noise = noise_markdown(payload)
+    if noise:
+        text += ["", "## Odometry noise", "", noise]
+    (out / "tables.md").write_text("\n".join(text) + "\n")
+    plot_curves(payload, out / "curves.png")
+    if samples:
+        plot_maps(samples, payload, out / "maps.png", out / "worst.png")
+
+
+def plot_curves(payload: dict[str, Any], path: Path) -> None:
+    """Score and %Cov against steps, per method and start kind, with their interval bands."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(2, 2, figsize=(11, 7), sharex=True)
+    for col, kind in enumerate(("room", "corridor")):
+        for row, (key, label) in enumerate((("score_m2", "score (m²)"), ("coverage_pct", "%Cov"))):
+            ax = axes[row, col]
+            for method, by_kind in payload["table1"].items():
+                band = by_kind[kind]["curves"][key]
+                steps = np.arange(len(band["mean"]))
+                (line,) = ax.plot(steps, band["mean"], label=method)
+                ax.fill_between(steps, band["low"], band["high"], color=line.get_color(), alpha=0.2)
+            ax.set_title(f"start in {KIND_NAMES[kind]}")
+            ax.set_ylabel(label)
+            ax.grid(alpha=0.3)
+    for ax in axes[1]:
+        ax.set_xlabel("step")
+    axes[0, 0].legend(loc="upper left", fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def _map_image(sample: dict[str, Any], size: int) -> tuple[np.ndarray, np.ndarray]:
+    bem = np.unpackbits(sample["bem"], axis=-1, count=size).astype(bool)
+    truth = np.unpackbits(sample["truth"], axis=-1, count=size).astype(bool)
+    image = np.ones((size, size, 3))
+    image[truth] = (0.82, 0.82, 0.82)
+    image[bem & truth] = (0.2, 0.7, 0.3)
+    image[bem & ~truth] = (0.9, 0.2, 0.2)
+    return image, bem | truth
+
+
+def plot_maps(samples: dict[str, Any], payload: dict[str, Any], maps_path: Path, worst_path: Path) -> None:
+    """Fig. 3-like grid (same start for every method) and the worst episodes of ours (the paper's Fig. 4)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from semantic_exploration.config import get_preset
+
+    map_cfg = get_preset(payload["provenance"]["preset"]).map
+    size, cell = map_cfg.size_cells, map_cfg.cell_m
+    centre = (size - 1) / 2
+
+    def draw(ax: Any, sample: dict[str, Any], title: str, extent: tuple[int, int, int, int] | None = None) -> None:
+        image, known = _map_image(sample, size)
+        poses = np.asarray(sample["odom_poses"])
+        cols, rows = poses[:, 0] / cell + centre, poses[:, 1] / cell + centre
+        if extent is None:
+            r, c = np.nonzero(known)
+            extent = (
+                min(r.min(), rows.min()) - 5,
+                max(r.max(), rows.max()) + 5,
+                min(c.min(), cols.min()) - 5,
+                max(c.max(), cols.max()) + 5,
+            )
+        ax.imshow(image, origin="lower")
+        ax.plot(cols, rows, color="tab:blue", lw=1)
+        ax.plot(cols[0], rows[0], "o", color="gold", ms=5)
+        ax.set_xlim(extent[2], extent[3])
+        ax.set_ylim(extent[0], extent[1])
+        ax.set_title(title, fontsize=8)
+        ax.set_xticks([])
+        ax.set_yticks([])
+
+    first = samples["first"]
+    methods = list(payload["table1"])
+    fig, axes = plt.subplots(len(first), len(methods), figsize=(2.6 * len(methods), 2.8 * len(first)), squeeze=False)
+    for row, kind in enumerate(first):
+        truths = [np.unpackbits(first[kind][m]["truth"], axis=-1, count=size).astype(bool) for m in first[kind]]
+        r, c = np.nonzero(
+            np.any(truths, axis=0)
+            | np.any(
+                [np.unpackbits(first[kind][m]["bem"], axis=-1, count=size).astype(bool) for m in first[kind]], axis=0
+            )
+        )
+        extent = (r.min() - 5, r.max() + 5, c.min() - 5, c.max() + 5) if len(r) else None
+        for col, method in enumerate(methods):
+            ax = axes[row, col]
+            if method in first[kind]:
+                sample = first[kind][method]
+                draw(ax, sample, f"{method}, {KIND_NAMES[kind]}: {sample['score_m2']:.1f} m²", extent)
+            else:
+                ax.axis("off")
+    fig.tight_layout()
+    fig.savefig(maps_path, dpi=110)
+    plt.close(fig)
+    worst = samples["worst_ours"]
+    if worst:
+        fig, axes = plt.subplots(1, len(worst), figsize=(3 * len(worst), 3.2), squeeze=False)
+        for ax, sample in zip(axes[0], worst, strict=True):
+            draw(ax, sample, f"ours, {KIND_NAMES[sample['kind']]}: {sample['score_m2']:.1f} m²")
+        fig.tight_layout()
+        fig.savefig(worst_path, dpi=110)
+        plt.close(fig)
+
+
+BEGIN, END = "<!-- evaluation:begin -->", "<!-- evaluation:end -->"
+
+
+def readme_block(payload: dict[str, Any], figures: str) -> str:
+    """The README's evaluation block: provenance line, Table 1, noise tables, figures."""
+    prov = payload["provenance"]
+    machine = prov["machine"]
+    head = (
+        f"Generated from `{figures}/evaluation.json` by `python -m semantic_exploration.evaluation.report`; "
+        f"made by `{prov['command']}` at commit `{(prov['git_commit'] or '?')[:10]}` on {prov['date'][:10]} "
+        f"({machine['cpu']}, {machine['cores']} cores, torch {machine['torch']}, "
+        f"{payload['timing']['wall_s'] / 60:.0f} min with {payload['timing']['workers']} processes; "
+        f"checkpoint sha256 `{(prov['checkpoint_sha256'] or 'none')[:12]}`)."
+    )
+    parts = [BEGIN, head, "", table1_markdown(payload)]
+    noise = noise_markdown(payload)
+    if noise:
+        parts += ["", noise]
+    parts += [
+        "",
+        f"![score and %Cov curves]({figures}/curves.png)",
+        "",
+        f"![final maps from the same start]({figures}/maps.png)",
+        "",
+        f"![worst episodes of ours]({figures}/worst.png)",
+        END,
+    ]
+    return "\n".join(parts)
+
+
+def update_readme(readme: Path, payload: dict[str, Any], figures: str) -> None:
+    """Replace the block between the markers in ``readme``."""
+    text = readme.read_text()
+    if BEGIN not in text or END not in text:
+        raise ValueError(f"{readme} has no {BEGIN} ... {END} block")
+    before, rest = text.split(BEGIN, 1)
+    _, after = rest.split(END, 1)
+    readme.write_text(before + readme_block(payload, figures) + after)
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Regenerate tables (and the README block) from an evaluation JSON."""
+    parser = argparse.ArgumentParser(prog="python -m semantic_exploration.evaluation.report", description=__doc__)
+    parser.add_argument("json", type=Path)
+    parser.add_argument("--readme", type=Path, default=None)
+    parser.add_argument("--figures", default=None, help="path of the figures relative to the README")
+    args = parser.parse_args(argv)
+    try:
+        payload = json.loads(args.json.read_text())
+    except (OSError, json.JSONDecodeError) as error:
+        print(f"report: error: cannot read {args.json}: {error}", file=sys.stderr)
+        sys.exit(2)
+    (args.json.parent / "tables.md").write_text(
+        "## Table 1\n\n" + table1_markdown(payload) + "\n\n## Odometry noise\n\n" + noise_markdown(payload) + "\n"
+    )
+    plot_curves(payload, args.json.parent / "curves.png")
+    if args.readme:
+        update_readme(args.readme, payload, args.figures or str(args.json.parent))
+
+
+if __name__ == "__main__":
+    main()
