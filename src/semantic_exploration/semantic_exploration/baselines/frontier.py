@@ -15,22 +15,26 @@ smaller than ``min_frontier_size_m`` are dropped; each costs ``potential_scale *
 (distance from the robot to the group's nearest cell and the group's size, both in metres; explore_lite multiplies
 its distance once more by the map resolution, which we do not). The cheapest group that is not blacklisted is the
 goal, its centroid the target point. A goal is blacklisted when the distance to it has not shrunk for
-``progress_timeout_steps`` steps (explore_lite's ``progress_timeout``), when no view pose of it is reachable, and
-when it has been reached.
+``progress_timeout_steps`` steps (explore_lite's ``progress_timeout``), when it cannot be approached, and when it
+has been reached; with no goal left the blacklist is cleared.
 
 Where explore_lite hands a goal to Nav2 (continuous motion, a costmap with inflation), this robot has six
-discrete actions, so the planner is a shortest path over its own action lattice: positions ``step_m`` apart along
-the robot's current axes (all four translations are single actions, so position and heading decouple), a move
+discrete actions, so the planner is a shortest path over its own action lattice: positions ``step_m`` apart on the
+map's axes through the robot (all four translations are single actions, so position and heading decouple), a move
 allowed when the robot's disk swept along it stays ``radius`` clear of occupied cells, and through unknown cells
-only when ``allow_unknown`` (Nav2's default, at ``unknown_cost`` per move). The goal is the reachable lattice
-position between ``view_min_m`` and ``view_max_m`` from the target with the cheapest path, reached facing the
-target (the camera must see the frontier to map it; explore_lite's robot maps with a 360 degree laser and needs no
-final heading). The plan is recomputed at every step (explore_lite replans at ``planner_frequency``). With no
-frontier left explore_lite stops; here the robot turns in place, which is all it can do that may still map.
+only when ``allow_unknown`` (Nav2's default, at ``unknown_cost`` per move). As in explore_lite the robot is sent to
+the target itself (the reachable lattice position nearest it). With ``face_travel`` it turns to face each move
+before making it, as a differential-drive base on a Nav2 path does, so its forward camera sees where it goes
+(explore_lite's robot maps with a 360 degree laser). The camera sees the floor only from about 0.5 m, so unknown
+cells next to the trail (``blind_zone_m``) are no frontier; small enclosed unknown patches (``hole_max_m2``) are
+holes of an uncertain segmentation, not frontiers. The plan is recomputed at every step (explore_lite replans at
+``planner_frequency``). With no frontier left explore_lite stops; here the robot turns in place and retries its
+blacklisted goals.
 
-Parameters default to m-explore-ros2's shipped ``params.yaml`` (potential_scale 3.0, gain_scale 1.0,
-min_frontier_size 0.75 m, progress_timeout 30 s); explore_lite's own documented defaults are potential_scale
-1e-3, gain_scale 1.0, min_frontier_size 0.5 m. 30 s of a base moving 40 cm at 0.2 m/s (or turning 90 deg at
+Parameters default to explore_lite's documented defaults (potential_scale 1e-3, gain_scale 1.0,
+min_frontier_size 0.5 m, progress_timeout 30 s), chosen over m-explore-ros2's shipped ``params.yaml``
+(potential_scale 3.0, min_frontier_size 0.75 m) on the validation buildings (8 starts per kind, lite, our
+segmenter: 27.5 / 33.4 against 27.1 / 31.8 m^2 from rooms / corridors). 30 s of a base moving 40 cm at 0.2 m/s (or turning 90 deg at
 0.8 rad/s) with its stops is about 10 actions.
 """
 
@@ -51,12 +55,14 @@ from semantic_exploration.config import CameraConfig, MapConfig, RobotConfig
 class FrontierConfig:
     """Parameters of the frontier explorer (names after explore_lite where it has one)."""
 
-    potential_scale: float = 3.0
-    """Weight of the distance to a frontier in its cost (explore_lite potential_scale; m-explore-ros2 ships 3.0)."""
+    potential_scale: float = 1e-3
+    """Weight of the distance to a frontier in its cost (explore_lite's potential_scale default; m-explore-ros2
+    ships 3.0, which scored lower on the validation buildings here)."""
     gain_scale: float = 1.0
     """Weight of a frontier's size in its cost (explore_lite gain_scale)."""
-    min_frontier_size_m: float = 0.75
-    """Frontiers smaller than this are ignored (explore_lite min_frontier_size; m-explore-ros2 ships 0.75 m)."""
+    min_frontier_size_m: float = 0.5
+    """Frontiers smaller than this are ignored (explore_lite's min_frontier_size default; m-explore-ros2 ships
+    0.75 m)."""
     progress_timeout_steps: int = 10
     """A goal whose distance has not shrunk for this many steps is blacklisted (explore_lite progress_timeout 30 s)."""
     travel_point: str = "middle"
@@ -70,10 +76,17 @@ class FrontierConfig:
     """Plan through unknown cells (Nav2's allow_unknown default); occupied cells are never entered."""
     unknown_cost: float = 3.0
     """Path cost of a move that crosses unknown cells (a move over known free cells costs 1)."""
-    view_min_m: float = 0.6
-    """Closest view pose to a target: the level camera sees the floor from about 0.5 m."""
-    view_max_m: float = 2.0
-    """Farthest view pose from a target."""
+    goal_tolerance_m: float = 0.45
+    """A goal is reached when the robot stands this close to its target (a bit more than one 40 cm step)."""
+    face_travel: bool = True
+    """Before a sideways or backward move that enters cells not known free, turn to face it, so the forward camera
+    sees where the robot goes (a laser robot sees all around; over known free cells the move is made directly)."""
+    boundary_min_pixels: int = 2
+    """A column's boundary counts only where at least this many non-floor pixels sit above its floor run (single
+    misclassified pixels on the floor are segmentation noise, not obstacles)."""
+    hole_max_m2: float = 1.0
+    """Unknown areas enclosed by known cells and smaller than this are holes in the map, not frontiers (an
+    uncertain patch of floor inside a mapped room; explore_lite's costmap smooths such patches over)."""
     boundary_samples: int = 4
     """Boundary points per image column (the wall is marked between the columns' ground points too)."""
     margin_m: float = 2.0
@@ -158,7 +171,12 @@ class FrontierExplorer:
         not_floor = ~floor[:, columns]  # [H, N]
         # Lowest non-floor pixel row per column (-1: floor all the way up).
         lowest = np.where(not_floor.any(axis=0), height - 1 - np.argmax(not_floor[::-1], axis=0), -1)
-        has_edge = lowest >= 0
+        # ... that starts a run of at least boundary_min_pixels non-floor pixels (pixels above the image count).
+        run = self.config.boundary_min_pixels
+        padded = np.concatenate([np.ones((run, not_floor.shape[1]), bool), not_floor])
+        rows = lowest[None, :] + run - np.arange(run)[:, None]  # padded rows of lowest, lowest-1, ...
+        solid = padded[rows.clip(0, None), np.arange(not_floor.shape[1])[None, :]].all(axis=0)
+        has_edge = (lowest >= 0) & solid
         v_edge = lowest + 0.5  # the edge between that pixel and the floor pixel below it
         b = (v_edge - cam.cy) / cam.fy
         pitch = math.radians(cam.pitch_deg)
@@ -215,7 +233,10 @@ class FrontierExplorer:
         robot_rc = np.array(self._cells(np.array([pose[0]]), np.array([pose[1]]))).ravel() - np.array(origin)
         visited = state.visited[window]
         near_trail = within(visited, cfg.blind_zone_m, cell, strict=False)
-        groups = find_frontiers(free, occupied, robot_rc, cell, cfg.min_frontier_size_m, blind=near_trail)
+        holes = enclosed_unknown(free | occupied | (near_trail if near_trail is not None else False),
+                                 cfg.hole_max_m2 / cell**2)
+        groups = find_frontiers(free, occupied, robot_rc, cell, cfg.min_frontier_size_m,
+                                blind=near_trail if near_trail is not None else None, holes=holes)
         lattice = _Lattice(free, occupied, robot_rc, pose, self.map_cfg, self.robot, cfg)
         lattice.set_origin(origin)
         ordered = sorted(groups, key=lambda g: cfg.potential_scale * g.distance_m - cfg.gain_scale * g.size_m)
@@ -237,12 +258,15 @@ class FrontierExplorer:
                 state.goal, state.goal_distance = None, math.inf
                 continue
             step = lattice.first_step(target)
-            if step is None:  # no reachable view pose, or reached and facing it: this goal is done
+            if step is None:  # reached, or it cannot be approached: this goal is done
                 state.blacklist.append(target)
                 state.goal, state.goal_distance = None, math.inf
                 continue
             action, path = step
             return Plan(int(action), target, path, len(groups))
+        # No frontier left (explore_lite would stop here): turn to look around, and let blacklisted goals be tried
+        # again, since a frontier the segmentation did not map from one view may map from another.
+        state.blacklist.clear()
         return Plan(int(Action.TURN_LEFT), None, np.asarray(pose[None, :2]), len(groups))
 
 
@@ -269,16 +293,29 @@ class FrontierGroup:
         return float(nearest[0]), float(nearest[1])
 
 
+def enclosed_unknown(known: np.ndarray, max_cells: float) -> np.ndarray:
+    """bool mask of the unknown areas (4-connected) that do not reach the grid's border and have fewer than
+    ``max_cells`` cells."""
+    count, labels, stats, _ = cv2.connectedComponentsWithStats((~known).astype(np.uint8), connectivity=4)
+    if count <= 1:
+        return np.zeros_like(known)
+    x, y, w, h, area = (stats[:, i] for i in range(5))
+    inner = (x > 0) & (y > 0) & (x + w < known.shape[1]) & (y + h < known.shape[0]) & (area < max_cells)
+    inner[0] = False
+    return inner[labels]
+
+
 _CROSS = np.array([[0, 1, 0], [1, 1, 1], [0, 1, 0]], np.uint8)
 
 
 def find_frontiers(
     free: np.ndarray, occupied: np.ndarray, robot_rc: np.ndarray, cell_m: float, min_size_m: float,
-    blind: np.ndarray | None = None,
+    blind: np.ndarray | None = None, holes: np.ndarray | None = None,
 ) -> list[FrontierGroup]:
     """Frontier groups of a three-state grid: unknown cells 4-adjacent to the free area 4-connected to the robot
     (its nearest free cell where it stands on none), grouped 8-connected, at least ``min_size_m`` long. Unknown
-    cells of ``blind`` (the camera's blind zone along the trail) connect free areas but are no frontier cells."""
+    cells of ``blind`` (the camera's blind zone along the trail) connect free areas but are no frontier cells, and
+    neither are cells of ``holes``."""
     blind = np.zeros_like(free) if blind is None else blind & ~occupied
     count, labels = cv2.connectedComponents((free | blind).astype(np.uint8), connectivity=4)
     if count <= 1:
@@ -292,6 +329,8 @@ def find_frontiers(
         nearest = int(np.argmin((rows - r) ** 2 + (cols - c) ** 2))
         component = labels == labels[rows[nearest], cols[nearest]]
     unknown = ~free & ~occupied & ~blind
+    if holes is not None:
+        unknown &= ~holes
     frontier = unknown & cv2.dilate(component.astype(np.uint8), _CROSS).astype(bool)
     groups, groups_map = cv2.connectedComponents(frontier.astype(np.uint8), connectivity=8)
     groups -= 1  # label 0 is the background
@@ -426,6 +465,7 @@ class _Lattice:
         self._centre = centre
         self._cell = cell
         self.grid_r, self.grid_c = grid_r.ravel(), grid_c.ravel()
+        self.uncertain = uncertain
 
     def set_origin(self, origin: tuple[int, int]) -> None:
         """The window's first map cell, so lattice cells convert to odom coordinates."""
@@ -433,16 +473,19 @@ class _Lattice:
         self.y = (self.grid_r + origin[0] - self._centre) * self._cell
 
     def first_step(self, target: tuple[float, float]) -> tuple[int, np.ndarray] | None:
-        """(action, path) towards the cheapest reachable view pose of ``target``; None when none is reachable
-        or the robot already stands on one facing the target."""
+        """(action, path) towards the reachable lattice position nearest ``target`` (explore_lite sends the robot to
+        the frontier itself); None when no position is reachable or the robot already stands within the goal
+        tolerance of it."""
         cfg = self.cfg
         distance = np.hypot(self.x - target[0], self.y - target[1])
-        candidates = np.isfinite(self.cost) & (distance >= cfg.view_min_m) & (distance <= cfg.view_max_m)
-        if not candidates.any():
+        reachable = np.isfinite(self.cost)
+        if not reachable.any():
             return None
-        preferred = 0.5 * (cfg.view_min_m + cfg.view_max_m)
-        score = np.where(candidates, self.cost + 0.1 * np.abs(distance - preferred), np.inf)
-        goal = int(np.argmin(score))
+        goal = int(np.argmin(np.where(reachable, distance + 1e-3 * self.cost, np.inf)))
+        if goal == self.start_index and distance[goal] <= cfg.goal_tolerance_m:
+            return None
+        if goal == self.start_index:
+            return None  # the nearest reachable position is where the robot stands: the goal cannot be approached
         width = len(self.cols)
         offsets = {0: -width, 1: width, 2: -1, 3: 1}  # came_from codes: reached by a move of +row, -row, +col, -col
         path = [goal]
@@ -450,16 +493,21 @@ class _Lattice:
             path.append(path[-1] + offsets[int(self.came_from[path[-1]])])
         path.reverse()
         path_xy = np.stack([self.x[path], self.y[path]], axis=1)
-        if len(path) > 1:
-            dx, dy = path_xy[1] - path_xy[0]
-            yaw = self.pose[2]
-            forward = math.cos(yaw) * dx + math.sin(yaw) * dy
-            left = -math.sin(yaw) * dx + math.cos(yaw) * dy
-            if abs(forward) >= abs(left):
-                return int(Action.FORWARD if forward > 0 else Action.BACKWARD), path_xy
-            return int(Action.LEFT if left > 0 else Action.RIGHT), path_xy
-        bearing = math.atan2(target[1] - self.pose[1], target[0] - self.pose[0])
-        turn = math.remainder(bearing - self.pose[2], 2 * math.pi)
-        if abs(turn) <= math.pi / 4:
-            return None  # at a view pose, facing the target
-        return int(Action.TURN_LEFT if turn > 0 else Action.TURN_RIGHT), path_xy
+        dx, dy = path_xy[1] - path_xy[0]
+        yaw = self.pose[2]
+        turn = math.remainder(math.atan2(dy, dx) - yaw, 2 * math.pi)
+        if cfg.face_travel and abs(turn) > math.pi / 4 and self._enters_unknown(path[0], path[1]):
+            return int(Action.TURN_LEFT if turn > 0 else Action.TURN_RIGHT), path_xy
+        forward = math.cos(yaw) * dx + math.sin(yaw) * dy
+        left = -math.sin(yaw) * dx + math.cos(yaw) * dy
+        if abs(forward) >= abs(left):
+            return int(Action.FORWARD if forward > 0 else Action.BACKWARD), path_xy
+        return int(Action.LEFT if left > 0 else Action.RIGHT), path_xy
+
+    def _enters_unknown(self, source: int, target: int) -> bool:
+        """Whether the move between two neighbouring lattice nodes sweeps cells that are not known free."""
+        r0, c0, r1, c1 = self.grid_r[source], self.grid_c[source], self.grid_r[target], self.grid_c[target]
+        rows = np.linspace(r0, r1, self.stride + 1).round().astype(np.int64)[1:]
+        cols = np.linspace(c0, c1, self.stride + 1).round().astype(np.int64)[1:]
+        inside = (rows >= 0) & (rows < self.uncertain.shape[0]) & (cols >= 0) & (cols < self.uncertain.shape[1])
+        return bool((~inside).any() or self.uncertain[rows[inside], cols[inside]].any())

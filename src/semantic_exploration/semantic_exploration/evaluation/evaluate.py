@@ -103,7 +103,7 @@ class SuiteArgs:
     seed: int = 0
     overrides: dict[str, object] = field(default_factory=dict)
     noise_tables: bool = True
-    noise_starts: int = 100
+    noise_starts: int = 50
     workers: int = 1
     threads: int = 1
     progress: bool = True
@@ -462,7 +462,7 @@ def build_parser() -> argparse.ArgumentParser:
         default=True,
         help="also the paper's odometry-noise tables for ours, frontier and random",
     )
-    parser.add_argument("--noise-starts", type=int, default=100, help="episodes per start kind per noise row")
+    parser.add_argument("--noise-starts", type=int, default=50, help="episodes per start kind per noise row")
     parser.add_argument("--workers", type=int, default=max(1, (os.cpu_count() or 1)), help="processes")
     parser.add_argument("--threads", type=int, default=1, help="torch threads per process")
     parser.add_argument("--out", type=Path, default=Path("out/eval"), help="JSON, tables and figures go here")
