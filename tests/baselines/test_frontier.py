@@ -98,18 +98,20 @@ def test_goal_without_progress_is_blacklisted() -> None:
     explorer, bem, bumped = _open_floor_explorer()
     floor = np.ones((1, LITE.camera.height, LITE.camera.width), bool)
     pose = np.zeros((1, 3))
-    targets = []
+    targets, blacklisted, actions = [], [], []
     for _ in range(explorer.config.progress_timeout_steps + 3):
         explorer.act(bem, bumped, floor, pose)  # the robot never moves: no progress
         plan = explorer.last_plans[0]
         assert plan is not None
         targets.append(plan.target_xy)
-    blacklist = explorer._states[0].blacklist
-    assert blacklist, "the stalled goal was blacklisted"
-    first = targets.index(None) if None in targets else len(targets)
-    assert first > explorer.config.progress_timeout_steps, "the goal was kept until the timeout"
-    assert all(t is None or min(math.dist(t, b) for b in blacklist) >= explorer.config.blacklist_radius_m
-               for t in targets[first:]), "a blacklisted goal is never chosen again"
+        actions.append(plan.action)
+        blacklisted.append(list(explorer._states[0].blacklist))
+    timeout = explorer.config.progress_timeout_steps
+    assert all(t == targets[0] for t in targets[: timeout + 1]), "the goal is kept until the timeout"
+    assert targets[timeout + 1] != targets[0], "then it is given up"
+    # Its only frontier given up, the explorer turns and clears the blacklist to retry later.
+    assert targets[timeout + 1] is None and actions[timeout + 1] == Action.TURN_LEFT
+    assert blacklisted[timeout + 1] == []
 
 
 def test_boundary_points_of_a_level_camera() -> None:
