@@ -1,6 +1,6 @@
 """make bench: run every benchmark in turn; each writes its JSON under benchmarks/results/.
 
-Usage: python benchmarks/run_all.py [--quick] [--only render agent graph bag train]
+Usage: python benchmarks/run_all.py [--quick] [--only render agent graph bag train evaluation_speed]
 """
 
 from __future__ import annotations
@@ -11,7 +11,7 @@ import sys
 import time
 from pathlib import Path
 
-BENCHMARKS = ("render", "agent", "graph", "bag", "train")
+BENCHMARKS = ("render", "agent", "graph", "bag", "train", "evaluation_speed")
 
 
 def main() -> None:

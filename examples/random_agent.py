@@ -21,9 +21,9 @@ import torch
 
 import semantic_exploration  # noqa: F401  (registers SemanticExploration-v0)
 from semantic_exploration.agent import build_agent, select_actions
+from semantic_exploration.checkpoint import shipped_checkpoint
 from semantic_exploration.config import get_preset
 from semantic_exploration.gym.scoring import score_policy
-from semantic_exploration.training.checkpoint import shipped_checkpoint
 
 
 def random_policy(batch: int, seed: int) -> Callable[[object], np.ndarray]:

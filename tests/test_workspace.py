@@ -21,7 +21,7 @@ PYTHON_PACKAGES = ["semantic_exploration", *NODE_PACKAGES]
 MSG_DEPENDENCIES = {"std_msgs", "geometry_msgs", "nav_msgs", "sensor_msgs", "exploration_msgs"}
 CONSOLE_SCRIPTS = {
     "semantic_exploration": {
-        "explore-demo": "semantic_exploration.demo:main",
+        "explore-demo": "semantic_exploration.ros.demo:main",
         "explore-sim": "semantic_exploration.sim.cli:main",
         "explore-train": "semantic_exploration.training.a2c:main",
         "explore-pretrain-seg": "semantic_exploration.training.pretrain_seg:main",

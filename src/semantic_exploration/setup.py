@@ -26,7 +26,7 @@ setup(
     zip_safe=False,
     entry_points={
         "console_scripts": [
-            "explore-demo = semantic_exploration.demo:main",
+            "explore-demo = semantic_exploration.ros.demo:main",
             "explore-sim = semantic_exploration.sim.cli:main",
             "explore-train = semantic_exploration.training.a2c:main",
             "explore-pretrain-seg = semantic_exploration.training.pretrain_seg:main",

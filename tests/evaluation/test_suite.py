@@ -10,13 +10,13 @@ import pytest
 import torch
 
 from semantic_exploration.agent import build_agent
+from semantic_exploration.checkpoint import shipped_checkpoint
 from semantic_exploration.config import LITE
 from semantic_exploration.evaluation import evaluate
 from semantic_exploration.evaluation.methods import GROUND_TRUTH, METHODS, StepInputs
 from semantic_exploration.evaluation.rollout import run_method_episodes
 from semantic_exploration.sim.env import ExplorationVectorEnv
 from semantic_exploration.sim.score import score_odom_map
-from semantic_exploration.training.checkpoint import shipped_checkpoint
 
 STEPS = 12
 

@@ -9,11 +9,11 @@ import pytest
 import torch
 
 from semantic_exploration.agent import build_agent
+from semantic_exploration.checkpoint import shipped_checkpoint
 from semantic_exploration.evaluation.rollout import run_episodes, uniform_random_actions
 from semantic_exploration.gym.envs import build_preset
 from semantic_exploration.gym.scoring import ROUND_SEED_STRIDE, score_policy
 from semantic_exploration.sim.env import ExplorationVectorEnv
-from semantic_exploration.training.checkpoint import shipped_checkpoint
 
 SHORT = {"train.episode_steps": 10}
 

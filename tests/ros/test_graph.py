@@ -21,6 +21,7 @@ from mapper_node.node import MapperNode
 from sem_seg_node.node import SemSegNode
 from semantic_exploration.actions import action_from_twist
 from semantic_exploration.agent import build_agent
+from semantic_exploration.checkpoint import preset_fingerprint, save_checkpoint
 from semantic_exploration.config import LITE, with_overrides
 from semantic_exploration.evaluation.rollout import policy_actions, run_episodes
 from semantic_exploration.mapping.occupancy import decode_bem
@@ -28,7 +29,6 @@ from semantic_exploration.ros import convert, qos
 from semantic_exploration.ros.bag.player import Player
 from semantic_exploration.ros.bag.reader import BagReader
 from semantic_exploration.sim.env import ExplorationVectorEnv
-from semantic_exploration.training.checkpoint import preset_fingerprint, save_checkpoint
 
 OVERRIDES = {
     "camera.width": 32, "camera.height": 32, "map.size_cells": 321, "map.crop_cells": 33,

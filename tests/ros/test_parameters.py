@@ -12,9 +12,9 @@ from ros_harness import Harness
 from policy_node.node import PolicyNode
 from sem_seg_node.node import SemSegNode
 from semantic_exploration.agent import build_agent
+from semantic_exploration.checkpoint import CheckpointError, resolve_checkpoint, shipped_checkpoint
 from semantic_exploration.config import LITE
 from semantic_exploration.ros.launch import default_params_file
-from semantic_exploration.training.checkpoint import CheckpointError, resolve_checkpoint, shipped_checkpoint
 
 pytestmark = pytest.mark.ros
 

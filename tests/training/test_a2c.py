@@ -7,8 +7,8 @@ import pytest
 import torch
 
 from semantic_exploration.agent import build_agent
+from semantic_exploration.checkpoint import CheckpointError, load_agent_part, load_checkpoint, save_checkpoint
 from semantic_exploration.training.a2c import Args, n_step_returns, train
-from semantic_exploration.training.checkpoint import CheckpointError, load_agent_part, load_checkpoint, save_checkpoint
 from semantic_exploration.training.metrics import read_jsonl
 from semantic_exploration.training.pretrain_seg import preset_with_overrides
 

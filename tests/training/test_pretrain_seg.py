@@ -5,9 +5,9 @@ from pathlib import Path
 import torch
 
 from semantic_exploration.agent import ExplorationAgent
+from semantic_exploration.checkpoint import load_agent_part
 from semantic_exploration.perception import build_segmenter
 from semantic_exploration.sim.env import ExplorationVectorEnv
-from semantic_exploration.training.checkpoint import load_agent_part
 from semantic_exploration.training.metrics import read_jsonl
 from semantic_exploration.training.pretrain_seg import (
     PretrainArgs,

@@ -163,7 +163,7 @@ def build_agent(
 ) -> ExplorationAgent:
     """The agent with weights initialised from ``seed`` (so every process builds the same ones) or loaded
     from ``checkpoint``; in eval mode on ``device``."""
-    from semantic_exploration.training.checkpoint import load_agent_part
+    from semantic_exploration.checkpoint import load_agent_part
 
     agent = ExplorationAgent(preset, torch.Generator().manual_seed(seed))
     if checkpoint:

@@ -34,8 +34,8 @@ blacklisted goals.
 Parameters default to explore_lite's documented defaults (potential_scale 1e-3, gain_scale 1.0,
 min_frontier_size 0.5 m, progress_timeout 30 s), chosen over m-explore-ros2's shipped ``params.yaml``
 (potential_scale 3.0, min_frontier_size 0.75 m) on the validation buildings (8 starts per kind, lite, our
-segmenter: 27.5 / 33.4 against 27.1 / 31.8 m^2 from rooms / corridors). 30 s of a base moving 40 cm at 0.2 m/s (or turning 90 deg at
-0.8 rad/s) with its stops is about 10 actions.
+segmenter: 27.5 / 33.4 against 27.1 / 31.8 m^2 from rooms / corridors). 30 s of a base moving 40 cm at
+0.2 m/s (or turning 90 deg at 0.8 rad/s) with its stops is about 10 actions.
 """
 
 from __future__ import annotations

@@ -30,13 +30,13 @@ import numpy as np
 import torch
 
 from semantic_exploration.agent import build_agent
+from semantic_exploration.checkpoint import CheckpointError, preset_fingerprint, resolve_checkpoint
 from semantic_exploration.config import Preset, get_preset, with_overrides
 from semantic_exploration.evaluation.methods import METHODS, get_method
 from semantic_exploration.evaluation.rollout import MethodEpisodes, run_method_episodes
 from semantic_exploration.evaluation.statistics import curve_band, interval, ratio_interval
 from semantic_exploration.hardware import capability
 from semantic_exploration.sim.env import ExplorationVectorEnv
-from semantic_exploration.training.checkpoint import CheckpointError, preset_fingerprint, resolve_checkpoint
 
 START_KINDS = ("room", "corridor")
 TABLE1_METHODS = ("ours", "random", "random-seg", "frontier", "frontier-gt")

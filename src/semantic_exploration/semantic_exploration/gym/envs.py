@@ -60,12 +60,12 @@ from gymnasium.vector.utils import batch_space
 
 from semantic_exploration.actions import NUM_ACTIONS
 from semantic_exploration.agent import ExplorationAgent, build_agent
+from semantic_exploration.checkpoint import SHIPPED, load_agent_part, resolve_checkpoint
 from semantic_exploration.config import Preset, get_preset, with_overrides
 from semantic_exploration.mapping.maps import MapState
 from semantic_exploration.sim.building import SPLIT_SEEDS
 from semantic_exploration.sim.env import START_KINDS, ExplorationVectorEnv
 from semantic_exploration.training.a2c import Advance, Stepper
-from semantic_exploration.training.checkpoint import SHIPPED, load_agent_part, resolve_checkpoint
 from semantic_exploration.training.metrics import SectionTimer
 
 LEVELS = ("sensors", "maps")

@@ -17,9 +17,9 @@ from typing import Any
 import numpy as np
 from gymnasium.vector import AutoresetMode
 
+from semantic_exploration.checkpoint import SHIPPED
 from semantic_exploration.config import Preset
 from semantic_exploration.gym.envs import Observation, SemanticExplorationVectorEnv
-from semantic_exploration.training.checkpoint import SHIPPED
 
 START_KINDS = ("room", "corridor")
 """The evaluation's start kinds (the paper's Table 1 columns)."""

@@ -13,7 +13,7 @@ from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedE
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 
-from semantic_exploration.training.checkpoint import CheckpointError
+from semantic_exploration.checkpoint import CheckpointError
 
 
 def run_node(

@@ -14,8 +14,8 @@ from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 
 from semantic_exploration.agent import ExplorationAgent, build_agent
+from semantic_exploration.checkpoint import SHIPPED, UNTRAINED, CheckpointError, resolve_checkpoint
 from semantic_exploration.config import SECTIONS, Preset, field_docs, get_preset, with_overrides
-from semantic_exploration.training.checkpoint import SHIPPED, UNTRAINED, CheckpointError, resolve_checkpoint
 
 
 def declare(node: Node, name: str, default: object, description: str) -> object:

@@ -58,11 +58,7 @@ from torch.distributions import Categorical
 from torch.nn.functional import cross_entropy, mse_loss
 
 from semantic_exploration.agent import NO_ACTION, ExplorationAgent, MoveReport, build_agent, select_actions
-from semantic_exploration.config import SECTIONS
-from semantic_exploration.hardware import resolve_precision
-from semantic_exploration.mapping.maps import MapState
-from semantic_exploration.sim.env import ExplorationVectorEnv
-from semantic_exploration.training.checkpoint import (
+from semantic_exploration.checkpoint import (
     CheckpointError,
     check_preset,
     load_agent_part,
@@ -71,6 +67,10 @@ from semantic_exploration.training.checkpoint import (
     preset_fingerprint,
     save_checkpoint,
 )
+from semantic_exploration.config import SECTIONS
+from semantic_exploration.hardware import resolve_precision
+from semantic_exploration.mapping.maps import MapState
+from semantic_exploration.sim.env import ExplorationVectorEnv
 from semantic_exploration.training.distributed import (
     DistContext,
     average_float_buffers,

@@ -22,10 +22,10 @@ from torch import nn
 from torch.nn.functional import cross_entropy
 
 from semantic_exploration.actions import NUM_ACTIONS
+from semantic_exploration.checkpoint import preset_fingerprint, save_checkpoint
 from semantic_exploration.config import Preset, field_docs, get_preset, with_overrides
 from semantic_exploration.perception import FLOOR_CLASS, build_segmenter, predicted_classes, rgb_to_input
 from semantic_exploration.sim.env import ExplorationVectorEnv
-from semantic_exploration.training.checkpoint import preset_fingerprint, save_checkpoint
 from semantic_exploration.training.metrics import JsonlLog, ProgressBar
 
 ArgsT = TypeVar("ArgsT")

@@ -6,8 +6,7 @@ import pytest
 import torch
 from torch import nn
 
-from semantic_exploration.config import LITE, with_overrides
-from semantic_exploration.training.checkpoint import (
+from semantic_exploration.checkpoint import (
     CheckpointError,
     check_preset,
     load_checkpoint,
@@ -15,6 +14,7 @@ from semantic_exploration.training.checkpoint import (
     preset_fingerprint,
     save_checkpoint,
 )
+from semantic_exploration.config import LITE, with_overrides
 
 
 def payload(module: nn.Module) -> dict:

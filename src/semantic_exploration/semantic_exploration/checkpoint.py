@@ -1,0 +1,145 @@
+"""Checkpoints: atomic writes, ``weights_only`` loads, and errors that name what does not match.
+
+A checkpoint is a plain dict of tensors and primitives (no pickled code), so
+``torch.load(path, weights_only=True)`` opens it:
+``{"format", "preset", "model", "optimizer", "step", "rng", "extra"}``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import tempfile
+from pathlib import Path
+from typing import Any
+
+import torch
+from torch import nn
+
+from semantic_exploration.config import Preset
+
+FORMAT = "semantic_exploration/checkpoint-v1"
+
+
+class CheckpointError(RuntimeError):
+    """A checkpoint that cannot be used; the text says which file and what is wrong."""
+
+
+def preset_fingerprint(preset: Preset) -> dict[str, Any]:
+    """The preset as plain data, stored so a mismatched load is caught."""
+    return dataclasses.asdict(preset)
+
+
+def save_checkpoint(path: str | Path, payload: dict[str, Any]) -> None:
+    """Write ``payload`` to ``path`` atomically: a kill mid-write never leaves a broken file there."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as handle:
+            torch.save({"format": FORMAT, **payload}, handle)
+            handle.flush()
+            os.fsync(handle.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def load_checkpoint(path: str | Path, map_location: str | torch.device = "cpu") -> dict[str, Any]:
+    """Read a checkpoint with ``weights_only=True``; CheckpointError if unreadable or foreign."""
+    path = Path(path)
+    if not path.is_file():
+        raise CheckpointError(f"checkpoint {path} does not exist")
+    try:
+        payload = torch.load(path, map_location=map_location, weights_only=True)
+    except Exception as error:  # torch raises many kinds for a corrupt file
+        raise CheckpointError(f"checkpoint {path} is corrupt or not a torch file: {error}") from error
+    if not isinstance(payload, dict) or payload.get("format") != FORMAT:
+        found = payload.get("format") if isinstance(payload, dict) else type(payload).__name__
+        raise CheckpointError(f"checkpoint {path} has format {found!r}, expected {FORMAT!r}")
+    return payload
+
+
+def check_preset(payload: dict[str, Any], preset: Preset, path: str | Path, sections: tuple[str, ...]) -> None:
+    """Raise CheckpointError naming every field of ``sections`` where the checkpoint's preset differs."""
+    stored = payload.get("preset", {})
+    wanted = preset_fingerprint(preset)
+    mismatches = []
+    for section in sections:
+        for key, value in wanted[section].items():
+            have = stored.get(section, {}).get(key)
+            if isinstance(value, tuple):
+                have = tuple(have) if isinstance(have, (list, tuple)) else have
+            if have != value:
+                mismatches.append(f"{section}.{key}: checkpoint {have!r}, configured {value!r}")
+    if mismatches:
+        raise CheckpointError(f"checkpoint {path} was trained with another configuration: " + "; ".join(mismatches))
+
+
+def load_module_weights(module: nn.Module, payload: dict[str, Any], prefix: str, path: str | Path) -> None:
+    """Load the ``prefix.*`` entries of the checkpoint's model into ``module``, strictly."""
+    model = payload.get("model")
+    if not isinstance(model, dict):
+        raise CheckpointError(f"checkpoint {path} holds no model weights")
+    state = {key[len(prefix) + 1 :]: value for key, value in model.items() if key.startswith(prefix + ".")}
+    result = module.load_state_dict(state, strict=False)
+    problems = []
+    if result.missing_keys:
+        problems.append(f"missing {', '.join(result.missing_keys[:5])}")
+    if result.unexpected_keys:
+        problems.append(f"unexpected {', '.join(result.unexpected_keys[:5])}")
+    if problems:
+        raise CheckpointError(f"checkpoint {path} does not match the {prefix} network: " + "; ".join(problems))
+
+
+NETWORK_SECTIONS = ("camera", "map", "network")
+"""Preset sections a network's weights depend on; checked on every load."""
+
+
+def load_agent_part(module: nn.Module, path: str | Path, preset: Preset, prefix: str) -> dict[str, Any]:
+    """Load one part (``segmenter`` or ``policy``) of a trained agent from ``path`` into ``module``."""
+    payload = load_checkpoint(path)
+    check_preset(payload, preset, path, ("network",) if prefix == "segmenter" else NETWORK_SECTIONS)
+    try:
+        load_module_weights(module, payload, prefix, path)
+    except RuntimeError as error:
+        if isinstance(error, CheckpointError):
+            raise
+        raise CheckpointError(f"checkpoint {path}: {prefix} weights have the wrong shapes: {error}") from error
+    return payload
+
+
+SHIPPED = "shipped"
+"""Checkpoint setting that names the model shipped with the package for the preset (the default)."""
+UNTRAINED = "none"
+"""Checkpoint setting for networks initialised from the seed instead of trained weights."""
+
+
+def shipped_checkpoint(preset_name: str) -> Path | None:
+    """The trained checkpoint committed with the package for ``preset_name`` (``models/<name>.pt``), if any."""
+    from importlib import resources
+
+    path = Path(str(resources.files("semantic_exploration") / "models" / f"{preset_name}.pt"))
+    return path if path.is_file() else None
+
+
+def resolve_checkpoint(setting: str, preset_name: str) -> Path | None:
+    """The checkpoint file a ``checkpoint`` setting names: ``"shipped"`` (or empty) the shipped model of the
+    preset, ``"none"`` no file (untrained networks), anything else a path. CheckpointError if the preset ships
+    no model or the path is not a file."""
+    setting = setting.strip()
+    if setting.lower() == UNTRAINED:
+        return None
+    if setting in ("", SHIPPED):
+        path = shipped_checkpoint(preset_name)
+        if path is None:
+            raise CheckpointError(
+                f"no trained model is shipped for preset {preset_name!r}: set checkpoint to a file, "
+                f"or to {UNTRAINED!r} for untrained networks"
+            )
+        return path
+    path = Path(setting).expanduser()
+    if not path.is_file():
+        raise CheckpointError(f"checkpoint {path} does not exist")
+    return path
