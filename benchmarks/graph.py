@@ -219,10 +219,10 @@ def in_process_stage_ms(steps: int, seed: int, idle_s: float) -> dict[str, float
     import torch
 
     from semantic_exploration.agent import NO_ACTION, build_agent
+    from semantic_exploration.checkpoint import shipped_checkpoint
     from semantic_exploration.config import get_preset
     from semantic_exploration.evaluation.rollout import move_report
     from semantic_exploration.sim.env import ExplorationVectorEnv
-    from semantic_exploration.training.checkpoint import shipped_checkpoint
 
     torch.set_num_threads(1)
     preset = get_preset("lite")
@@ -258,10 +258,10 @@ def in_process_steps_per_s(steps: int, seed: int) -> dict[str, float]:
     import torch
 
     from semantic_exploration.agent import build_agent
+    from semantic_exploration.checkpoint import shipped_checkpoint
     from semantic_exploration.config import get_preset, with_overrides
     from semantic_exploration.evaluation.rollout import policy_actions, run_episodes
     from semantic_exploration.sim.env import ExplorationVectorEnv
-    from semantic_exploration.training.checkpoint import shipped_checkpoint
 
     torch.set_num_threads(1)  # as each node process does
     preset = with_overrides(get_preset("lite"), {"train.episode_steps": steps})
