@@ -67,3 +67,15 @@ def test_rclpy_only_in_ros_glue_and_nodes(path: Path) -> None:
         "semantic_exploration", "semantic_exploration", "ros")
     uses_ros = [m for m in _imports(path) if m.split(".")[0] in ("rclpy", "launch", "launch_ros")]
     assert allowed or not uses_ros, f"{relative} imports {uses_ros} outside ros/ and the node packages"
+
+
+def test_mapper_node_holds_no_network() -> None:
+    node = SRC / "mapper_node" / "mapper_node" / "node.py"
+    networks = ("semantic_exploration.agent", "semantic_exploration.perception", "semantic_exploration.policy",
+                "semantic_exploration.networks")
+    assert not [m for m in _imports(node) if m.startswith(networks)]
+    from semantic_exploration.config import LITE
+    from semantic_exploration.mapping.mapper import Mapper
+
+    mapper = Mapper(LITE)
+    assert not any(isinstance(value, __import__("torch").nn.Module) for value in vars(mapper).values())

@@ -12,7 +12,7 @@ from nav_msgs.msg import OccupancyGrid, Odometry, Path
 from rclpy.node import Node
 from sensor_msgs.msg import CameraInfo, Image
 
-from semantic_exploration.agent import NO_ACTION, MoveReport, build_agent
+from semantic_exploration.mapping.mapper import NO_ACTION, Mapper, MoveReport
 from semantic_exploration.mapping.occupancy import (
     crop_grid_geometry,
     crop_to_grid_rows,
@@ -32,8 +32,8 @@ class MapperNode(Node):
         super().__init__("mapper_node", **node_options)
         self.preset = declare_preset(self, ("camera", "robot", "map", "network"))
         self.device = declare_device(self)
-        self.agent = build_agent(self.preset, device=self.device)
-        self.maps = self.agent.init_maps(1, self.device)
+        self.mapper = Mapper(self.preset)  # the mapping stage only: no network lives in this node
+        self.maps = self.mapper.init_maps(1, self.device)
         self.trajectory = Path(header=convert.header(convert.stamp_of_ns(0), topics.ODOM_FRAME))
         self.last_outputs: list[tuple[object, OccupancyGrid]] = []
         self.sync = ExactStampSync((topics.FLOOR_CONFIDENCE, topics.ODOM, topics.MOVE_FEEDBACK))
@@ -121,7 +121,7 @@ class MapperNode(Node):
             self.trajectory.poses = []
         self.trajectory.poses.append(convert.pose_stamped(pose, convert.header(header.stamp, topics.ODOM_FRAME)))
         with torch.no_grad():
-            self.maps, _, crops = self.agent.map_step(
+            self.maps, _, crops = self.mapper.step(
                 self.maps, confidence, torch.from_numpy(pose).unsqueeze(0).to(self.device), move
             )
         self.publish(header, pose, crops[0].cpu(), final=bool(feedback.episode_end))

@@ -1,0 +1,96 @@
+"""The mapping stage alone: one frame's floor confidence folded into the AEM/BEM, and the policy's crops.
+
+The agent composes a :class:`Mapper`; mapper_node uses one by itself, so it holds no network.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+
+from semantic_exploration.actions import ACTION_UNIT_DELTAS, Action
+from semantic_exploration.config import Preset
+from semantic_exploration.mapping.crops import egocentric_crops, window_crop_gradient
+from semantic_exploration.mapping.maps import MapState, init_maps, reset_maps, update_maps
+from semantic_exploration.mapping.occupancy import policy_input
+from semantic_exploration.mapping.projection import FloorProjector
+
+NO_ACTION = -1
+"""``MoveReport.last_action`` of the first frame of an episode."""
+
+_TRANSLATIONS = (Action.FORWARD, Action.BACKWARD, Action.LEFT, Action.RIGHT)
+
+
+@dataclass
+class MoveReport:
+    """What the robot base reports about the command it just executed (the bump signal)."""
+
+    last_action: torch.Tensor
+    """[B] long: the action just executed, NO_ACTION on the first frame of an episode."""
+    collided: torch.Tensor
+    """[B] bool: the move was refused and the robot did not move."""
+    episode_start: torch.Tensor
+    """[B] bool: this frame starts a new episode, so the maps start empty."""
+
+
+def attempted_poses(poses: torch.Tensor, actions: torch.Tensor, step_m: float, turn_rad: float) -> torch.Tensor:
+    """Where each robot would be after ``actions`` from ``poses`` [B, 3] (ignoring NO_ACTION)."""
+    unit = torch.as_tensor(ACTION_UNIT_DELTAS, dtype=poses.dtype, device=poses.device)
+    delta = unit[actions.clamp(min=0)] * torch.tensor(
+        [step_m, step_m, turn_rad], dtype=poses.dtype, device=poses.device
+    )
+    cos, sin = torch.cos(poses[:, 2]), torch.sin(poses[:, 2])
+    return torch.stack(
+        [
+            poses[:, 0] + cos * delta[:, 0] - sin * delta[:, 1],
+            poses[:, 1] + sin * delta[:, 0] + cos * delta[:, 1],
+            poses[:, 2] + delta[:, 2],
+        ],
+        dim=1,
+    )
+
+
+class Mapper:
+    """Floor projection + AEM/BEM update + egocentric crops, for one preset."""
+
+    def __init__(self, preset: Preset) -> None:
+        self.preset = preset
+        self.projector = FloorProjector(preset.camera, preset.map)
+
+    def init_maps(self, batch: int, device: torch.device | str = "cpu") -> MapState:
+        """Empty maps for ``batch`` robots."""
+        return init_maps(batch, self.preset.map, torch.device(device))
+
+    def step(
+        self, maps: MapState, confidence: torch.Tensor, poses: torch.Tensor, move: MoveReport
+    ) -> tuple[MapState, torch.Tensor, torch.Tensor]:
+        """Fold one frame's floor confidence into the maps; returns (maps, newly free cells, policy input).
+
+        The maps are updated in place and are never tracked by autograd: copying a full map per step (and
+        back-propagating through it) would cost more than everything else. The gradient of the policy
+        input reaches the floor confidence through this frame's projected evidence instead: crops are
+        linear in the map, so crop(A_t) = crop(A_{t-1} + M_t) has the derivative of crop(M_t). Evidence
+        of earlier frames enters as a constant, i.e. the map's gradient is truncated to the current frame.
+        """
+        robot, map_cfg = self.preset.robot, self.preset.map
+        poses = poses.to(torch.float32)
+        maps = reset_maps(maps, move.episode_start, in_place=True)
+        is_translation = torch.zeros_like(move.collided)
+        for action in _TRANSLATIONS:
+            is_translation |= move.last_action == int(action)
+        moved = move.episode_start | (is_translation & ~move.collided)
+        bumped = move.collided & is_translation & ~move.episode_start
+        target = attempted_poses(poses, move.last_action, robot.step_m, robot.turn_rad)
+        frame = self.projector.project(confidence, poses)
+        with torch.no_grad():
+            maps, newly_free = update_maps(
+                maps, frame.detached(), poses, moved, bumped, target, robot, map_cfg, in_place=True
+            )
+            crops = egocentric_crops(maps.aem, poses, map_cfg)
+        if frame.confidence.requires_grad:
+            evidence = frame.evidence(map_cfg.size_cells)
+            gradient_path = window_crop_gradient(evidence, poses, map_cfg, origin=(frame.row0, frame.col0))
+            # The value stays exactly crop(A_t); only the gradient of crop(M_t) flows, scaled as configured.
+            crops = crops + self.preset.train.segmenter_policy_grad * gradient_path
+        return maps, newly_free, policy_input(crops, map_cfg.aem_saturation)
