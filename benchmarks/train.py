@@ -38,18 +38,17 @@ from torch.profiler import ProfilerActivity, profile
 sys.path.insert(0, str(Path(__file__).parent))
 from machine import machine_info  # noqa: E402
 
+from semantic_exploration.hardware import capability, resolve_precision  # noqa: E402
 from semantic_exploration.training.a2c import Args, train  # noqa: E402
 from semantic_exploration.training.metrics import read_jsonl  # noqa: E402
+from semantic_exploration.training.pretrain_seg import preset_with_overrides  # noqa: E402
 
 RESULTS = Path(__file__).parent / "results" / "train.json"
 GOAL_STEPS_PER_S = 500.0
 VARIANTS: dict[str, list[str]] = {
     "lite": [],
     "lite, float32 convolutions": ["train.precision=float32"],
-    "lite until session 5 (64x64 camera, 5 cm cells, crop scales 1 and 5)": [
-        "camera.width=64", "camera.height=64", "map.cell_m=0.05", "map.size_cells=641", "map.crop_scales=1,5",
-        "network.aspp_rates=2,4,6",
-    ],
+    "lite, bfloat16 convolutions": ["train.precision=bfloat16"],
 }
 """Configurations measured: name -> preset overrides."""
 
@@ -83,8 +82,10 @@ def measure(
         for section, value in record["seconds"].items():
             sections[section] = sections.get(section, 0.0) + value
     sections["other"] = max(seconds - sum(sections.values()), 0.0)
+    precision = resolve_precision(preset_with_overrides("lite", overrides).train.precision)
     return {
         "name": name,
+        "precision": precision,
         "overrides": overrides,
         "num_envs": num_envs,
         "threads": threads,
@@ -187,7 +188,7 @@ def main() -> None:
         runs.append(measure("lite, 2 DDP processes x 1 thread", [], updates, 1, args.num_envs, processes=2))
     result: dict[str, object] = {
         "benchmark": "train",
-        "machine": machine_info(),
+        "machine": {**machine_info(), **capability()},
         "goal_steps_per_s": GOAL_STEPS_PER_S,
         "quick": args.quick,
         # Other processes share these cores; a high load average explains slow multi-threaded runs.
