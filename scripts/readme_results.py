@@ -142,7 +142,8 @@ def render_readme(text: str) -> str:
     """README text with both blocks regenerated."""
     evaluation = _load("evaluation")
     if evaluation is not None:
-        text = _replace(text, "<!-- evaluation:begin -->", "<!-- evaluation:end -->", readme_block(evaluation, FIGURES))
+        block = readme_block(evaluation, FIGURES, "benchmarks/results/evaluation.json")
+        text = _replace(text, "<!-- evaluation:begin -->", "<!-- evaluation:end -->", block)
     return _replace(text, "<!-- benchmarks:begin -->", "<!-- benchmarks:end -->", benchmarks_block())
 
 

@@ -217,12 +217,12 @@ def plot_maps(samples: dict[str, Any], payload: dict[str, Any], maps_path: Path,
 BEGIN, END = "<!-- evaluation:begin -->", "<!-- evaluation:end -->"
 
 
-def readme_block(payload: dict[str, Any], figures: str) -> str:
+def readme_block(payload: dict[str, Any], figures: str, json_path: str | None = None) -> str:
     """The README's evaluation block: provenance line, Table 1, noise tables, figures."""
     prov = payload["provenance"]
     machine = prov["machine"]
     head = (
-        f"Generated from `{figures}/evaluation.json` by `python -m semantic_exploration.evaluation.report`; "
+        f"Generated from `{json_path or figures + '/evaluation.json'}` by `scripts/readme_results.py`; "
         f"made by `{prov['command']}` at commit `{(prov['git_commit'] or '?')[:10]}` on {prov['date'][:10]} "
         f"({machine['cpu']}, {machine['cores']} cores, torch {machine['torch']}, "
         f"{payload['timing']['wall_s'] / 60:.0f} min with {payload['timing']['workers']} processes; "
