@@ -67,7 +67,8 @@ def benchmark_rows() -> list[tuple[str, str, str, str]]:
                 )
     if train := _load("train"):
         for run in train["runs"]:
-            label = run["name"] + (f", {run['precision']}" if "precision" in run else "")
+            precision = run.get("precision", "")
+            label = run["name"] + (f" ({precision})" if precision and precision not in run["name"] else "")
             rows.append(
                 (
                     f"training env steps/s: {label}, {run['threads']} thread(s) × {run.get('processes', 1)}",
