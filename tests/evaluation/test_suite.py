@@ -92,6 +92,8 @@ def test_frontier_collides_less_than_random_on_ground_truth_maps(agent: torch.nn
     frontier = run_method_episodes(agent, env, METHODS["frontier-gt"], seed=2)
     random = run_method_episodes(agent, env, METHODS["random"], seed=2)
     assert frontier.collisions[:, -1].sum() < random.collisions[:, -1].sum()
+    # On ground-truth maps its plans avoid what the camera saw: refused moves are rare (Table 1: 0.1 per episode).
+    assert frontier.collisions[:, -1].sum() <= 1
     assert frontier.score_m2[:, -1].mean() > random.score_m2[:, -1].mean()
 
 
