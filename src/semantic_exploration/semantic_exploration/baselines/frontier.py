@@ -340,14 +340,16 @@ def find_frontiers(
     ids = groups_map[rows, cols] - 1
     sizes = np.bincount(ids, minlength=groups)
     distance = np.hypot(rows - r, cols - c) * cell_m
-    nearest_distance = np.full(groups, np.inf)
-    np.minimum.at(nearest_distance, ids, distance)
+    order = np.argsort(ids, kind="stable")  # cells grouped by frontier, each group in scan order
+    starts = np.concatenate([[0], np.cumsum(sizes)[:-1]])
+    nearest_distance = np.minimum.reduceat(distance[order], starts)
     sum_r = np.bincount(ids, weights=rows, minlength=groups)
     sum_c = np.bincount(ids, weights=cols, minlength=groups)
+    cells = np.stack([rows[order], cols[order]], axis=1)
     result = []
     for g in np.nonzero(sizes * cell_m >= min_size_m)[0]:
         result.append(FrontierGroup(
-            cells=np.stack([rows[ids == g], cols[ids == g]], axis=1),
+            cells=cells[starts[g]: starts[g] + sizes[g]],
             centroid_rc=(float(sum_r[g] / sizes[g]), float(sum_c[g] / sizes[g])),
             size_m=float(sizes[g] * cell_m),
             distance_m=float(nearest_distance[g]),
@@ -384,20 +386,25 @@ def _shortest_paths(
         edge = edge if axis == 1 else edge.T  # lines along the last axis
         if sign < 0:
             edge = edge[:, ::-1]
-        passes.append((code, axis, sign, np.concatenate([np.zeros((len(edge), 1)), np.cumsum(edge, axis=1)], axis=1)))
+        prefix = np.concatenate([np.zeros((len(edge), 1)), np.cumsum(edge, axis=1)], axis=1)
+        lines = cost if axis == 1 else cost.T  # views: relaxing them writes into cost and came_from
+        codes = came_from if axis == 1 else came_from.T
+        if sign < 0:
+            lines, codes = lines[:, ::-1], codes[:, ::-1]
+        passes.append((code, prefix, lines, codes, np.empty_like(prefix), np.empty_like(prefix),
+                       np.empty(prefix.shape, bool)))
     while True:
         changed = False
-        for code, axis, sign, prefix in passes:
-            lines = cost if axis == 1 else cost.T
-            lines = lines if sign > 0 else lines[:, ::-1]
+        for code, prefix, lines, codes, relaxed, threshold, better in passes:
             # Relaxing a whole line at once: d[j] = C[j] + min_{k <= j} (d[k] - C[k]).
-            relaxed = prefix + np.minimum.accumulate(lines - prefix, axis=1)
-            better = relaxed < lines - 1e-9
+            np.subtract(lines, prefix, out=relaxed)
+            np.minimum.accumulate(relaxed, axis=1, out=relaxed)
+            relaxed += prefix
+            np.subtract(lines, 1e-9, out=threshold)
+            np.less(relaxed, threshold, out=better)
             if better.any():
                 changed = True
                 lines[better] = relaxed[better]
-                codes = came_from if axis == 1 else came_from.T
-                codes = codes if sign > 0 else codes[:, ::-1]
                 codes[better] = code
         if not changed:
             cost[cost >= big] = np.inf
