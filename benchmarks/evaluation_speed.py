@@ -15,6 +15,7 @@ import sys
 import time
 from pathlib import Path
 
+import cv2
 import torch
 
 from semantic_exploration.agent import build_agent
@@ -63,6 +64,7 @@ def main() -> None:
     parser.add_argument("--out", type=Path, default=RESULTS)
     args = parser.parse_args()
     torch.set_num_threads(1)
+    cv2.setNumThreads(1)  # as explore-evaluate's workers run (one thread each)
     robots, steps = (4, 50) if args.quick else (10, 200)
     planning = {f"{method}/{kind}": time_frontier(method, kind, robots, steps)
                 for method in ("frontier-gt", "frontier") for kind in ("room", "corridor")}

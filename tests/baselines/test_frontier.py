@@ -126,3 +126,25 @@ def test_boundary_points_of_a_level_camera() -> None:
     assert np.all(np.diff(points[:, 1]) < 0), "columns left to right map to points left to right (y decreasing)"
     assert len(explorer.boundary_points(np.ones_like(floor))) == 0, "floor up to the horizon: no boundary"
     assert math.isfinite(points.sum())
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_shortest_paths_kernel_equals_numpy(seed: int) -> None:
+    from semantic_exploration.baselines.frontier import _kernel
+
+    if _kernel() is None:
+        pytest.skip("no C compiler: only the numpy path exists")
+    rng = np.random.default_rng(seed)
+    rows, cols = int(rng.integers(1, 40)), int(rng.integers(1, 40))
+    choices = np.array([1.0, 3.0, np.inf])
+
+    def costs(shape: tuple[int, int]) -> np.ndarray:
+        return rng.choice(choices, size=shape, p=[0.6, 0.25, 0.15])
+
+    step = {(0, 1): costs((rows - 1, cols)), (0, -1): costs((rows - 1, cols)),
+            (1, 1): costs((rows, cols - 1)), (1, -1): costs((rows, cols - 1))}
+    start = (int(rng.integers(rows)), int(rng.integers(cols)))
+    cost_c, came_c = _shortest_paths(step, (rows, cols), start, use_kernel=True)
+    cost_np, came_np = _shortest_paths(step, (rows, cols), start, use_kernel=False)
+    np.testing.assert_array_equal(cost_c, cost_np)
+    np.testing.assert_array_equal(came_c, came_np)

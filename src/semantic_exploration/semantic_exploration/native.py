@@ -1,6 +1,7 @@
 """Builds and loads the library's fused C kernels with the system C compiler: the renderer's
 (``sim/level_kernel.c``), the floor projection's (``mapping/projection_kernel.c``), the lattice crops'
-(``mapping/crops_kernel.c``) and the in-place map update's (``mapping/maps_kernel.c``), and the driver that
+(``mapping/crops_kernel.c``), the in-place map update's (``mapping/maps_kernel.c``), the frontier planner's
+lattice shortest paths (``baselines/frontier_kernel.c``), and the driver that
 runs them on several threads (``parallel_kernel.c``).
 
 They are compiled into one shared library, once per version (sources, flags, compiler and CPU), into a
@@ -33,6 +34,7 @@ SOURCES = (
     Path(__file__).parent / "mapping" / "projection_kernel.c",
     Path(__file__).parent / "mapping" / "crops_kernel.c",
     Path(__file__).parent / "mapping" / "maps_kernel.c",
+    Path(__file__).parent / "baselines" / "frontier_kernel.c",
     Path(__file__).parent / "parallel_kernel.c",
 )
 """The kernels' C sources."""

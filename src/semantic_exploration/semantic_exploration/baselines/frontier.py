@@ -40,6 +40,8 @@ segmenter: 27.5 / 33.4 against 27.1 / 31.8 m^2 from rooms / corridors). 30 s of 
 
 from __future__ import annotations
 
+import ctypes
+import functools
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -47,6 +49,7 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 
+from semantic_exploration import native
 from semantic_exploration.actions import Action
 from semantic_exploration.config import CameraConfig, MapConfig, RobotConfig
 
@@ -360,15 +363,21 @@ def find_frontiers(
 def within(mask: np.ndarray, radius_m: float, cell_m: float, strict: bool) -> np.ndarray:
     """bool mask of the cells whose centre lies closer than (``strict``) or at most ``radius_m`` from a cell of
     ``mask``: a dilation by the exact disk (the same cells as a Euclidean distance transform, much faster)."""
+    kernel = _disk_kernel(radius_m, cell_m, strict)
+    return cv2.dilate(mask.view(np.uint8), kernel, borderType=cv2.BORDER_CONSTANT, borderValue=0).view(bool)
+
+
+@functools.cache
+def _disk_kernel(radius_m: float, cell_m: float, strict: bool) -> np.ndarray:
     reach = int(math.floor(radius_m / cell_m))
     offsets = np.arange(-reach, reach + 1)
     d2 = (offsets[:, None] ** 2 + offsets[None, :] ** 2) * cell_m**2
-    kernel = ((d2 < radius_m**2) if strict else (d2 <= radius_m**2 + 1e-12)).astype(np.uint8)
-    return cv2.dilate(mask.astype(np.uint8), kernel, borderType=cv2.BORDER_CONSTANT, borderValue=0).astype(bool)
+    return ((d2 < radius_m**2) if strict else (d2 <= radius_m**2 + 1e-12)).astype(np.uint8)
 
 
 def _shortest_paths(
-    step_cost: dict[tuple[int, int], np.ndarray], shape: tuple[int, int], start: tuple[int, int] | None
+    step_cost: dict[tuple[int, int], np.ndarray], shape: tuple[int, int], start: tuple[int, int] | None,
+    use_kernel: bool = True,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Path costs from ``start`` over a 4-connected node grid and, per node, the move it was reached by (0: +row,
     1: -row, 2: +col, 3: -col). ``step_cost[(axis, sign)]`` is [rows - 1, cols] (axis 0) or [rows, cols - 1]
@@ -379,6 +388,11 @@ def _shortest_paths(
     if start is None:
         return cost, came_from
     cost[start] = 0.0
+    kernel = _kernel() if use_kernel else None
+    if kernel is not None:
+        edges = [np.ascontiguousarray(step_cost[key], np.float64) for key in ((0, 1), (0, -1), (1, 1), (1, -1))]
+        kernel(shape[0], shape[1], *(e.ctypes.data for e in edges), cost.ctypes.data, came_from.ctypes.data)
+        return cost, came_from
     big = 1e6  # stands for a forbidden move, so cumulative sums stay finite; sums past it mean unreachable
     passes = []
     for code, (axis, sign) in enumerate(((0, 1), (0, -1), (1, 1), (1, -1))):
@@ -409,6 +423,18 @@ def _shortest_paths(
         if not changed:
             cost[cost >= big] = np.inf
             return cost, came_from
+
+
+@functools.cache
+def _kernel() -> Callable[..., None] | None:
+    """The C relaxation (frontier_kernel.c), or None where the kernels cannot be built (the numpy path runs)."""
+    library = native.load()
+    if library is None:
+        return None
+    function = library.frontier_shortest_paths
+    function.argtypes = [ctypes.c_int64, ctypes.c_int64, *([ctypes.c_void_p] * 6)]
+    function.restype = None
+    return function
 
 
 def _window(

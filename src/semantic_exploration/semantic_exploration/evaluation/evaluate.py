@@ -26,6 +26,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import cv2
 import numpy as np
 import torch
 
@@ -118,6 +119,7 @@ def _worker_init(
     preset: Preset, checkpoint: str | None, split: str, buildings: int, batch: int, threads: int, seed: int
 ) -> None:
     torch.set_num_threads(threads)
+    cv2.setNumThreads(threads)  # the frontier planner's small images gain nothing from OpenCV's pool
     _WORKER.update(
         preset=preset,
         checkpoint=checkpoint,
