@@ -135,6 +135,12 @@ class FrontierExplorer:
         size = map_cfg.size_cells
         self._states = [_RobotState(np.zeros((size, size), bool), np.zeros((size, size), bool)) for _ in range(batch)]
         self._boundary_rays = self._column_rays()
+        cell, half = map_cfg.cell_m, math.ceil(robot.radius_m / map_cfg.cell_m)
+        offsets = np.arange(-half, half + 1)
+        dr, dc = np.meshgrid(offsets, offsets, indexing="ij")
+        disk = dr**2 + dc**2 <= (robot.radius_m / cell) ** 2
+        self._footprint = (dr[disk], dc[disk])
+        """Cell offsets of the robot's disk, marked visited where it stands."""
         self.last_plans: list[Plan | None] = [None] * batch
 
     def reset(self, robots: np.ndarray | None = None) -> None:
@@ -149,8 +155,9 @@ class FrontierExplorer:
     def act(self, bem: np.ndarray, bumped: np.ndarray, floor: np.ndarray, poses: np.ndarray) -> np.ndarray:
         """Actions [B] from the BEM and bumped maps [B, S, S], floor masks [B, H, W] and odom poses [B, 3]."""
         actions = np.empty(self.batch, np.int64)
+        forward, left, valid = self._boundary(floor)
         for i in range(self.batch):
-            self.observe(i, floor[i], poses[i])
+            self.observe(i, floor[i], poses[i], np.stack([forward[i][valid[i]], left[i][valid[i]]], axis=1))
             plan = self.plan(i, bem[i] & ~bumped[i], bumped[i], poses[i])
             self.last_plans[i] = plan
             actions[i] = plan.action
@@ -168,17 +175,23 @@ class FrontierExplorer:
     def boundary_points(self, floor: np.ndarray) -> np.ndarray:
         """Robot-frame ground points (x forward, y left) [N, 2] of the floor/obstacle boundary in one floor mask
         [H, W] (True = floor): per sampled column, the edge above its bottom run of floor pixels."""
-        cam, height = self.camera, floor.shape[0]
+        forward, left, valid = self._boundary(floor[None])
+        return np.stack([forward[0][valid[0]], left[0][valid[0]]], axis=1)
+
+    def _boundary(self, floor: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(forward, left, valid) [B, N] of the boundary samples of floor masks [B, H, W]."""
+        cam, height = self.camera, floor.shape[1]
         u, slope = self._boundary_rays
-        columns = np.clip(np.floor(u + 0.5).astype(np.int64), 0, floor.shape[1] - 1)
-        not_floor = ~floor[:, columns]  # [H, N]
+        columns = np.clip(np.floor(u + 0.5).astype(np.int64), 0, floor.shape[2] - 1)
+        not_floor = ~floor[:, :, columns]  # [B, H, N]
         # Lowest non-floor pixel row per column (-1: floor all the way up).
-        lowest = np.where(not_floor.any(axis=0), height - 1 - np.argmax(not_floor[::-1], axis=0), -1)
+        lowest = np.where(not_floor.any(axis=1), height - 1 - np.argmax(not_floor[:, ::-1], axis=1), -1)
         # ... that starts a run of at least boundary_min_pixels non-floor pixels (pixels above the image count).
         run = self.config.boundary_min_pixels
-        padded = np.concatenate([np.ones((run, not_floor.shape[1]), bool), not_floor])
-        rows = lowest[None, :] + run - np.arange(run)[:, None]  # padded rows of lowest, lowest-1, ...
-        solid = padded[rows.clip(0, None), np.arange(not_floor.shape[1])[None, :]].all(axis=0)
+        batch, samples = lowest.shape
+        padded = np.concatenate([np.ones((batch, run, samples), bool), not_floor], axis=1)
+        rows = lowest[:, None, :] + run - np.arange(run)[None, :, None]  # padded rows of lowest, lowest-1, ...
+        solid = np.take_along_axis(padded, rows.clip(0, None), axis=1).all(axis=1)
         has_edge = (lowest >= 0) & solid
         v_edge = lowest + 0.5  # the edge between that pixel and the floor pixel below it
         b = (v_edge - cam.cy) / cam.fy
@@ -187,28 +200,26 @@ class FrontierExplorer:
         valid = has_edge & (down > 1e-6)
         t = cam.mount_height_m / np.where(valid, down, 1.0)
         forward = t * (math.cos(pitch) - b * math.sin(pitch))
-        left = -t * slope
+        left = -t * slope[None, :]
         valid &= np.hypot(forward, left) <= self.map_cfg.projection_range_m
-        return np.stack([forward[valid], left[valid]], axis=1)
+        return forward, left, valid
 
-    def observe(self, i: int, floor: np.ndarray, pose: np.ndarray) -> None:
-        """Fold one frame of robot ``i`` into its occupied and visited layers."""
-        state, cell = self._states[i], self.map_cfg.cell_m
-        points = self.boundary_points(floor)
+    def observe(self, i: int, floor: np.ndarray, pose: np.ndarray, points: np.ndarray | None = None) -> None:
+        """Fold one frame of robot ``i`` into its occupied and visited layers (``points``: its boundary points,
+        if already computed)."""
+        state = self._states[i]
+        points = self.boundary_points(floor) if points is None else points
+        size = self.map_cfg.size_cells
         if len(points):
             cos, sin = math.cos(pose[2]), math.sin(pose[2])
             x = pose[0] + cos * points[:, 0] - sin * points[:, 1]
             y = pose[1] + sin * points[:, 0] + cos * points[:, 1]
             rows, cols = self._cells(x, y)
-            inside = (rows >= 0) & (rows < self.map_cfg.size_cells) & (cols >= 0) & (cols < self.map_cfg.size_cells)
+            inside = (rows >= 0) & (rows < size) & (cols >= 0) & (cols < size)
             state.occupied[rows[inside], cols[inside]] = True
-        half = math.ceil(self.robot.radius_m / cell)
         r0, c0 = self._cells(np.array([pose[0]]), np.array([pose[1]]))
-        offsets = np.arange(-half, half + 1)
-        dr, dc = np.meshgrid(offsets, offsets, indexing="ij")
-        disk = dr**2 + dc**2 <= (self.robot.radius_m / cell) ** 2
-        rows, cols = r0[0] + dr[disk], c0[0] + dc[disk]
-        inside = (rows >= 0) & (rows < self.map_cfg.size_cells) & (cols >= 0) & (cols < self.map_cfg.size_cells)
+        rows, cols = r0[0] + self._footprint[0], c0[0] + self._footprint[1]
+        inside = (rows >= 0) & (rows < size) & (cols >= 0) & (cols < size)
         state.visited[rows[inside], cols[inside]] = True
 
     def _cells(self, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
