@@ -123,6 +123,17 @@ print("loaded")
     assert result.returncode == 0 and b"loaded" in result.stdout, result.stderr.decode()[-2000:]
 
 
+def _stop(process: subprocess.Popen[bytes]) -> str:
+    """The output of a node sent SIGINT; a node that has not stopped after 60 s (a loaded 2-core machine starts
+    four torch processes slowly) is killed and the test fails."""
+    try:
+        return process.communicate(timeout=60)[0].decode()
+    except subprocess.TimeoutExpired:
+        process.kill()
+        output = process.communicate()[0].decode()
+        raise AssertionError(f"{process.args[0]} did not stop within 60 s of SIGINT:\n{output[-2000:]}") from None
+
+
 def test_ros2_run_entry_points_run_the_graph_from_a_shell_with_only_the_file_sourced(
     ros: Harness, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
@@ -144,7 +155,7 @@ def test_ros2_run_entry_points_run_the_graph_from_a_shell_with_only_the_file_sou
         for process in processes.values():
             if process.poll() is None:
                 process.send_signal(signal.SIGINT)
-        logs = {name: process.communicate(timeout=20)[0].decode() for name, process in processes.items()}
+        logs = {name: _stop(process) for name, process in processes.items()}
     assert sim.returncode == 0, logs["sim_node"][-2000:]
     assert "trained weights from" in logs["policy_node"]  # the shipped model, by default
     assert [s.step for s in statuses][-1] == 3, logs
