@@ -14,9 +14,10 @@ import numpy as np
 import torch
 
 from semantic_exploration.actions import NUM_ACTIONS
-from semantic_exploration.agent import NO_ACTION, ExplorationAgent, MoveReport, select_actions
+from semantic_exploration.agent import NO_ACTION, ExplorationAgent, select_actions
 from semantic_exploration.config import MapConfig
 from semantic_exploration.evaluation.methods import GROUND_TRUTH, Method, StepInputs
+from semantic_exploration.mapping.mapper import move_report
 from semantic_exploration.mapping.maps import MapState
 from semantic_exploration.mapping.occupancy import decode_bem, encode_bem
 from semantic_exploration.sim.building import Building
@@ -36,13 +37,6 @@ def policy_actions(greedy: bool = False) -> ActionSource:
 def uniform_random_actions(logits: torch.Tensor, generator: torch.Generator) -> torch.Tensor:
     """The Random baseline: every action equally likely, same sensor and map as the agent."""
     return torch.randint(0, NUM_ACTIONS, (logits.shape[0],), generator=generator)
-
-
-def move_report(obs: dict[str, torch.Tensor], last_actions: torch.Tensor) -> MoveReport:
-    """The base's report of the move that produced ``obs`` (NO_ACTION where an episode starts)."""
-    starts = obs["episode_start"].to(torch.bool)
-    actions = torch.where(starts.cpu(), torch.full_like(last_actions, NO_ACTION), last_actions)
-    return MoveReport(last_action=actions, collided=obs["collided"].to(torch.bool), episode_start=starts)
 
 
 @dataclass
@@ -88,7 +82,7 @@ def run_episodes(
     actions_taken, poses, collisions = [], [obs["odom"].cpu().numpy()], np.zeros(batch, dtype=np.int64)
     start_kind = list(info["start_kind"])
     for _ in range(steps):
-        step = agent(obs["rgb"].to(device), obs["odom"].to(device), _on(move_report(obs, last_actions), device), maps)
+        step = agent(obs["rgb"].to(device), obs["odom"].to(device), move_report(obs, last_actions, device), maps)
         maps = step.maps
         last_actions = choose(step.action_logits.cpu(), generator).to(torch.long)
         actions_taken.append(last_actions.numpy().copy())
@@ -98,7 +92,7 @@ def run_episodes(
         poses.append(obs["odom"].cpu().numpy())
         collisions += obs["collided"].cpu().numpy().astype(np.int64)
     _, confidence = agent.perceive(obs["rgb"].to(device))
-    maps, _, _ = agent.map_step(maps, confidence, obs["odom"].to(device), _on(move_report(obs, last_actions), device))
+    maps, _, _ = agent.map_step(maps, confidence, obs["odom"].to(device), move_report(obs, last_actions, device))
     # Score what the map says over ROS: a cell a move bumped into is occupied even if it once looked free.
     bem, _ = decode_bem(encode_bem(maps.bem.cpu().numpy(), maps.bumped.cpu().numpy()))
     scores = [
@@ -114,10 +108,6 @@ def run_episodes(
         collisions=collisions,
         start_kind=start_kind,
     )
-
-
-def _on(move: MoveReport, device: torch.device) -> MoveReport:
-    return MoveReport(move.last_action.to(device), move.collided.to(device), move.episode_start.to(device))
 
 
 @dataclass
@@ -233,7 +223,7 @@ def run_method_episodes(
             logits, confidence = agent.perceive(obs["rgb"].to(device))
             floor_mask = logits.argmax(dim=1) == int(SuperClass.FLOOR)
         maps, _, crops = agent.map_step(maps, confidence.to(device), obs["odom"].to(device),
-                                        _on(move_report(obs, last_actions), device))
+                                        move_report(obs, last_actions, device))
         measured = truth.measure(maps)
         correct.append(measured[0])
         false.append(measured[1])

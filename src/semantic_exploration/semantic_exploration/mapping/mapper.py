@@ -34,6 +34,16 @@ class MoveReport:
     """[B] bool: this frame starts a new episode, so the maps start empty."""
 
 
+def move_report(
+    obs: dict[str, torch.Tensor], last_actions: torch.Tensor, device: torch.device | str = "cpu"
+) -> MoveReport:
+    """The base's report of the move that produced the simulator observation ``obs`` (its ``episode_start`` and
+    ``collided`` flags), with ``last_actions`` replaced by NO_ACTION where an episode starts; on ``device``."""
+    starts = obs["episode_start"].to(torch.bool).cpu()
+    actions = torch.where(starts, torch.full_like(last_actions, NO_ACTION), last_actions.cpu())
+    return MoveReport(actions.to(device), obs["collided"].to(torch.bool).to(device), starts.to(device))
+
+
 def attempted_poses(poses: torch.Tensor, actions: torch.Tensor, step_m: float, turn_rad: float) -> torch.Tensor:
     """Where each robot would be after ``actions`` from ``poses`` [B, 3] (ignoring NO_ACTION)."""
     unit = torch.as_tensor(ACTION_UNIT_DELTAS, dtype=poses.dtype, device=poses.device)

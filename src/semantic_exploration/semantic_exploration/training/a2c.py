@@ -57,7 +57,7 @@ import torch
 from torch.distributions import Categorical
 from torch.nn.functional import cross_entropy, mse_loss
 
-from semantic_exploration.agent import NO_ACTION, ExplorationAgent, MoveReport, build_agent, select_actions
+from semantic_exploration.agent import NO_ACTION, ExplorationAgent, build_agent, select_actions
 from semantic_exploration.checkpoint import (
     CheckpointError,
     check_preset,
@@ -69,6 +69,7 @@ from semantic_exploration.checkpoint import (
 )
 from semantic_exploration.config import SECTIONS
 from semantic_exploration.hardware import resolve_precision
+from semantic_exploration.mapping.mapper import move_report
 from semantic_exploration.mapping.maps import MapState
 from semantic_exploration.sim.env import ExplorationVectorEnv
 from semantic_exploration.training.distributed import (
@@ -196,13 +197,6 @@ def derive_seed(seed: int, rank: int, stream: int, update: int = 0) -> int:
     return int(np.random.SeedSequence([seed, rank, stream, update]).generate_state(1)[0])
 
 
-def _move_report(obs: Obs, last_actions: torch.Tensor, device: torch.device) -> MoveReport:
-    """The base's report of the move that produced ``obs`` (NO_ACTION where an episode starts)."""
-    starts = obs["episode_start"].to(torch.bool).cpu()
-    actions = torch.where(starts, torch.full_like(last_actions, NO_ACTION), last_actions)
-    return MoveReport(actions.to(device), obs["collided"].to(torch.bool).to(device), starts.to(device))
-
-
 def _select_rows(obs: Obs, rows: torch.Tensor) -> Obs:
     """The robots ``rows`` of a batched observation."""
     return {key: value[rows.to(value.device)] for key, value in obs.items()}
@@ -252,7 +246,7 @@ class Stepper:
         with self.timer("segmentation"):
             seg_logits, confidence = self.agent.perceive(obs["rgb"].to(self.device), self.bfloat16)
         with self.timer("projection_maps"):
-            move = _move_report(obs, last_actions, self.device)
+            move = move_report(obs, last_actions, self.device)
             maps, newly_free, crops = self.agent.map_step(maps, confidence, obs["odom"].to(self.device), move)
         return seg_logits, maps, newly_free, crops
 
