@@ -209,6 +209,7 @@ def run_suite(args: SuiteArgs) -> tuple[dict[str, Any], dict[str, Any]]:
     path = resolve_checkpoint(args.checkpoint, args.preset)
     checkpoint = str(path) if path is not None else None
     build_agent(preset, seed=args.seed, checkpoint=checkpoint)  # fail early on a mismatched checkpoint
+    origin = provenance(args, preset, checkpoint)  # the commit the run starts from, not the one it ends at
     jobs = sorted(plan_jobs(args), key=lambda j: (str(j.overrides), j.kind, j.method, j.round_index))
     initargs = (preset, checkpoint, args.split, args.buildings, args.batch, args.threads, args.seed)
     bar = _progress_bar(len(jobs) * args.batch * preset.train.episode_steps, args.progress)
@@ -230,7 +231,7 @@ def run_suite(args: SuiteArgs) -> tuple[dict[str, Any], dict[str, Any]]:
                 bar.update(args.batch * preset.train.episode_steps)
     bar.close()
     wall = time.perf_counter() - started
-    return summarise(args, preset, checkpoint, results, wall)
+    return summarise(args, preset, checkpoint, results, wall, origin)
 
 
 def _progress_bar(total: int, enabled: bool) -> Any:
@@ -293,9 +294,11 @@ def _summary(
 
 
 def summarise(
-    args: SuiteArgs, preset: Preset, checkpoint: str | None, results: list[dict[str, Any]], wall_s: float
+    args: SuiteArgs, preset: Preset, checkpoint: str | None, results: list[dict[str, Any]], wall_s: float,
+    origin: dict[str, Any] | None = None,
 ) -> tuple[dict[str, Any], dict[str, Any]]:
-    """The JSON payload of a run, and the sample maps for its figures."""
+    """The JSON payload of a run (``origin``: its provenance taken at the start), and the sample maps for its
+    figures."""
     table: dict[str, dict[str, Any]] = {}
     gathered = {(m, k): _gather(results, m, k, "none", args.starts) for m in args.methods for k in START_KINDS}
     for method in args.methods:
@@ -324,7 +327,7 @@ def summarise(
     cpu = {m: sum(r["cpu_s"] for r in results if r["job"].method == m) for m in args.methods}
     steps = {m: sum(r["score"].size - len(r["score"]) for r in results if r["job"].method == m) for m in args.methods}
     return {
-        "provenance": provenance(args, preset, checkpoint),
+        "provenance": origin or provenance(args, preset, checkpoint),
         "protocol": {
             "split": args.split,
             "starts_per_kind": args.starts,
