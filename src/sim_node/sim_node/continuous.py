@@ -17,17 +17,15 @@ from exploration_msgs.msg import ExplorationStatus, MoveFeedback
 from geometry_msgs.msg import Twist
 from nav_msgs.msg import OccupancyGrid
 from rclpy.node import Node
-from sensor_msgs.msg import CameraInfo, Image
 from std_msgs.msg import Bool
-from tf2_msgs.msg import TFMessage
 
 from semantic_exploration.mapping.occupancy import decode_bem
 from semantic_exploration.ros import convert, frames, qos, topics
 from semantic_exploration.ros.ground_truth import ground_truth_grid
-from semantic_exploration.ros.parameters import declare, declare_preset, declare_seed
+from semantic_exploration.ros.parameters import declare
 from semantic_exploration.sim.continuous import DRIVES, ContinuousRobot
-from semantic_exploration.sim.env import ExplorationVectorEnv
 from semantic_exploration.sim.score import OdomMapScorer
+from sim_node.common import create_sensor_publishers, declare_world
 
 MOTIONS = ("discrete", "continuous")
 """Values of sim_node's ``motion`` parameter."""
@@ -55,13 +53,7 @@ class ContinuousSimNode(Node):
 
     def __init__(self, **node_options: Any) -> None:
         super().__init__("sim_node", **node_options)
-        self.preset = declare_preset(self, ("camera", "robot", "map", "train"))
-        self.seed = declare_seed(self)
-        split = str(declare(self, "split", "test", "Building split: 'train', 'val' or 'test'."))
-        pool = int(declare(self, "building_pool", 1, "Number of buildings of the split to draw the episode from."))
-        start_kind = str(declare(self, "start_kind", "any", "Where the robot starts: 'any', 'room' or 'corridor'."))
-        self.episode_budget = int(declare(self, "episodes", 0, "Stop after this many episodes; 0 = never."))
-        self.publish_extras = bool(declare(self, "publish_depth_and_semantic", True, "Publish depth and labels."))
+        self.env = declare_world(self)
         motion = str(declare(self, "motion", "continuous", f"How cmd_vel moves the robot: one of {MOTIONS}."))
         if motion != "continuous":
             raise ValueError(f"ContinuousSimNode runs motion:=continuous, got motion:={motion}")
@@ -76,7 +68,6 @@ class ContinuousSimNode(Node):
         if not (physics_hz > 0 and camera_hz > 0):
             raise ValueError("physics_rate_hz and camera_rate_hz must be > 0")
 
-        self.env = ExplorationVectorEnv(self.preset, num_envs=1, split=split, start_kind=start_kind, building_pool=pool)
         _, info = self.env.reset(seed=self.seed)
         self.start_pose = np.asarray(info["start_pose"][0], np.float64)
         building = self.env.building_of(0)
@@ -87,16 +78,8 @@ class ContinuousSimNode(Node):
         map_cfg = self.preset.map
         self.scorer = OdomMapScorer(building, self.start_pose, map_cfg.size_cells, map_cfg.cell_m)
 
-        self.image_pub = self.create_publisher(Image, topics.IMAGE, qos.LOCKSTEP)
-        self.info_pub = self.create_publisher(CameraInfo, topics.CAMERA_INFO, qos.LOCKSTEP)
-        self.depth_pub = self.create_publisher(Image, topics.DEPTH, qos.LOCKSTEP)
-        self.semantic_pub = self.create_publisher(Image, topics.SEMANTIC, qos.LOCKSTEP)
-        self.odom_pub = self.create_publisher(convert.Odometry, topics.ODOM, qos.LOCKSTEP)
+        create_sensor_publishers(self)
         self.bumper_pub = self.create_publisher(Bool, topics.BUMPER, qos.LOCKSTEP) if self.publish_bumper else None
-        self.status_pub = self.create_publisher(ExplorationStatus, topics.STATUS, qos.LOCKSTEP)
-        self.gt_pub = self.create_publisher(OccupancyGrid, topics.GROUND_TRUTH_MAP, qos.LATCHED_MAP)
-        self.tf_pub = self.create_publisher(TFMessage, topics.TF, qos.TF)
-        self.tf_static_pub = self.create_publisher(TFMessage, topics.TF_STATIC, qos.TF_STATIC)
         self.create_subscription(Twist, topics.CMD_VEL, self.on_cmd_vel, qos.LOCKSTEP)
         self.create_subscription(MoveFeedback, topics.FRAME_FEEDBACK, self.on_frame_feedback, qos.LOCKSTEP)
         self.create_subscription(OccupancyGrid, topics.MAP, self.on_map, qos.EVERY_MAP)

@@ -15,17 +15,15 @@ from exploration_msgs.msg import ExplorationStatus, MoveFeedback
 from geometry_msgs.msg import Twist
 from nav_msgs.msg import OccupancyGrid
 from rclpy.node import Node
-from sensor_msgs.msg import CameraInfo, Image
-from tf2_msgs.msg import TFMessage
 
 from semantic_exploration.actions import action_from_twist
 from semantic_exploration.mapping.occupancy import decode_bem
 from semantic_exploration.ros import convert, frames, qos, topics
 from semantic_exploration.ros.ground_truth import ground_truth_grid
 from semantic_exploration.ros.node_main import run_node
-from semantic_exploration.ros.parameters import declare, declare_preset, declare_seed
-from semantic_exploration.sim.env import ExplorationVectorEnv
+from semantic_exploration.ros.parameters import declare
 from semantic_exploration.sim.score import OdomMapScorer
+from sim_node.common import create_sensor_publishers, declare_world
 from sim_node.continuous import MOTIONS, ContinuousSimNode
 
 FRAME_PERIOD_NS = 100_000_000
@@ -47,14 +45,8 @@ class SimNode(Node):
 
     def __init__(self, **node_options: Any) -> None:
         super().__init__("sim_node", **node_options)
-        self.preset = declare_preset(self, ("camera", "robot", "map", "train"))
-        self.seed = declare_seed(self)
-        split = str(declare(self, "split", "test", "Building split: 'train', 'val' or 'test'."))
-        pool = int(declare(self, "building_pool", 1, "Number of buildings of the split to draw episodes from."))
-        start_kind = str(declare(self, "start_kind", "any", "Where episodes start: 'any', 'room' or 'corridor'."))
-        self.episode_budget = int(declare(self, "episodes", 0, "Stop after this many episodes; 0 = never."))
+        self.env = declare_world(self)
         self.rate_hz = float(declare(self, "rate_hz", 0.0, "Actions per second; 0 = lock-step."))
-        self.publish_extras = bool(declare(self, "publish_depth_and_semantic", True, "Publish depth and labels."))
         self.startup_delay_s = float(
             declare(self, "startup_delay_s", 1.0, "Wait this long after a /cmd_vel publisher appears.")
         )
@@ -64,17 +56,8 @@ class SimNode(Node):
         self.resend_after_s = float(
             declare(self, "resend_after_s", 30.0, "Publish the current frame again if nothing answers it this long.")
         )
-        self.env = ExplorationVectorEnv(self.preset, num_envs=1, split=split, start_kind=start_kind, building_pool=pool)
-        self.image_pub = self.create_publisher(Image, topics.IMAGE, qos.LOCKSTEP)
-        self.info_pub = self.create_publisher(CameraInfo, topics.CAMERA_INFO, qos.LOCKSTEP)
-        self.depth_pub = self.create_publisher(Image, topics.DEPTH, qos.LOCKSTEP)
-        self.semantic_pub = self.create_publisher(Image, topics.SEMANTIC, qos.LOCKSTEP)
-        self.odom_pub = self.create_publisher(convert.Odometry, topics.ODOM, qos.LOCKSTEP)
+        create_sensor_publishers(self)
         self.feedback_pub = self.create_publisher(MoveFeedback, topics.MOVE_FEEDBACK, qos.LOCKSTEP)
-        self.status_pub = self.create_publisher(ExplorationStatus, topics.STATUS, qos.LOCKSTEP)
-        self.gt_pub = self.create_publisher(OccupancyGrid, topics.GROUND_TRUTH_MAP, qos.LATCHED_MAP)
-        self.tf_pub = self.create_publisher(TFMessage, topics.TF, qos.TF)
-        self.tf_static_pub = self.create_publisher(TFMessage, topics.TF_STATIC, qos.TF_STATIC)
         self.cmd_sub = self.create_subscription(Twist, topics.CMD_VEL, self.on_cmd_vel, qos.LOCKSTEP)
         self.map_sub = self.create_subscription(OccupancyGrid, topics.MAP, self.on_map, qos.EVERY_MAP)
 
