@@ -1,15 +1,17 @@
-"""Builds and loads the library's fused C kernels with the system C compiler: the renderer's
-(``sim/level_kernel.c``), the floor projection's (``mapping/projection_kernel.c``), the lattice crops'
-(``mapping/crops_kernel.c``), the in-place map update's (``mapping/maps_kernel.c``), the frontier planner's
-lattice shortest paths (``baselines/frontier_kernel.c``), and the driver that
-runs them on several threads (``parallel_kernel.c``).
+"""Builds and loads the library's fused C kernels with the system C compiler: every ``*_kernel.c`` of the
+package, each beside the module that calls it (the renderer's ``sim/level_kernel.c``, the floor projection's
+``mapping/projection_kernel.c``, ...), and the driver that runs them on several threads (``parallel_kernel.c``).
+A new kernel needs no edit here: its file's name is its registration.
 
 They are compiled into one shared library, once per version (sources, flags, compiler and CPU), into a
 cache directory, and loaded through ctypes (which drops the GIL during a call); without a compiler their
 callers keep their torch paths. The library is built with OpenMP and binds to the libgomp torch has already
 loaded (same soname), so kernels and torch ops share one pool of threads. The bootstrap builds it ahead
-(``python -m semantic_exploration.native``) so no test or node pays the compile. Each caller declares the
-ctypes mirror of its own structs.
+(``python -m semantic_exploration.native``) so no test or node pays the compile.
+
+Each caller declares the ctypes mirror of each struct it passes with ``@native.mirror("CName")``; the kernel
+reports the struct's layout (``kernel_layout.h``), and ``load`` checks every mirror against it, raising
+``LayoutMismatch`` naming the struct and the field where they differ.
 """
 
 from __future__ import annotations
@@ -26,18 +28,15 @@ import sys
 import tempfile
 from collections.abc import Callable
 from pathlib import Path
+from typing import TypeVar
 
 import torch
 
-SOURCES = (
-    Path(__file__).parent / "sim" / "level_kernel.c",
-    Path(__file__).parent / "mapping" / "projection_kernel.c",
-    Path(__file__).parent / "mapping" / "crops_kernel.c",
-    Path(__file__).parent / "mapping" / "maps_kernel.c",
-    Path(__file__).parent / "baselines" / "frontier_kernel.c",
-    Path(__file__).parent / "parallel_kernel.c",
-)
-"""The kernels' C sources."""
+_PACKAGE = Path(__file__).parent
+SOURCES = tuple(sorted(_PACKAGE.rglob("*_kernel.c")))
+"""The kernels' C sources: every ``*_kernel.c`` in the package."""
+HEADERS = (_PACKAGE / "kernel_layout.h",)
+"""The headers the sources include (part of the library's version)."""
 CACHE_ENV = "SEMEXP_KERNEL_CACHE"
 """Environment variable naming the directory the compiled kernels are cached in."""
 # Strict IEEE float32 (no contraction into FMAs, no fast-math) so the kernels match the torch paths bit for bit;
@@ -93,7 +92,8 @@ def _cpu() -> str:
 def library_path(compiler: str, threading: tuple[str, ...] = _THREADING[0]) -> Path:
     """The cached library of this version of the kernels built by ``compiler`` with OpenMP flags ``threading``."""
     digest = hashlib.sha256()
-    parts = (*(source.read_bytes() for source in SOURCES), " ".join(_FLAGS + threading), _version(compiler), _cpu())
+    files = (file.read_bytes() for file in (*SOURCES, *HEADERS))
+    parts = (*files, " ".join(_FLAGS + threading), _version(compiler), _cpu())
     for part in parts:
         part = part.encode() if isinstance(part, str) else part
         digest.update(part)
@@ -125,7 +125,7 @@ def _compile(compiler: str, threading: tuple[str, ...], target: Path) -> None:
     fd, partial = tempfile.mkstemp(suffix=".so.partial", dir=target.parent)
     os.close(fd)
     try:
-        command = [compiler, *_FLAGS, *threading, "-o", partial, *map(str, SOURCES), "-lm"]
+        command = [compiler, *_FLAGS, *threading, f"-I{_PACKAGE}", "-o", partial, *map(str, SOURCES), "-lm"]
         run = subprocess.run(command, capture_output=True, text=True, timeout=300)
         if run.returncode != 0:
             raise RuntimeError(f"{compiler} {' '.join(threading)} failed on the kernels:\n{run.stderr.strip()}")
@@ -146,6 +146,8 @@ def load() -> ctypes.CDLL | None:
         _loaded["library"] = None
         return None
     library = ctypes.CDLL(str(path))
+    for name, struct in _mirrors.items():
+        check_layout(library, struct, name)
     library.run_ranges.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_int64, ctypes.c_int64, ctypes.c_int32]
     library.run_ranges.restype = None
     _loaded["library"] = library
@@ -154,6 +156,78 @@ def load() -> ctypes.CDLL | None:
         _log.warning("two OpenMP runtimes in this process (%s): kernels and torch ops may oversubscribe the cores",
                      ", ".join(runtimes))  # fmt: skip
     return library
+
+
+class LayoutMismatch(RuntimeError):
+    """A ctypes mirror whose size or fields differ from its kernel struct's."""
+
+
+class _KernelField(ctypes.Structure):
+    """Mirror of ``kernel_layout.h``'s ``KernelField`` (the one struct checked by hand: the check reads it)."""
+
+    _fields_ = [("name", ctypes.c_char_p), ("value", ctypes.c_int64)]
+
+
+_Struct = TypeVar("_Struct", bound=type[ctypes.Structure])
+_mirrors: dict[str, type[ctypes.Structure]] = {}
+"""The ctypes mirrors declared so far, by their kernel struct's name."""
+
+
+def mirror(name: str) -> Callable[[_Struct], _Struct]:
+    """Class decorator declaring a ctypes Structure the mirror of the kernels' struct ``name``: ``load`` checks
+    it against the kernel's layout (now, if the library is already loaded)."""
+
+    def declare(struct: _Struct) -> _Struct:
+        if _mirrors.get(name, struct) is not struct:
+            raise ValueError(f"two ctypes mirrors of the kernel struct {name}: {_mirrors[name].__qualname__} "
+                             f"and {struct.__qualname__}")  # fmt: skip
+        _mirrors[name] = struct
+        library = _loaded.get("library")
+        if library is not None:
+            check_layout(library, struct, name)
+        return struct
+
+    return declare
+
+
+def kernel_layout(library: ctypes.CDLL, name: str) -> tuple[int, list[tuple[str, int]]]:
+    """The kernel struct ``name``'s sizeof and (field, offsetof) in declaration order, as the kernel reports
+    them. Raises LayoutMismatch when it reports none."""
+    try:
+        report = getattr(library, f"kernel_layout_{name}")
+    except AttributeError:
+        raise LayoutMismatch(f"the C kernels report no layout of struct {name} (no kernel_layout_{name})") from None
+    report.argtypes = []
+    report.restype = ctypes.POINTER(_KernelField)
+    entries = report()
+    reported = entries[0].name.decode()
+    if reported != name:
+        raise LayoutMismatch(f"kernel_layout_{name} reports struct {reported}")
+    fields, index = [], 1
+    while entries[index].name is not None:
+        fields.append((entries[index].name.decode(), entries[index].value))
+        index += 1
+    return entries[0].value, fields
+
+
+def check_layout(library: ctypes.CDLL, struct: type[ctypes.Structure], name: str) -> None:
+    """Raises LayoutMismatch, naming the struct and the first field that differs, unless the ctypes ``struct``
+    has the kernel struct ``name``'s fields (names and offsets, in order) and size."""
+    size, kernel_fields = kernel_layout(library, name)
+    where = f"ctypes mirror {struct.__module__}.{struct.__qualname__} of the kernel struct {name}"
+    ours = [(field[0], getattr(struct, field[0]).offset) for field in struct._fields_]
+    for index in range(max(len(ours), len(kernel_fields))):
+        if index >= len(ours):
+            theirs, offset = kernel_fields[index]
+            raise LayoutMismatch(f"{where}: lacks field {theirs!r} (offset {offset}), field {index} in C")
+        if index >= len(kernel_fields):
+            raise LayoutMismatch(f"{where}: has field {ours[index][0]!r} (field {index}), which C lacks")
+        if ours[index] != kernel_fields[index]:
+            (field, at), (theirs, offset) = ours[index], kernel_fields[index]
+            raise LayoutMismatch(f"{where}: field {index} is {field!r} at offset {at}, in C {theirs!r} at offset "
+                                 f"{offset}")  # fmt: skip
+    if ctypes.sizeof(struct) != size:
+        raise LayoutMismatch(f"{where}: size {ctypes.sizeof(struct)} bytes, in C {size}")
 
 
 def _openmp_runtimes() -> list[str]:

@@ -154,6 +154,7 @@ def _aligned_crops(
     return torch.stack(crops)
 
 
+@native.mirror("Crops")
 class _Crops(ctypes.Structure):
     """Mirror of ``crops_kernel.c``'s ``Crops``."""
 
@@ -171,6 +172,7 @@ class _Crops(ctypes.Structure):
     ]
 
 
+@native.mirror("CropsGrad")
 class _CropsGrad(ctypes.Structure):
     """Mirror of ``crops_kernel.c``'s ``CropsGrad``."""
 

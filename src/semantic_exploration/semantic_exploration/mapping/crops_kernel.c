@@ -9,6 +9,8 @@
  */
 #include <stdint.h>
 
+#include "kernel_layout.h"
+
 typedef struct {
     int64_t size_rows, size_cols;    /* map [B, R, Cols] */
     int64_t crop_cells, num_scales;  /* crops [B, n_scales, C, C] */
@@ -18,6 +20,24 @@ typedef struct {
     const int64_t *scales;           /* [n_scales] */
     float *crops;
 } Crops;
+
+const KernelField *kernel_layout_Crops(void) {
+    static const KernelField layout[] = {
+        KERNEL_STRUCT(Crops),
+        KERNEL_FIELD(Crops, size_rows),
+        KERNEL_FIELD(Crops, size_cols),
+        KERNEL_FIELD(Crops, crop_cells),
+        KERNEL_FIELD(Crops, num_scales),
+        KERNEL_FIELD(Crops, maps),
+        KERNEL_FIELD(Crops, rows),
+        KERNEL_FIELD(Crops, cols),
+        KERNEL_FIELD(Crops, turns),
+        KERNEL_FIELD(Crops, scales),
+        KERNEL_FIELD(Crops, crops),
+        KERNEL_LAYOUT_END,
+    };
+    return layout;
+}
 
 static int64_t floor_div(int64_t a, int64_t b) { return a >= 0 ? a / b : -((-a + b - 1) / b); }
 
@@ -71,6 +91,23 @@ typedef struct {
     const float *grad_crops;
     float *grad_window;
 } CropsGrad;
+
+const KernelField *kernel_layout_CropsGrad(void) {
+    static const KernelField layout[] = {
+        KERNEL_STRUCT(CropsGrad),
+        KERNEL_FIELD(CropsGrad, window_cells),
+        KERNEL_FIELD(CropsGrad, crop_cells),
+        KERNEL_FIELD(CropsGrad, num_scales),
+        KERNEL_FIELD(CropsGrad, rows),
+        KERNEL_FIELD(CropsGrad, cols),
+        KERNEL_FIELD(CropsGrad, turns),
+        KERNEL_FIELD(CropsGrad, scales),
+        KERNEL_FIELD(CropsGrad, grad_crops),
+        KERNEL_FIELD(CropsGrad, grad_window),
+        KERNEL_LAYOUT_END,
+    };
+    return layout;
+}
 
 /* Block (q, p) lands in crop cell r * C + c = row_part(q) + col_part(p) (the turns of aligned_crops); per
  * window row and column these parts are looked up once, so the cells cost a gather each, no division. */

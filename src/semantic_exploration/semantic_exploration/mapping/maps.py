@@ -37,6 +37,7 @@ from semantic_exploration.mapping.grid import cell_centre_xy, nearest_cell
 from semantic_exploration.mapping.projection import ProjectedFrame
 
 
+@native.mirror("MapUpdate")
 class _MapUpdate(ctypes.Structure):
     """Mirror of ``maps_kernel.c``'s ``MapUpdate``."""
 

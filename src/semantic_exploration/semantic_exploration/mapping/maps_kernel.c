@@ -7,6 +7,8 @@
  */
 #include <stdint.h>
 
+#include "kernel_layout.h"
+
 typedef struct {
     int64_t size, window;       /* maps [B, S, S], window [B, K, K] */
     float free_threshold;
@@ -17,6 +19,24 @@ typedef struct {
     const int64_t *row0, *col0; /* [B]: map cell of the window's first cell */
     int64_t *newly_free;        /* [B] out */
 } MapUpdate;
+
+const KernelField *kernel_layout_MapUpdate(void) {
+    static const KernelField layout[] = {
+        KERNEL_STRUCT(MapUpdate),
+        KERNEL_FIELD(MapUpdate, size),
+        KERNEL_FIELD(MapUpdate, window),
+        KERNEL_FIELD(MapUpdate, free_threshold),
+        KERNEL_FIELD(MapUpdate, aem),
+        KERNEL_FIELD(MapUpdate, bem),
+        KERNEL_FIELD(MapUpdate, confidence),
+        KERNEL_FIELD(MapUpdate, observed),
+        KERNEL_FIELD(MapUpdate, row0),
+        KERNEL_FIELD(MapUpdate, col0),
+        KERNEL_FIELD(MapUpdate, newly_free),
+        KERNEL_LAYOUT_END,
+    };
+    return layout;
+}
 
 /* Robots [begin, end). */
 void update_window(const MapUpdate *u, int64_t begin, int64_t end) {

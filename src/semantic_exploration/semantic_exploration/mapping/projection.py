@@ -57,6 +57,7 @@ class _Window:
 _PROJECTION_INPUTS = tuple(field.name for field in fields(_Window))
 
 
+@native.mirror("Projection")
 class _Projection(ctypes.Structure):
     """Mirror of ``projection_kernel.c``'s ``Projection``."""
 
@@ -70,6 +71,7 @@ class _Projection(ctypes.Structure):
     ]
 
 
+@native.mirror("SampleGrad")
 class _SampleGrad(ctypes.Structure):
     """Mirror of ``projection_kernel.c``'s ``SampleGrad``."""
 

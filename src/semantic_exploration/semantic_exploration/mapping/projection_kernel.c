@@ -9,6 +9,8 @@
 #include <math.h>
 #include <stdint.h>
 
+#include "kernel_layout.h"
+
 typedef struct {
     int64_t robots, cells;          /* batch, window side K */
     const float *homography;        /* [B, 3, 3]: window offset (dx, dy, 1) -> grid_sample units (homogeneous) */
@@ -20,6 +22,27 @@ typedef struct {
     float *grid;                    /* [B, K, K, 2] out: (u, v) */
     uint8_t *observed;              /* [B, K, K] out: bool */
 } Projection;
+
+const KernelField *kernel_layout_Projection(void) {
+    static const KernelField layout[] = {
+        KERNEL_STRUCT(Projection),
+        KERNEL_FIELD(Projection, robots),
+        KERNEL_FIELD(Projection, cells),
+        KERNEL_FIELD(Projection, homography),
+        KERNEL_FIELD(Projection, row_offsets),
+        KERNEL_FIELD(Projection, col_offsets),
+        KERNEL_FIELD(Projection, to_centre_x),
+        KERNEL_FIELD(Projection, to_centre_y),
+        KERNEL_FIELD(Projection, min_depth),
+        KERNEL_FIELD(Projection, range_sq),
+        KERNEL_FIELD(Projection, rim_u),
+        KERNEL_FIELD(Projection, rim_v),
+        KERNEL_FIELD(Projection, grid),
+        KERNEL_FIELD(Projection, observed),
+        KERNEL_LAYOUT_END,
+    };
+    return layout;
+}
 
 /* Robots [begin, end). */
 void project_window(const Projection *p, int64_t begin, int64_t end) {
@@ -63,6 +86,21 @@ typedef struct {
     const float *grad_cells;        /* [B, K, K] */
     float *grad_image;              /* [B, H, W] out, zero on entry */
 } SampleGrad;
+
+const KernelField *kernel_layout_SampleGrad(void) {
+    static const KernelField layout[] = {
+        KERNEL_STRUCT(SampleGrad),
+        KERNEL_FIELD(SampleGrad, cells),
+        KERNEL_FIELD(SampleGrad, height),
+        KERNEL_FIELD(SampleGrad, width),
+        KERNEL_FIELD(SampleGrad, grid),
+        KERNEL_FIELD(SampleGrad, observed),
+        KERNEL_FIELD(SampleGrad, grad_cells),
+        KERNEL_FIELD(SampleGrad, grad_image),
+        KERNEL_LAYOUT_END,
+    };
+    return layout;
+}
 
 static float unnormalised_border(float coordinate, int64_t size) {
     const float pixel = ((coordinate + 1.0f) / 2.0f) * (float)(size - 1);

@@ -11,6 +11,8 @@
  */
 #include <math.h>
 #include <stdint.h>
+
+#include "kernel_layout.h"
 #include <string.h>
 
 typedef struct {
@@ -31,6 +33,51 @@ typedef struct {
     const int64_t *sentinel_row;
 } Scene;
 
+const KernelField *kernel_layout_Scene(void) {
+    static const KernelField layout[] = {
+        KERNEL_STRUCT(Scene),
+        KERNEL_FIELD(Scene, width),
+        KERNEL_FIELD(Scene, height),
+        KERNEL_FIELD(Scene, rows),
+        KERNEL_FIELD(Scene, cols),
+        KERNEL_FIELD(Scene, texture_bits),
+        KERNEL_FIELD(Scene, mip_levels),
+        KERNEL_FIELD(Scene, fx),
+        KERNEL_FIELD(Scene, cy),
+        KERNEL_FIELD(Scene, mount_height),
+        KERNEL_FIELD(Scene, max_depth),
+        KERNEL_FIELD(Scene, inv_cell),
+        KERNEL_FIELD(Scene, key_scale),
+        KERNEL_FIELD(Scene, key_unit),
+        KERNEL_FIELD(Scene, texel_scale),
+        KERNEL_FIELD(Scene, face_footprint),
+        KERNEL_FIELD(Scene, depth_falloff),
+        KERNEL_FIELD(Scene, window),
+        KERNEL_FIELD(Scene, max_depth_loop),
+        KERNEL_FIELD(Scene, key_depth_mask),
+        KERNEL_FIELD(Scene, key_depth_shift),
+        KERNEL_FIELD(Scene, cell_height),
+        KERNEL_FIELD(Scene, cell_plane),
+        KERNEL_FIELD(Scene, cell_light),
+        KERNEL_FIELD(Scene, hid_state),
+        KERNEL_FIELD(Scene, band_lo),
+        KERNEL_FIELD(Scene, band_hi),
+        KERNEL_FIELD(Scene, state_brightness),
+        KERNEL_FIELD(Scene, state_label),
+        KERNEL_FIELD(Scene, state_material),
+        KERNEL_FIELD(Scene, state_surface),
+        KERNEL_FIELD(Scene, state_mip),
+        KERNEL_FIELD(Scene, mip_offsets),
+        KERNEL_FIELD(Scene, atlas),
+        KERNEL_FIELD(Scene, inv_row_slope),
+        KERNEL_FIELD(Scene, neg_row_slope),
+        KERNEL_FIELD(Scene, top_footprint),
+        KERNEL_FIELD(Scene, sentinel_row),
+        KERNEL_LAYOUT_END,
+    };
+    return layout;
+}
+
 typedef struct {
     int64_t rays;                /* batch * width */
     const float *family_x;       /* [rays, 9]: the torch path's x-family rows */
@@ -45,6 +92,31 @@ typedef struct {
     uint8_t *labels, *material, *surface; /* [batch, H, W]; material and surface may be NULL (not wanted) */
     float *depth;                /* [batch, H, W] */
 } Batch;
+
+const KernelField *kernel_layout_Batch(void) {
+    static const KernelField layout[] = {
+        KERNEL_STRUCT(Batch),
+        KERNEL_FIELD(Batch, rays),
+        KERNEL_FIELD(Batch, family_x),
+        KERNEL_FIELD(Batch, family_y),
+        KERNEL_FIELD(Batch, ray_base),
+        KERNEL_FIELD(Batch, ray_sentinel),
+        KERNEL_FIELD(Batch, px),
+        KERNEL_FIELD(Batch, py),
+        KERNEL_FIELD(Batch, dir_x),
+        KERNEL_FIELD(Batch, dir_y),
+        KERNEL_FIELD(Batch, exposure),
+        KERNEL_FIELD(Batch, noise),
+        KERNEL_FIELD(Batch, noise_start),
+        KERNEL_FIELD(Batch, rgb),
+        KERNEL_FIELD(Batch, labels),
+        KERNEL_FIELD(Batch, material),
+        KERNEL_FIELD(Batch, surface),
+        KERNEL_FIELD(Batch, depth),
+        KERNEL_LAYOUT_END,
+    };
+    return layout;
+}
 
 #define TILE 16 /* image columns marched, then shaded row by row, together */
 
@@ -368,6 +440,16 @@ typedef struct {
     const Scene *scene;
     const Batch *batch;
 } RenderCall;
+
+const KernelField *kernel_layout_RenderCall(void) {
+    static const KernelField layout[] = {
+        KERNEL_STRUCT(RenderCall),
+        KERNEL_FIELD(RenderCall, scene),
+        KERNEL_FIELD(RenderCall, batch),
+        KERNEL_LAYOUT_END,
+    };
+    return layout;
+}
 
 /* Renders tiles begin .. end - 1 of the batch (TILE columns of one frame each, frame by frame). Columns are
  * independent, so the images do not depend on which thread rendered which tile. */

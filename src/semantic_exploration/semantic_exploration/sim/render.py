@@ -95,6 +95,7 @@ _f32, _f64, _i32, _i64 = ctypes.c_float, ctypes.c_double, ctypes.c_int32, ctypes
 _pf32, _pi32, _pi64, _pu8 = (ctypes.POINTER(t) for t in (_f32, _i32, _i64, ctypes.c_uint8))
 
 
+@native.mirror("Scene")
 class Scene(ctypes.Structure):
     """Mirror of the kernel's ``Scene``: camera, grid and the renderer's lookup tables."""
 
@@ -131,6 +132,7 @@ class Scene(ctypes.Structure):
     ]  # fmt: skip
 
 
+@native.mirror("Batch")
 class Batch(ctypes.Structure):
     """Mirror of the kernel's ``Batch``: one render call's rays and output images."""
 
@@ -155,6 +157,7 @@ class Batch(ctypes.Structure):
     ]
 
 
+@native.mirror("RenderCall")
 class RenderCall(ctypes.Structure):
     """Mirror of the kernel's ``RenderCall``: the scene and the batch of one call."""
 
