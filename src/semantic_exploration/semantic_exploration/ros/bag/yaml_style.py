@@ -1,67 +1,44 @@
-"""A YAML emitter that lays documents out like yaml-cpp's ``YAML::Dump``, which rosbag2 uses for its metadata."""
+"""PyYAML laid out like yaml-cpp's ``YAML::Dump``, which rosbag2 writes its metadata with: block style, 2-space
+indents, sequences indented under their key (``- name: /odom``), null as ``~``, strings plain where yaml-cpp
+writes them plain and double-quoted otherwise, no line folding."""
 
 from __future__ import annotations
 
-import json
 import re
 from typing import Any
 
+import yaml
+
 _PLAIN_SAFE = re.compile(r"^[A-Za-z_/.][A-Za-z0-9_/.\-]*$")
+"""Strings written unquoted (yaml-cpp quotes any string that would read back as something else)."""
 _YAML_KEYWORDS = frozenset({"true", "false", "yes", "no", "on", "off", "null", "~", "y", "n"})
 
 
-def _scalar(value: Any) -> str:
-    if value is None:
-        return "~"
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, int | float):
-        return str(value)
-    text = str(value)
-    if _PLAIN_SAFE.match(text) and text.lower() not in _YAML_KEYWORDS:
-        return text
-    # A JSON string literal is a valid double-quoted YAML scalar.
-    return json.dumps(text)
+class _YamlCppDumper(yaml.SafeDumper):
+    """The pure-Python emitter (libyaml's cannot indent a sequence under its mapping key as yaml-cpp does)."""
+
+    def increase_indent(self, flow: bool = False, indentless: bool = False) -> None:
+        super().increase_indent(flow, False)
 
 
-def _is_collection(value: Any) -> bool:
-    return isinstance(value, dict | list) and len(value) > 0
+def _represent_str(dumper: yaml.SafeDumper, text: str) -> yaml.ScalarNode:
+    plain = _PLAIN_SAFE.match(text) is not None and text.lower() not in _YAML_KEYWORDS
+    return dumper.represent_scalar("tag:yaml.org,2002:str", text, style=None if plain else '"')
 
 
-def _lines(value: Any, indent: int) -> list[str]:
-    pad = " " * indent
-    lines: list[str] = []
-    if isinstance(value, dict):
-        for key, item in value.items():
-            if _is_collection(item):
-                lines.append(f"{pad}{key}:")
-                lines.extend(_lines(item, indent + 2))
-            else:
-                lines.append(f"{pad}{key}: {_empty_or_scalar(item)}")
-    elif isinstance(value, list):
-        for item in value:
-            if _is_collection(item):
-                nested = _lines(item, indent + 2)
-                # The first line of a nested block goes on the dash line, as in "- name: /odom".
-                lines.append(f"{pad}- {nested[0][indent + 2 :]}")
-                lines.extend(nested[1:])
-            else:
-                lines.append(f"{pad}- {_empty_or_scalar(item)}")
-    else:
-        lines.append(pad + _scalar(value))
-    return lines
+def _represent_none(dumper: yaml.SafeDumper, _: None) -> yaml.ScalarNode:
+    return dumper.represent_scalar("tag:yaml.org,2002:null", "~")
 
 
-def _empty_or_scalar(value: Any) -> str:
-    if isinstance(value, dict):
-        return "{}"
-    if isinstance(value, list):
-        return "[]"
-    return _scalar(value)
+_YamlCppDumper.add_representer(str, _represent_str)
+_YamlCppDumper.add_representer(type(None), _represent_none)
 
 
 def dump_yaml(value: Any) -> str:
-    """Block-style YAML with 2-space indents, sequences of maps written ``- key: value``; no trailing newline."""
-    if not _is_collection(value):
-        return _empty_or_scalar(value)
-    return "\n".join(_lines(value, 0))
+    """``value`` as yaml-cpp's ``YAML::Dump`` writes it (keys in insertion order); no trailing newline."""
+    text = yaml.dump(
+        value, Dumper=_YamlCppDumper, default_flow_style=False, sort_keys=False, indent=2, width=float("inf"),
+        allow_unicode=True,
+    )  # fmt: skip
+    # A lone scalar ends with PyYAML's document end marker ("...").
+    return text.removesuffix("\n...\n").removesuffix("\n")
