@@ -14,15 +14,16 @@ from dataclasses import dataclass
 
 import torch
 from torch import nn
+from torch.nn.functional import cross_entropy
 
 from semantic_exploration.config import Preset
 from semantic_exploration.mapping.mapper import NO_ACTION, Mapper, MoveReport, attempted_poses
 from semantic_exploration.mapping.maps import MapState
-from semantic_exploration.perception import build_segmenter, floor_confidence, rgb_to_input
+from semantic_exploration.perception import build_segmenter, floor_confidence, predicted_floor, rgb_to_input
 from semantic_exploration.policy import build_policy
 
-__all__ = ["NO_ACTION", "AgentStep", "ExplorationAgent", "MoveReport", "attempted_poses", "build_agent",
-           "select_actions"]
+__all__ = ["NO_ACTION", "AgentStep", "ExplorationAgent", "MoveReport", "Observed", "PolicyState", "attempted_poses",
+           "build_agent", "per_frame_cross_entropy", "select_actions"]
 
 
 @dataclass
@@ -45,8 +46,39 @@ class AgentStep:
     """[B] critic estimate."""
 
 
+@dataclass
+class Observed:
+    """One camera frame processed by a learning agent (ours or a learned baseline): what the trainer and the
+    evaluation need of it, the same for every method."""
+
+    maps: MapState
+    """Maps after this frame."""
+    newly_free: torch.Tensor
+    """[B] BEM cells that turned free with this frame."""
+    policy_input: torch.Tensor
+    """[B, ...] what the policy acts on (map crops, or the camera frame for the recurrent baselines)."""
+    seg_logits: torch.Tensor | None
+    """[B, 4, H, W] segmentation logits where the method segments (the reward's falsely-free pixel term)."""
+    aux_loss: torch.Tensor | None
+    """[B] supervised loss of this frame (segmentation cross-entropy, ...) when labels were given, else None."""
+    floor: torch.Tensor
+    """[B, H, W] bool: the pixels the method took for floor."""
+
+
+PolicyState = tuple[torch.Tensor, ...]
+"""A policy's recurrent state, per robot along dim 0 (empty for the feed-forward actor-critic)."""
+
+
+def per_frame_cross_entropy(seg_logits: torch.Tensor, labels: torch.Tensor) -> torch.Tensor:
+    """[B] mean segmentation cross-entropy of each frame against the super-class ``labels`` [B, H, W]."""
+    return cross_entropy(seg_logits, labels.to(seg_logits.device).long(), reduction="none").mean(dim=(1, 2))
+
+
 class ExplorationAgent(nn.Module):
     """Segmentation network + floor projection + maps + actor-critic, for one preset."""
+
+    recurrent = False
+    """Whether the policy carries a state from step to step (see :data:`PolicyState`)."""
 
     def __init__(self, preset: Preset, generator: torch.Generator | None = None) -> None:
         super().__init__()
@@ -80,6 +112,29 @@ class ExplorationAgent(nn.Module):
         """Action logits [B, 6] and value [B] (float32) from the quantised crops; ``bfloat16``: the policy trunk
         under autocast (TrainConfig.precision)."""
         return self.policy(policy_input_crops, bfloat16)
+
+    def observe(
+        self, obs: dict[str, torch.Tensor], move: MoveReport, maps: MapState, bfloat16: bool = False,
+        labels: torch.Tensor | None = None,
+    ) -> Observed:
+        """One simulator observation (``rgb``, ``odom``) through segmentation, projection and maps; with the
+        frame's super-class ``labels`` the segmentation cross-entropy too."""
+        device = maps.aem.device
+        seg_logits, confidence = self.perceive(obs["rgb"].to(device), bfloat16)
+        maps, newly_free, crops = self.map_step(maps, confidence, obs["odom"].to(device), move)
+        aux = per_frame_cross_entropy(seg_logits, labels) if labels is not None else None
+        return Observed(maps, newly_free, crops, seg_logits, aux, predicted_floor(seg_logits))
+
+    def initial_state(self, batch: int, device: torch.device | str = "cpu") -> PolicyState:
+        """The policy state at an episode's first frame: none, the policy is feed-forward."""
+        return ()
+
+    def policy_step(
+        self, policy_input: torch.Tensor, state: PolicyState, starts: torch.Tensor, bfloat16: bool = False
+    ) -> tuple[torch.Tensor, torch.Tensor, PolicyState]:
+        """(action logits [B, 6], value [B], next state) on ``policy_input``; ``starts`` [B] marks first frames."""
+        logits, value = self.act(policy_input, bfloat16)
+        return logits, value, state
 
     def forward(self, rgb: torch.Tensor, poses: torch.Tensor, move: MoveReport, maps: MapState) -> AgentStep:
         """One full step for a batch of robots."""

@@ -31,6 +31,7 @@ import numpy as np
 import torch
 
 from semantic_exploration.agent import build_agent
+from semantic_exploration.baselines.learned import build_method_agent
 from semantic_exploration.checkpoint import CheckpointError, preset_fingerprint, resolve_checkpoint
 from semantic_exploration.config import Preset, get_preset, with_overrides
 from semantic_exploration.evaluation.methods import METHODS, get_method
@@ -103,6 +104,8 @@ class SuiteArgs:
     batch: int = 25
     seed: int = 0
     overrides: dict[str, object] = field(default_factory=dict)
+    baseline_checkpoints: dict[str, str] = field(default_factory=dict)
+    """Checkpoint setting per learned baseline (method -> 'shipped' or a file); absent: the shipped one."""
     noise_tables: bool = True
     noise_starts: int = 50
     workers: int = 1
@@ -116,7 +119,8 @@ _WORKER: dict[str, Any] = {}
 
 
 def _worker_init(
-    preset: Preset, checkpoint: str | None, split: str, buildings: int, batch: int, threads: int, seed: int
+    preset: Preset, checkpoint: str | None, split: str, buildings: int, batch: int, threads: int, seed: int,
+    baseline_checkpoints: dict[str, str] | None = None,
 ) -> None:
     torch.set_num_threads(threads)
     cv2.setNumThreads(threads)  # the frontier planner's small images gain nothing from OpenCV's pool
@@ -128,7 +132,13 @@ def _worker_init(
         batch=batch,
         seed=seed,
         envs={},
-        agent=build_agent(preset, seed=seed, checkpoint=checkpoint),
+        agents={
+            "ours": build_agent(preset, seed=seed, checkpoint=checkpoint),
+            **{
+                name: build_method_agent(name, preset, seed, path)
+                for name, path in (baseline_checkpoints or {}).items()
+            },
+        },
     )
 
 
@@ -147,9 +157,9 @@ def _run_job(job: Job) -> dict[str, Any]:
         }
     env = _WORKER["envs"][key]
     started = time.process_time()
-    episodes = run_method_episodes(
-        _WORKER["agent"], env, get_method(job.method), _WORKER["seed"] + 1000 * job.round_index
-    )
+    method = get_method(job.method)
+    agent = _WORKER["agents"][method.learned_agent or "ours"]
+    episodes = run_method_episodes(agent, env, method, _WORKER["seed"] + 1000 * job.round_index)
     return {"job": job, "cpu_s": time.process_time() - started, **_compact(episodes, env, job.keep_maps)}
 
 
@@ -209,9 +219,12 @@ def run_suite(args: SuiteArgs) -> tuple[dict[str, Any], dict[str, Any]]:
     path = resolve_checkpoint(args.checkpoint, args.preset)
     checkpoint = str(path) if path is not None else None
     build_agent(preset, seed=args.seed, checkpoint=checkpoint)  # fail early on a mismatched checkpoint
-    origin = provenance(args, preset, checkpoint)  # the commit the run starts from, not the one it ends at
+    baselines = resolve_baseline_checkpoints(args)
+    for name, path in baselines.items():
+        build_method_agent(name, preset, args.seed, path)
+    origin = provenance(args, preset, checkpoint, baselines)  # the commit the run starts from, not the one it ends at
     jobs = sorted(plan_jobs(args), key=lambda j: (str(j.overrides), j.kind, j.method, j.round_index))
-    initargs = (preset, checkpoint, args.split, args.buildings, args.batch, args.threads, args.seed)
+    initargs = (preset, checkpoint, args.split, args.buildings, args.batch, args.threads, args.seed, baselines)
     bar = _progress_bar(len(jobs) * args.batch * preset.train.episode_steps, args.progress)
     started = time.perf_counter()
     results: list[dict[str, Any]] = []
@@ -378,7 +391,31 @@ def _episode_sample(part: dict[str, Any], i: int) -> dict[str, Any]:
     }
 
 
-def provenance(args: SuiteArgs, preset: Preset, checkpoint: str | None) -> dict[str, Any]:
+def resolve_baseline_checkpoints(args: SuiteArgs) -> dict[str, str]:
+    """The checkpoint file of every learned baseline the run evaluates (method -> path); CheckpointError where a
+    baseline has neither a shipped model nor an existing file."""
+    unknown = sorted(set(args.baseline_checkpoints) - {m for m in args.methods if METHODS[m].learned_agent})
+    if unknown:
+        raise ValueError(f"--baseline-checkpoint for {', '.join(unknown)}, which this run does not evaluate")
+    paths = {}
+    for method in args.methods:
+        name = METHODS[method].learned_agent
+        if name is None:
+            continue
+        setting = args.baseline_checkpoints.get(method, "shipped")
+        try:
+            path = resolve_checkpoint(setting, f"{args.preset}-{name}")
+        except CheckpointError as error:
+            raise CheckpointError(f"method {method}: {error}") from error
+        if path is None:
+            raise CheckpointError(f"method {method} needs trained weights, not {setting!r}")
+        paths[method] = str(path)
+    return paths
+
+
+def provenance(
+    args: SuiteArgs, preset: Preset, checkpoint: str | None, baselines: dict[str, str] | None = None
+) -> dict[str, Any]:
     """Where the numbers come from: commit, checkpoint hash, preset fingerprint, command, machine, date."""
 
     def git(*cmd: str) -> str | None:
@@ -396,6 +433,10 @@ def provenance(args: SuiteArgs, preset: Preset, checkpoint: str | None) -> dict[
         "git_dirty": bool(git("status", "--porcelain", "--untracked-files=no")),
         "checkpoint": checkpoint,
         "checkpoint_sha256": digest,
+        "baseline_checkpoints": {
+            name: {"path": path, "sha256": hashlib.sha256(Path(path).read_bytes()).hexdigest()}
+            for name, path in (baselines or {}).items()
+        },
         "preset": preset.name,
         "preset_sha256": hashlib.sha256(fingerprint.encode()).hexdigest(),
         "overrides": args.overrides,
@@ -435,6 +476,14 @@ def _parse_override(text: str) -> tuple[str, object]:
     return key, parsed
 
 
+def _parse_baseline_checkpoint(text: str) -> tuple[str, str]:
+    method, sep, path = text.partition("=")
+    if not sep or method not in METHODS or METHODS[method].learned_agent is None:
+        learned = ", ".join(m for m, spec in METHODS.items() if spec.learned_agent)
+        raise argparse.ArgumentTypeError(f"expected METHOD=FILE with METHOD one of {learned}, not {text!r}")
+    return method, path
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The explore-evaluate command line."""
     parser = argparse.ArgumentParser(prog="explore-evaluate", description=__doc__.split("\n\n")[0])
@@ -447,6 +496,14 @@ def build_parser() -> argparse.ArgumentParser:
         choices=list(METHODS),
         metavar="METHOD",
         help=f"any of {', '.join(METHODS)} (default: all)",
+    )
+    parser.add_argument(
+        "--baseline-checkpoint",
+        action="append",
+        default=[],
+        type=_parse_baseline_checkpoint,
+        metavar="METHOD=FILE",
+        help="weights of a learned baseline instead of its shipped model (repeatable)",
     )
     parser.add_argument("--split", default="test", choices=["train", "val", "test"])
     parser.add_argument("--starts", type=int, default=200, help="episodes per start kind (Table 1)")
@@ -492,6 +549,7 @@ def main(argv: list[str] | None = None) -> None:
         batch=ns.batch,
         seed=ns.seed,
         overrides=dict(ns.override),
+        baseline_checkpoints=dict(ns.baseline_checkpoint),
         noise_tables=ns.noise_tables,
         noise_starts=ns.noise_starts,
         workers=ns.workers,

@@ -23,7 +23,9 @@ from semantic_exploration.mapping.maps import MapState
 SEGMENTER = "segmenter"
 """Maps from our segmentation network's floor confidence."""
 GROUND_TRUTH = "ground_truth"
-"""Maps from the ground-truth floor segmentation (the paper's Random and RGB+LSTM baselines)."""
+"""Maps from the ground-truth floor segmentation (the paper's Random)."""
+OWN = "own"
+"""A learned baseline's own perception and maps (its agent's ``observe``), driven by its own checkpoint."""
 
 
 @dataclass
@@ -107,6 +109,8 @@ class Method:
     uses_checkpoint: bool
     """Whether its scores depend on the agent checkpoint (segmenter or policy)."""
     description: str
+    learned_agent: str | None = None
+    """For OWN perception: the trainable method (baselines.learned.AGENT_BUILDERS) whose checkpoint drives it."""
 
 
 METHODS: dict[str, Method] = {
@@ -122,6 +126,15 @@ METHODS: dict[str, Method] = {
                "frontier exploration (explore_lite) on the maps from our segmenter"),
         Method("frontier-gt", GROUND_TRUTH, lambda batch, preset: FrontierController(batch, preset), False,
                "frontier exploration on maps from ground-truth floor segmentation (classical upper reference)"),
+        *(Method(name, OWN, lambda batch, preset: PolicyController(), False, description, learned_agent=name)
+          for name, description in (
+              ("rgb-lstm", "the paper's RGB+LSTM: current RGB frame -> CNN -> LSTM; maps from ground-truth floor"),
+              ("depth-lstm", "the paper's depth+LSTM: current depth frame -> CNN -> LSTM; maps from depth free "
+                             "space at the simulator's full range"),
+              ("depth-lstm-8m", "the paper's depth+LSTM (8m): as depth-lstm with depth limited to 8 m"),
+              ("projecting-features", "ablation: all four class probabilities projected and mapped, not floor alone"),
+              ("cnn-projection", "ablation: a CNN learns the image-to-grid projection instead of the calibration"),
+          )),
     )
 }
 """Every method the evaluation can run, by name."""

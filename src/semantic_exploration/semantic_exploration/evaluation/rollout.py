@@ -15,8 +15,9 @@ import torch
 
 from semantic_exploration.actions import NUM_ACTIONS
 from semantic_exploration.agent import NO_ACTION, ExplorationAgent, select_actions
+from semantic_exploration.baselines.learned import LearningAgent
 from semantic_exploration.config import MapConfig
-from semantic_exploration.evaluation.methods import GROUND_TRUTH, Method, StepInputs
+from semantic_exploration.evaluation.methods import GROUND_TRUTH, OWN, Method, StepInputs
 from semantic_exploration.mapping.mapper import move_report
 from semantic_exploration.mapping.maps import MapState
 from semantic_exploration.mapping.occupancy import decode_bem, encode_bem
@@ -196,11 +197,12 @@ def free_component(building: Building, cell: tuple[int, int]) -> np.ndarray:
 
 @torch.no_grad()
 def run_method_episodes(
-    agent: ExplorationAgent, env: ExplorationVectorEnv, method: Method, seed: int,
+    agent: LearningAgent, env: ExplorationVectorEnv, method: Method, seed: int,
     progress: Callable[[int], None] | None = None,
 ) -> MethodEpisodes:
     """One full episode of ``method`` for each of the env's robots, from ``env.reset(seed=seed)``: the same loop
-    as :func:`run_episodes` with the method's perception and controller, measured after every frame."""
+    as :func:`run_episodes` with the method's perception and controller, measured after every frame. For a
+    method with OWN perception ``agent`` is that method's agent (its maps, policy and recurrent state)."""
     generator = torch.Generator().manual_seed(seed)
     obs, info = env.reset(seed=seed)
     batch, steps = env.num_envs, env.episode_steps
@@ -211,26 +213,37 @@ def run_method_episodes(
     start_kind, building_seed = list(info["start_kind"]), info["building_seed"].copy()
     start_pose = info["start_pose"].copy()
     maps = agent.init_maps(batch, device)
+    own = method.perception == OWN
+    policy_state = agent.initial_state(batch, device)
+    starts = torch.ones(batch, dtype=torch.bool)
     last_actions = torch.full((batch,), NO_ACTION, dtype=torch.long)
     actions_taken: list[np.ndarray] = []
     odom, true_pose = [obs["odom"].cpu().numpy()], [info["true_pose"].copy()]
     correct, false, coverage, collisions = [], [], [], [np.zeros(batch, np.int64)]
     for t in range(steps + 1):
-        if method.perception == GROUND_TRUTH:
-            floor_mask = obs["labels"] == int(SuperClass.FLOOR)
-            confidence = floor_mask.to(torch.float32)
+        move = move_report(obs, last_actions, device)
+        if own:
+            observed = agent.observe(obs, move, maps)
+            maps, crops, floor_mask = observed.maps, observed.policy_input, observed.floor
         else:
-            logits, confidence = agent.perceive(obs["rgb"].to(device))
-            floor_mask = logits.argmax(dim=1) == int(SuperClass.FLOOR)
-        maps, _, crops = agent.map_step(maps, confidence.to(device), obs["odom"].to(device),
-                                        move_report(obs, last_actions, device))
+            assert isinstance(agent, ExplorationAgent)
+            if method.perception == GROUND_TRUTH:
+                floor_mask = obs["labels"] == int(SuperClass.FLOOR)
+                confidence = floor_mask.to(torch.float32)
+            else:
+                logits, confidence = agent.perceive(obs["rgb"].to(device))
+                floor_mask = logits.argmax(dim=1) == int(SuperClass.FLOOR)
+            maps, _, crops = agent.map_step(maps, confidence.to(device), obs["odom"].to(device), move)
         measured = truth.measure(maps)
         correct.append(measured[0])
         false.append(measured[1])
         coverage.append(measured[2])
         if t == steps:
             break
-        policy_logits = agent.act(crops)[0].cpu() if controller.uses_policy else None
+        policy_logits = None
+        if controller.uses_policy:
+            policy_logits, _, policy_state = agent.policy_step(crops, policy_state, starts)
+            policy_logits, starts = policy_logits.cpu(), torch.zeros_like(starts)
         chosen = controller.act(StepInputs(
             step=t, poses=obs["odom"].cpu().numpy(), collided=obs["collided"].cpu().numpy(), maps=maps,
             floor=floor_mask.cpu().numpy(), logits=policy_logits, generator=generator,

@@ -14,7 +14,7 @@ from semantic_exploration.config import Preset
 from semantic_exploration.mapping.crops import egocentric_crops, window_crop_gradient
 from semantic_exploration.mapping.maps import MapState, init_maps, reset_maps, update_maps
 from semantic_exploration.mapping.occupancy import policy_input
-from semantic_exploration.mapping.projection import FloorProjector
+from semantic_exploration.mapping.projection import FloorProjector, ProjectedFrame
 
 NO_ACTION = -1
 """``MoveReport.last_action`` of the first frame of an episode."""
@@ -83,6 +83,14 @@ class Mapper:
         linear in the map, so crop(A_t) = crop(A_{t-1} + M_t) has the derivative of crop(M_t). Evidence
         of earlier frames enters as a constant, i.e. the map's gradient is truncated to the current frame.
         """
+        poses = poses.to(torch.float32)
+        return self.step_frame(maps, self.projector.project(confidence, poses), poses, move)
+
+    def step_frame(
+        self, maps: MapState, frame: ProjectedFrame, poses: torch.Tensor, move: MoveReport
+    ) -> tuple[MapState, torch.Tensor, torch.Tensor]:
+        """:meth:`step` for a frame already on the map's grid (the floor projection's, or a baseline's own:
+        a depth camera's free space, a learned projection)."""
         robot, map_cfg = self.preset.robot, self.preset.map
         poses = poses.to(torch.float32)
         maps = reset_maps(maps, move.episode_start, in_place=True)
@@ -92,7 +100,6 @@ class Mapper:
         moved = move.episode_start | (is_translation & ~move.collided)
         bumped = move.collided & is_translation & ~move.episode_start
         target = attempted_poses(poses, move.last_action, robot.step_m, robot.turn_rad)
-        frame = self.projector.project(confidence, poses)
         with torch.no_grad():
             maps, newly_free = update_maps(
                 maps, frame.detached(), poses, moved, bumped, target, robot, map_cfg, in_place=True

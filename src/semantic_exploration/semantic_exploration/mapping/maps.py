@@ -69,10 +69,14 @@ class MapState:
     """[B, S, S] bool: cells seen as floor with confidence above the threshold at least once."""
     bumped: torch.Tensor
     """[B, S, S] bool: cells a refused move tried to enter (known occupied)."""
+    features: torch.Tensor | None = None
+    """[B, K, S, S] float: accumulated projected semantic features, for a method that maps them (the
+    ``projecting-features`` ablation); None for the AEM/BEM alone."""
 
     def detached(self) -> MapState:
         """The same maps cut from the autograd graph (e.g. at the start of a rollout)."""
-        return MapState(aem=self.aem.detach(), bem=self.bem, bumped=self.bumped)
+        features = None if self.features is None else self.features.detach()
+        return MapState(aem=self.aem.detach(), bem=self.bem, bumped=self.bumped, features=features)
 
 
 def init_maps(batch: int, map_cfg: MapConfig, device: torch.device | str = "cpu") -> MapState:
@@ -95,9 +99,12 @@ def reset_maps(state: MapState, mask: torch.Tensor, in_place: bool = False) -> M
             state.aem[mask] = 0.0
             state.bem[mask] = False
             state.bumped[mask] = False
+            if state.features is not None:
+                state.features[mask] = 0.0
         return state
     keep = ~mask[:, None, None]
-    return MapState(aem=state.aem * keep, bem=state.bem & keep, bumped=state.bumped & keep)
+    features = None if state.features is None else state.features * keep[:, None]
+    return MapState(aem=state.aem * keep, bem=state.bem & keep, bumped=state.bumped & keep, features=features)
 
 
 @dataclass(frozen=True)

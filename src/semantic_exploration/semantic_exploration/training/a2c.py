@@ -55,15 +55,15 @@ from typing import Any
 import numpy as np
 import torch
 from torch.distributions import Categorical
-from torch.nn.functional import cross_entropy, mse_loss
+from torch.nn.functional import mse_loss
 
-from semantic_exploration.agent import NO_ACTION, ExplorationAgent, build_agent, select_actions
+from semantic_exploration.agent import NO_ACTION, Observed, PolicyState, select_actions
+from semantic_exploration.baselines.learned import LearningAgent, build_method_agent, checkpoint_method
 from semantic_exploration.checkpoint import (
     CheckpointError,
     check_preset,
     load_agent_part,
     load_checkpoint,
-    load_module_weights,
     preset_fingerprint,
     save_checkpoint,
 )
@@ -100,6 +100,8 @@ class Args:
 
     preset: str = "lite"
     """Preset name ('lite' or 'paper')."""
+    method: str = "ours"
+    """Agent to train: 'ours', or a learned baseline of the paper (one of baselines.learned.AGENT_BUILDERS)."""
     override: list[str] = field(default_factory=list)
     """Preset overrides 'section.field=value' (e.g. camera.width=32); they become part of the checkpoint's preset."""
     total_steps: int = 2_000_000
@@ -147,6 +149,10 @@ class Carry:
     """Maps after that frame (detached at the rollout boundary)."""
     crops: torch.Tensor
     """Its policy input, on which the next action is chosen."""
+    policy_state: PolicyState
+    """The policy's recurrent state after the last action (detached at the rollout boundary: truncated BPTT)."""
+    starts: torch.Tensor
+    """[N] bool: ``crops`` is the first frame of an episode, so the recurrent state is zeroed before acting."""
     episode_return: torch.Tensor
     """[N] reward summed since the episode began."""
     episode_free_cells: torch.Tensor
@@ -214,10 +220,14 @@ def _where_rows(mask: torch.Tensor, chosen: Obs, other: Obs) -> Obs:
 def _merge_maps(maps: MapState, rows: torch.Tensor, replacement: MapState) -> MapState:
     """``maps`` with the robots ``rows`` replaced (differentiably for the AEM)."""
     rows = rows.to(maps.aem.device)
+    features = None
+    if maps.features is not None and replacement.features is not None:
+        features = maps.features.index_copy(0, rows, replacement.features)
     return MapState(
         aem=maps.aem.index_copy(0, rows, replacement.aem),
         bem=maps.bem.index_copy(0, rows, replacement.bem),
         bumped=maps.bumped.index_copy(0, rows, replacement.bumped),
+        features=features,
     )
 
 
@@ -226,7 +236,7 @@ class Stepper:
 
     def __init__(
         self,
-        agent: ExplorationAgent,
+        agent: LearningAgent,
         env: ExplorationVectorEnv,
         device: torch.device,
         timer: SectionTimer,
@@ -239,16 +249,11 @@ class Stepper:
         self.timer = timer
         self.bfloat16 = precision == "bfloat16"
 
-    def process(
-        self, obs: Obs, last_actions: torch.Tensor, maps: MapState
-    ) -> tuple[torch.Tensor, MapState, torch.Tensor, torch.Tensor]:
-        """One frame -> (segmentation logits, maps, newly free cells, policy input)."""
-        with self.timer("segmentation"):
-            seg_logits, confidence = self.agent.perceive(obs["rgb"].to(self.device), self.bfloat16)
-        with self.timer("projection_maps"):
+    def process(self, obs: Obs, last_actions: torch.Tensor, maps: MapState) -> Observed:
+        """One frame through the agent's perception and maps, with its supervised loss (the frame's labels)."""
+        with self.timer("perception_maps"):
             move = move_report(obs, last_actions, self.device)
-            maps, newly_free, crops = self.agent.map_step(maps, confidence, obs["odom"].to(self.device), move)
-        return seg_logits, maps, newly_free, crops
+            return self.agent.observe(obs, move, maps, self.bfloat16, labels=obs["labels"])
 
     def reset(self, seed: int) -> tuple[MapState, torch.Tensor]:
         """Reset the env from ``seed`` and process the first frames on empty maps: (maps, crops)."""
@@ -260,8 +265,8 @@ class Stepper:
         """Process the first frames ``obs`` of new episodes in every env on empty maps: (maps, crops)."""
         empty = self.agent.init_maps(self.env.num_envs, self.device)
         no_actions = torch.full((self.env.num_envs,), NO_ACTION, dtype=torch.long)
-        _, maps, _, crops = self.process(obs, no_actions, empty)
-        return maps, crops
+        observed = self.process(obs, no_actions, empty)
+        return observed.maps, observed.policy_input
 
     def advance(self, actions: torch.Tensor, maps: MapState) -> Advance:
         """Execute ``actions`` [N] (CPU long), process the resulting frame and score the actions."""
@@ -270,44 +275,68 @@ class Stepper:
         ended = (torch.as_tensor(terminated) | torch.as_tensor(truncated)).to(torch.bool).cpu()
         # Where an episode ended, the reward of its last action is in the final frame, not in the reset one.
         scored = _where_rows(ended, info["final_obs"], obs) if bool(ended.any()) else obs
-        seg_logits, maps, newly_free, crops = self.process(scored, actions, maps)
-        labels = scored["labels"].to(self.device)
+        observed = self.process(scored, actions, maps)
+        maps, crops = observed.maps, observed.policy_input
         with self.timer("loss"):
-            terms = exploration_reward(newly_free, seg_logits, labels, scored["collided"], self.agent.preset.reward)
-            seg_ce = [cross_entropy(seg_logits, labels.long(), reduction="none").mean(dim=(1, 2))]
+            terms = exploration_reward(observed.newly_free, observed.seg_logits, scored["labels"].to(self.device),
+                                       scored["collided"], self.agent.preset.reward)
+        assert observed.aux_loss is not None  # process() passes the labels
+        aux_losses = [observed.aux_loss]
         scored_maps, scored_crops = maps, crops
         if bool(ended.any()):
             rows = ended.nonzero().squeeze(1)
             fresh = _select_rows(obs, rows)
             empty = self.agent.init_maps(len(rows), self.device)
             no_actions = torch.full((len(rows),), NO_ACTION, dtype=torch.long)
-            start_logits, start_maps, _, start_crops = self.process(fresh, no_actions, empty)
-            maps = _merge_maps(maps, rows, start_maps)
-            crops = crops.index_copy(0, rows.to(self.device), start_crops)
-            with self.timer("loss"):
-                start_labels = fresh["labels"].to(self.device).long()
-                seg_ce.append(cross_entropy(start_logits, start_labels, reduction="none").mean(dim=(1, 2)))
-        return Advance(terms, torch.cat(seg_ce), maps, crops, ended, obs, info, scored_maps, scored_crops)
+            start = self.process(fresh, no_actions, empty)
+            maps = _merge_maps(maps, rows, start.maps)
+            crops = crops.index_copy(0, rows.to(self.device), start.policy_input)
+            assert start.aux_loss is not None
+            aux_losses.append(start.aux_loss)
+        return Advance(terms, torch.cat(aux_losses), maps, crops, ended, obs, info, scored_maps, scored_crops)
+
+
+@dataclass
+class Acted:
+    """The policy's choice at one step, for a batch of robots."""
+
+    actions: torch.Tensor
+    """[N] CPU long."""
+    log_prob: torch.Tensor
+    """[N] log-probability of each action."""
+    entropy: torch.Tensor
+    """[N] entropy of each robot's action distribution."""
+    value: torch.Tensor
+    """[N] critic estimate."""
+    state: PolicyState
+    """The policy's recurrent state after this step."""
 
 
 def act(
-    agent: ExplorationAgent,
+    agent: LearningAgent,
     crops: torch.Tensor,
+    state: PolicyState,
+    starts: torch.Tensor,
     generator: torch.Generator,
     greedy: bool = False,
     bfloat16: bool = False,
-) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
-    """(actions [N] CPU long, log-probabilities [N], entropies [N], values [N]) of the policy on ``crops``."""
-    logits, values = agent.act(crops, bfloat16)
+) -> Acted:
+    """The policy on ``crops`` (its input) with recurrent ``state``, zeroed where ``starts`` [N]."""
+    logits, values, state = agent.policy_step(crops, state, starts, bfloat16)
     actions = select_actions(logits.detach().cpu(), generator, greedy).to(torch.long)
     distribution = Categorical(logits=logits)
-    return actions, distribution.log_prob(actions.to(logits.device)), distribution.entropy(), values
+    return Acted(actions, distribution.log_prob(actions.to(logits.device)), distribution.entropy(), values, state)
+
+
+def detach_state(state: PolicyState) -> PolicyState:
+    """The recurrent state cut from the autograd graph (the truncation of BPTT at a rollout boundary)."""
+    return tuple(tensor.detach() for tensor in state)
 
 
 KIND = "a2c"
 """``kind`` entry of the checkpoints written here."""
 
-RESUME_FIELDS = ("seed", "num_envs", "building_pool", "checkpoint_every")
+RESUME_FIELDS = ("method", "seed", "num_envs", "building_pool", "checkpoint_every")
 """Args that must match between a checkpoint and the run resuming it (they decide the rollouts)."""
 
 
@@ -323,7 +352,8 @@ def _check_resumable(payload: dict[str, Any], args: Args, num_envs: int, world_s
         raise CheckpointError(f"checkpoint {path} lacks {', '.join(missing)}, so it cannot be resumed")
     stored = payload["args"]
     wanted = {**{name: getattr(args, name) for name in RESUME_FIELDS}, "num_envs": num_envs, "world_size": world_size}
-    have = {**{name: stored.get(name) for name in RESUME_FIELDS}, "world_size": payload.get("world_size")}
+    have = {**{name: stored.get(name) for name in RESUME_FIELDS}, "world_size": payload.get("world_size"),
+            "method": checkpoint_method(payload)}
     mismatches = [f"{key}: checkpoint {have[key]!r}, configured {value!r}" for key, value in wanted.items()
                   if have[key] != value]
     if mismatches:
@@ -332,7 +362,7 @@ def _check_resumable(payload: dict[str, Any], args: Args, num_envs: int, world_s
 
 @torch.no_grad()
 def validate(
-    agent: ExplorationAgent, env: ExplorationVectorEnv, seed: int, greedy: bool, device: torch.device
+    agent: LearningAgent, env: ExplorationVectorEnv, seed: int, greedy: bool, device: torch.device
 ) -> dict[str, float]:
     """One episode per robot of ``env`` from ``reset(seed)``, eval mode: mean return and explored area."""
     was_training = agent.training
@@ -340,13 +370,16 @@ def validate(
     stepper = Stepper(agent, env, device, SectionTimer(device))
     generator = torch.Generator().manual_seed(seed)
     maps, crops = stepper.reset(seed)
+    state = agent.initial_state(env.num_envs, device)
+    starts = torch.ones(env.num_envs, dtype=torch.bool)
     returns = torch.zeros(env.num_envs, device=device)
     free_cells = torch.zeros(env.num_envs, device=device)
     false_pixels = torch.zeros(env.num_envs, device=device)
     collisions = torch.zeros(env.num_envs, device=device)
     for _ in range(env.episode_steps):
-        actions = act(agent, crops, generator, greedy)[0]
-        step = stepper.advance(actions, maps)
+        acted = act(agent, crops, state, starts, generator, greedy)
+        state, starts = acted.state, torch.zeros_like(starts)
+        step = stepper.advance(acted.actions, maps)
         maps, crops = step.maps, step.crops
         returns += step.terms.total
         free_cells += step.terms.newly_free_cells
@@ -371,6 +404,14 @@ def _rng_state(generator: torch.Generator, context: DistContext) -> dict[str, An
         "action_sampling": [sampling for _, sampling in states],
         "env": "reset at every segment start from derive_seed(seed, rank, RESET_STREAM, update); no state to store",
     }
+
+
+def load_agent_weights(agent: LearningAgent, payload: dict[str, Any], path: str) -> None:
+    """Every weight of ``agent`` from a checkpoint of the same method (CheckpointError naming what differs)."""
+    try:
+        agent.load_state_dict(payload["model"])
+    except (KeyError, RuntimeError) as error:
+        raise CheckpointError(f"checkpoint {path} does not match the agent: {error}") from error
 
 
 def plot_log(log_path: Path, png_path: Path) -> None:
@@ -406,7 +447,7 @@ def _train(args: Args, context: DistContext, device: torch.device) -> dict[str, 
               f"whole number of {cfg.episode_steps}-step episodes, so the reseeding cuts episodes short",
               file=sys.stderr)
 
-    agent = build_agent(preset, seed=args.seed, device=device).train()
+    agent = build_method_agent(args.method, preset, seed=args.seed, device=device).train()
     optimizer = torch.optim.Adam(agent.parameters(), lr=cfg.learning_rate)
     generator = torch.Generator().manual_seed(derive_seed(args.seed, context.rank, ACTION_STREAM))
     update = 0
@@ -414,16 +455,24 @@ def _train(args: Args, context: DistContext, device: torch.device) -> dict[str, 
         payload = load_checkpoint(args.resume)
         check_preset(payload, preset, args.resume, SECTIONS)
         _check_resumable(payload, args, num_envs, context.world_size, args.resume)
-        load_module_weights(agent.segmenter, payload, "segmenter", args.resume)
-        load_module_weights(agent.policy, payload, "policy", args.resume)
+        load_agent_weights(agent, payload, args.resume)
         optimizer.load_state_dict(payload["optimizer"])
         torch.set_rng_state(payload["rng"]["torch_cpu"][context.rank])
         generator.set_state(payload["rng"]["action_sampling"][context.rank])
         update = int(payload["update"])
     elif args.init_from:
+        if not hasattr(agent, "segmenter"):
+            raise CheckpointError(f"--init-from loads a segmenter, and method {args.method!r} has none")
         load_agent_part(agent.segmenter, args.init_from, preset, "segmenter")
-        if any(key.startswith("policy.") for key in load_checkpoint(args.init_from).get("model", {})):
+        init_payload = load_checkpoint(args.init_from)
+        if any(key.startswith("policy.") for key in init_payload.get("model", {})):
+            if checkpoint_method(init_payload) != args.method:
+                raise CheckpointError(f"--init-from {args.init_from} holds a {checkpoint_method(init_payload)!r} "
+                                      f"policy, not a {args.method!r} one")
             load_agent_part(agent.policy, args.init_from, preset, "policy")
+    elif args.pretrain_steps and not hasattr(agent, "segmenter"):
+        if context.is_main:
+            print(f"explore-train: method {args.method!r} has no segmenter; --pretrain-steps ignored", file=sys.stderr)
     elif args.pretrain_steps:
         # Every rank pre-trains the same way (same seed, same frames), so no rank waits for another's file.
         pretrained = pretrain(PretrainArgs(
@@ -458,6 +507,7 @@ def _train(args: Args, context: DistContext, device: torch.device) -> dict[str, 
     def checkpoint(path: Path) -> None:
         payload = {
             "kind": KIND,
+            "method": args.method,
             "preset": preset_fingerprint(preset),
             "model": agent.state_dict(),
             "optimizer": optimizer.state_dict(),
@@ -482,18 +532,19 @@ def _train(args: Args, context: DistContext, device: torch.device) -> dict[str, 
             with torch.no_grad():
                 maps, crops = stepper.reset(derive_seed(args.seed, context.rank, RESET_STREAM, update))
             zeros = torch.zeros(num_envs, device=device)
-            carry = Carry(maps, crops, zeros, zeros.clone())
-        maps, crops = carry.maps, carry.crops
+            carry = Carry(maps, crops, agent.initial_state(num_envs, device), torch.ones(num_envs, dtype=torch.bool),
+                          zeros, zeros.clone())
+        maps, crops, state, starts = carry.maps, carry.crops, carry.policy_state, carry.starts
         log_probs, entropies, values, rewards, ended, seg_ce, terms = [], [], [], [], [], [], []
         episodes: list[dict[str, float]] = []
         for _ in range(cfg.n_steps):
             with timer("policy"):
-                actions, log_prob, entropy, value = act(agent, crops, generator, bfloat16=stepper.bfloat16)
-            step = stepper.advance(actions, maps)
-            maps, crops = step.maps, step.crops
-            log_probs.append(log_prob)
-            entropies.append(entropy)
-            values.append(value)
+                acted = act(agent, crops, state, starts, generator, bfloat16=stepper.bfloat16)
+            step = stepper.advance(acted.actions, maps)
+            maps, crops, state, starts = step.maps, step.crops, acted.state, step.ended
+            log_probs.append(acted.log_prob)
+            entropies.append(acted.entropy)
+            values.append(acted.value)
             rewards.append(step.terms.total)
             ended.append(step.ended.to(device))
             seg_ce.append(step.seg_ce)
@@ -510,7 +561,7 @@ def _train(args: Args, context: DistContext, device: torch.device) -> dict[str, 
 
         with timer("loss"):
             with torch.no_grad():
-                bootstrap = agent.act(crops, stepper.bfloat16)[1]
+                bootstrap = agent.policy_step(crops, state, starts, stepper.bfloat16)[1]
             returns = n_step_returns(torch.stack(rewards), torch.stack(ended), bootstrap, cfg.gamma)
             values_t = torch.stack(values)
             advantages = returns - values_t.detach()
@@ -528,6 +579,7 @@ def _train(args: Args, context: DistContext, device: torch.device) -> dict[str, 
             optimizer.step()
             average_float_buffers(agent, context)
         carry.maps, carry.crops = maps.detached(), crops.detach()
+        carry.policy_state, carry.starts = detach_state(state), starts
         update += 1
 
         stats = torch.stack([loss.detach(), policy_loss.detach(), value_loss.detach(), entropy.detach(),

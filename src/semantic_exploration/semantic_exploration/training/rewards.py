@@ -31,11 +31,19 @@ def false_free_pixels(seg_logits: torch.Tensor, labels: torch.Tensor) -> torch.T
 
 
 def exploration_reward(
-    newly_free: torch.Tensor, seg_logits: torch.Tensor, labels: torch.Tensor, collided: torch.Tensor, cfg: RewardConfig
+    newly_free: torch.Tensor,
+    seg_logits: torch.Tensor | None,
+    labels: torch.Tensor,
+    collided: torch.Tensor,
+    cfg: RewardConfig,
 ) -> RewardTerms:
-    """Weighted reward of one step for a batch of robots."""
+    """Weighted reward of one step for a batch of robots; ``seg_logits=None`` for a method that does not segment
+    (its map comes from ground truth or depth, so it has no falsely-free pixels)."""
     free = newly_free.detach().to(torch.float32)
-    false = false_free_pixels(seg_logits.detach(), labels).to(torch.float32)
+    if seg_logits is None:
+        false = torch.zeros_like(free)
+    else:
+        false = false_free_pixels(seg_logits.detach(), labels).to(torch.float32)
     bumps = collided.to(device=free.device, dtype=torch.float32)
     total = cfg.scale * (cfg.new_free_cell * free - cfg.false_free_pixel * false - cfg.collision * bumps)
     return RewardTerms(free, false, bumps, total)
