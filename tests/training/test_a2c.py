@@ -7,6 +7,7 @@ import pytest
 import torch
 
 from semantic_exploration.agent import build_agent
+from semantic_exploration.baselines.learned import AGENT_BUILDERS, build_method_agent
 from semantic_exploration.checkpoint import CheckpointError, load_agent_part, load_checkpoint, save_checkpoint
 from semantic_exploration.training.a2c import Args, n_step_returns, train
 from semantic_exploration.training.metrics import read_jsonl
@@ -119,3 +120,60 @@ def test_pretrain_steps_start_from_a_pretrained_segmenter(tmp_path: Path) -> Non
                                                  pretrained.segmenter.state_dict().values(), strict=True))
     untrained = build_agent(preset_with_overrides("lite", TINY), seed=0)
     assert not torch.equal(agent.segmenter.classifier.weight, untrained.segmenter.classifier.weight)
+
+
+LEARNED = [name for name in AGENT_BUILDERS if name != "ours"]
+PARTS = {
+    "rgb-lstm": {"policy"},
+    "depth-lstm": {"policy"},
+    "depth-lstm-8m": {"policy"},
+    "projecting-features": {"segmenter", "policy"},
+    "cnn-projection": {"segmenter", "policy", "projection_net"},
+}
+
+
+@pytest.mark.parametrize("method", LEARNED)
+def test_one_update_of_each_learned_method_changes_all_its_networks(tmp_path: Path, method: str) -> None:
+    preset = preset_with_overrides("lite", TINY)
+    before = {k: v.clone() for k, v in build_method_agent(method, preset, seed=0).state_dict().items()}
+    agent = train(tiny_args(tmp_path, 2, method=method))["agent"]
+    after = agent.state_dict()
+    assert {key.split(".")[0] for key in after} == PARTS[method]
+    changed = {key.split(".")[0] for key in before if not torch.equal(before[key], after[key])}
+    assert changed == PARTS[method]
+    records = read_jsonl(tmp_path / "train.jsonl")
+    assert all(math.isfinite(r["loss"]) for r in records if r["kind"] == "update")
+    checkpoint = tmp_path / "checkpoint_0000002.pt"
+    assert load_checkpoint(checkpoint)["method"] == method
+    reloaded = build_method_agent(method, preset, checkpoint=str(checkpoint)).state_dict()
+    assert all(torch.equal(reloaded[key], after[key]) for key in after)
+
+
+def test_recurrent_resume_reproduces_the_straight_run(tmp_path: Path) -> None:
+    # Episodes of 6 steps in rollouts of 4: episodes end inside rollouts, so the LSTM state is zeroed mid-rollout
+    # and carried over rollout boundaries; a segment (3 updates, 12 steps) is two whole episodes.
+    override = [*TINY, "train.episode_steps=6"]
+    changes = {"method": "rgb-lstm", "override": override, "checkpoint_every": 3}
+    straight = train(tiny_args(tmp_path / "straight", 6, **changes))["agent"].state_dict()
+    train(tiny_args(tmp_path / "half", 3, **changes))
+    resumed = train(tiny_args(tmp_path / "resumed", 6, resume=str(tmp_path / "half" / "checkpoint_0000003.pt"),
+                              **changes))["agent"].state_dict()
+    assert all(torch.equal(resumed[k], straight[k]) for k in straight)
+
+
+def test_a_checkpoint_of_another_method_is_refused(tmp_path: Path) -> None:
+    train(tiny_args(tmp_path / "run", 1, method="rgb-lstm"))
+    checkpoint = tmp_path / "run" / "checkpoint_0000001.pt"
+    with pytest.raises(CheckpointError, match="method: checkpoint 'rgb-lstm', configured 'depth-lstm'"):
+        train(tiny_args(tmp_path / "b", 2, method="depth-lstm", resume=str(checkpoint)))
+    with pytest.raises(CheckpointError, match="holds a 'rgb-lstm' agent, not a 'cnn-projection' one"):
+        build_method_agent("cnn-projection", preset_with_overrides("lite", TINY), checkpoint=str(checkpoint))
+
+
+def test_an_unknown_method_is_one_error_line(capsys: pytest.CaptureFixture[str]) -> None:
+    from semantic_exploration.training.a2c import main
+
+    with pytest.raises(SystemExit) as exit_info:
+        main(["--method", "lstm-of-dreams"])
+    assert exit_info.value.code == 2
+    assert "unknown --method 'lstm-of-dreams'" in capsys.readouterr().err

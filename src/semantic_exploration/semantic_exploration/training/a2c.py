@@ -58,7 +58,7 @@ from torch.distributions import Categorical
 from torch.nn.functional import mse_loss
 
 from semantic_exploration.agent import NO_ACTION, Observed, PolicyState, select_actions
-from semantic_exploration.baselines.learned import LearningAgent, build_method_agent, checkpoint_method
+from semantic_exploration.baselines.learned import AGENT_BUILDERS, LearningAgent, build_method_agent, checkpoint_method
 from semantic_exploration.checkpoint import (
     CheckpointError,
     check_preset,
@@ -652,6 +652,10 @@ def save_checkpoint_link(run_dir: Path, update: int) -> None:
 def main(argv: list[str] | None = None) -> None:
     """explore-train entry point."""
     args = parse_dataclass_args(Args, argv, "explore-train", __doc__.split("\n\n")[0])
+    if args.method not in AGENT_BUILDERS:
+        print(f"explore-train: error: unknown --method {args.method!r}; one of {', '.join(AGENT_BUILDERS)}",
+              file=sys.stderr)
+        sys.exit(2)
     try:
         summary = train(args)
     except CheckpointError as error:
