@@ -32,7 +32,7 @@ import torch
 
 from semantic_exploration.agent import build_agent
 from semantic_exploration.baselines.learned import build_method_agent
-from semantic_exploration.checkpoint import CheckpointError, preset_fingerprint, resolve_checkpoint
+from semantic_exploration.checkpoint import CheckpointError, load_checkpoint, preset_fingerprint, resolve_checkpoint
 from semantic_exploration.config import Preset, get_preset, with_overrides
 from semantic_exploration.evaluation.methods import METHODS, get_method
 from semantic_exploration.evaluation.rollout import MethodEpisodes, run_method_episodes
@@ -433,6 +433,10 @@ def provenance(
         "git_dirty": bool(git("status", "--porcelain", "--untracked-files=no")),
         "checkpoint": checkpoint,
         "checkpoint_sha256": digest,
+        "training": {
+            name: load_checkpoint(path).get("training")
+            for name, path in ({"ours": checkpoint} if checkpoint else {}) | (baselines or {}).items()
+        },
         "baseline_checkpoints": {
             name: {"path": path, "sha256": hashlib.sha256(Path(path).read_bytes()).hexdigest()}
             for name, path in (baselines or {}).items()

@@ -25,6 +25,17 @@ PAPER_TABLE1 = {
 }
 """The paper's Table 1 (m^2 on S3DIS, rooms / corridors; its Random uses ground-truth maps). Its m^2 are not
 comparable with ours (other buildings, other sizes), its ratios to Random are."""
+PAPER_ABLATIONS = {"projecting-features": (18.33, 55.83), "cnn-projection": (84.40, 102.65)}
+"""The paper's Table 4 (ablations of ours), same units."""
+ABLATIONS = tuple(PAPER_ABLATIONS)
+"""Methods reported in the ablation table rather than in Table 1."""
+PAPER_ORDER = (
+    ("random", "rgb-lstm"), ("rgb-lstm", "depth-lstm-8m"), ("depth-lstm-8m", "ours"), ("ours", "depth-lstm"),
+    ("rgb-lstm", "ours"), ("projecting-features", "random"), ("projecting-features", "ours"),
+    ("random", "cnn-projection"), ("cnn-projection", "ours"),
+)
+"""Pairs (lower, higher) as the paper's tables order them, from rooms and from corridors (cnn-projection and
+Random tie from corridors there: 102.65 vs 102.80)."""
 
 
 def _cell(entry: dict[str, Any], key: str = "score_m2", digits: int = 1) -> str:
@@ -32,15 +43,19 @@ def _cell(entry: dict[str, Any], key: str = "score_m2", digits: int = 1) -> str:
     return f"{value['mean']:.{digits}f} [{value['low']:.{digits}f}, {value['high']:.{digits}f}]"
 
 
-def table1_markdown(payload: dict[str, Any]) -> str:
-    """Table 1: score, %Cov and the paired difference to ours, rooms and corridors."""
+def table1_markdown(payload: dict[str, Any], methods: tuple[str, ...] | None = None,
+                    paper: dict[str, tuple[float, float]] | None = None) -> str:
+    """Table 1 (or, with ``methods``, another table of the same form): score, %Cov and the paired difference to
+    ours, rooms and corridors; then the ratios to Random next to the paper's (``paper``: its table)."""
     protocol = payload["protocol"]
+    rows = {m: v for m, v in payload["table1"].items() if (m in methods if methods else m not in ABLATIONS)}
+    paper_table = {**PAPER_TABLE1, **(paper or {})}
     lines = [
         "| Method | rooms: score m² | rooms: %Cov | rooms: − ours m² | corridors: score m² | corridors: %Cov "
         "| corridors: − ours m² |",
         "|---|---|---|---|---|---|---|",
     ]
-    for method, by_kind in payload["table1"].items():
+    for method, by_kind in rows.items():
         cells = []
         for kind in ("room", "corridor"):
             entry = by_kind[kind]
@@ -53,12 +68,12 @@ def table1_markdown(payload: dict[str, Any]) -> str:
         "| collisions, rooms | collisions, corridors |",
         "|---|---|---|---|---|---|",
     ]
-    for method, by_kind in payload["table1"].items():
+    for method, by_kind in rows.items():
         ratios = [
             (_cell(by_kind[k], "ratio_vs_random", 2) if "ratio_vs_random" in by_kind[k] else "1")
             for k in ("room", "corridor")
         ]
-        paper = PAPER_TABLE1.get(method)
+        paper = paper_table.get(method)
         base = PAPER_TABLE1["random"]
         paper_cell = f"{paper[0] / base[0]:.2f} / {paper[1] / base[1]:.2f}" if paper else "—"
         collisions = [_cell(by_kind[k], "collisions") for k in ("room", "corridor")]
@@ -68,6 +83,59 @@ def table1_markdown(payload: dict[str, Any]) -> str:
         f"buildings, {protocol['episode_steps']} steps; mean [{protocol['interval']}]."
     )
     return "\n".join(lines + ratio_lines) + note
+
+
+def ablation_markdown(payload: dict[str, Any]) -> str:
+    """The paper's ablations of ours (its Table 4) beside ours and Random, same columns as Table 1."""
+    present = tuple(m for m in ("ours", "random", *ABLATIONS) if m in payload["table1"])
+    if not any(m in ABLATIONS for m in present):
+        return ""
+    return table1_markdown(payload, present, PAPER_ABLATIONS)
+
+
+def ordering_markdown(payload: dict[str, Any]) -> str:
+    """For each ordering the paper's tables show, whether it holds here: the paired difference (higher - lower)
+    over the same starts, with its cluster-bootstrap interval."""
+    from semantic_exploration.evaluation.statistics import interval
+
+    table = payload["table1"]
+    lines = ["| paper: lower < higher | rooms: higher − lower m² | holds? | corridors: higher − lower m² | holds? |",
+             "|---|---|---|---|---|"]
+    for lower, higher in PAPER_ORDER:
+        if lower not in table or higher not in table:
+            continue
+        cells = []
+        for kind in ("room", "corridor"):
+            low, high = table[lower][kind]["per_episode"], table[higher][kind]["per_episode"]
+            if low["building_seed"] != high["building_seed"]:
+                raise ValueError(f"{lower} and {higher} did not run from the same starts")
+            difference = interval(np.asarray(high["score_m2"]) - np.asarray(low["score_m2"]),
+                                  np.asarray(low["building_seed"]))
+            verdict = "yes" if difference.low > 0 else ("reversed" if difference.high < 0 else "tie")
+            cells += [f"{difference.mean:.1f} [{difference.low:.1f}, {difference.high:.1f}]", verdict]
+        lines.append(f"| {lower} < {higher} | " + " | ".join(cells) + " |")
+    if len(lines) == 2:
+        return ""
+    return "\n".join(lines) + (
+        "\n\n'yes': the interval of the paired difference lies above zero; 'reversed': below; 'tie': it spans zero."
+    )
+
+
+def budget_markdown(payload: dict[str, Any]) -> str:
+    """What training each learned method got (from the records stored in the checkpoints)."""
+    trained = payload["provenance"].get("training", {})
+    if not trained:
+        return ""
+    lines = ["| Method | env steps (run) | wall time (run) | selected checkpoint | seed |", "|---|---|---|---|---|"]
+    for method, record in trained.items():
+        if not record:
+            lines.append(f"| {method} | — | — | — | — |")
+            continue
+        lines.append(
+            f"| {method} | {record['run_env_steps']:,} | {record['run_wall_s'] / 60:.1f} min "
+            f"| {record['env_steps']:,} steps | {record['seed']} |"
+        )
+    return "\n".join(lines)
 
 
 def noise_markdown(payload: dict[str, Any]) -> str:
@@ -102,6 +170,10 @@ def write_report(payload: dict[str, Any], samples: dict[str, Any] | None, out: P
     """tables.md, curves.png and (with samples) maps.png and worst.png in ``out``."""
     out.mkdir(parents=True, exist_ok=True)
     text = ["## Table 1", "", table1_markdown(payload)]
+    for title, section in (("Ablations", ablation_markdown(payload)), ("The paper's ordering", ordering_markdown(
+            payload)), ("Training budgets", budget_markdown(payload))):
+        if section:
+            text += ["", f"## {title}", "", section]
     noise = noise_markdown(payload)
     if noise:
         text += ["", "## Odometry noise", "", noise]
@@ -229,6 +301,11 @@ def readme_block(payload: dict[str, Any], figures: str, json_path: str | None = 
         f"checkpoint sha256 `{(prov['checkpoint_sha256'] or 'none')[:12]}`)."
     )
     parts = [BEGIN, head, "", table1_markdown(payload)]
+    for title, section in (("Ablations of ours (the paper's Table 4)", ablation_markdown(payload)),
+                           ("Does the paper's ordering hold here?", ordering_markdown(payload)),
+                           ("Training budget of each learned method", budget_markdown(payload))):
+        if section:
+            parts += ["", f"**{title}**", "", section]
     noise = noise_markdown(payload)
     if noise:
         parts += ["", noise]
@@ -266,10 +343,7 @@ def main(argv: list[str] | None = None) -> None:
     except (OSError, json.JSONDecodeError) as error:
         print(f"report: error: cannot read {args.json}: {error}", file=sys.stderr)
         sys.exit(2)
-    (args.json.parent / "tables.md").write_text(
-        "## Table 1\n\n" + table1_markdown(payload) + "\n\n## Odometry noise\n\n" + noise_markdown(payload) + "\n"
-    )
-    plot_curves(payload, args.json.parent / "curves.png")
+    write_report(payload, None, args.json.parent)
     if args.readme:
         update_readme(args.readme, payload, args.figures or str(args.json.parent))
 

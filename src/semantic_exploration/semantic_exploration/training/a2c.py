@@ -595,6 +595,7 @@ def _train(args: Args, context: DistContext, device: torch.device) -> dict[str, 
             elapsed = time.perf_counter() - update_started
             log.write({
                 "kind": "update", "update": update, "step": step_count, "steps_per_s": steps_per_update / elapsed,
+                "wall_s": time.perf_counter() - run_started,
                 "loss": stats[0], "policy_loss": stats[1], "value_loss": stats[2], "entropy": stats[3],
                 "seg_ce": stats[4], "grad_norm": stats[5], "return_target": stats[6], "reward": stats[7],
                 "new_free_cells": stats[8], "explored_m2_per_step": stats[8] * cell_m2,

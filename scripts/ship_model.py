@@ -1,0 +1,83 @@
+"""Ship a trained checkpoint as a package model: the checkpoint of the best validation return of a run, with the
+record of how it was trained (command, seed, env steps, wall time) stored in it, and its reward curve beside it.
+
+    .venv/bin/python scripts/ship_model.py runs/baselines/rgb-lstm --name lite-rgb-lstm
+
+The selection rule is the one ``lite.pt`` was chosen by: the highest in-training validation return (``val``
+records of train.jsonl, validation buildings only). The run's budget is its env steps and wall time to its last
+checkpoint (from the updates' ``wall_s``, or for runs logged before that field from the birth time of ``RUN.log``
+beside the run directory).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import shutil
+import sys
+from pathlib import Path
+
+from semantic_exploration.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
+from semantic_exploration.training.metrics import read_jsonl
+
+MODELS = Path(__file__).resolve().parents[1] / "src" / "semantic_exploration" / "semantic_exploration" / "models"
+
+
+def run_wall_s(run_dir: Path, checkpoint: Path, records: list[dict]) -> float:
+    """Seconds from the run's start to ``checkpoint`` being written."""
+    logged = [r["wall_s"] for r in records if r.get("kind") == "update" and "wall_s" in r]
+    log = run_dir.with_suffix(".log")
+    if not logged and log.exists():
+        started = os.stat(log).st_birthtime if hasattr(os.stat(log), "st_birthtime") else None
+        if started is None:  # Linux: statx birth time via the stat command
+            import subprocess
+
+            started = float(subprocess.run(["stat", "-c", "%W", str(log)], capture_output=True, text=True,
+                                           check=True).stdout)
+        return checkpoint.stat().st_mtime - started
+    update = int(load_checkpoint(checkpoint)["update"])
+    return max(r["wall_s"] for r in records if r.get("kind") == "update" and r["update"] <= update)
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("run_dir", type=Path)
+    parser.add_argument("--name", required=True, help="model name: models/NAME.pt (e.g. lite-rgb-lstm)")
+    parser.add_argument("--command", default="", help="the training command, recorded in the model")
+    ns = parser.parse_args(argv)
+    records = read_jsonl(ns.run_dir / "train.jsonl")
+    validations = [r for r in records if r.get("kind") == "val"]
+    if not validations:
+        parser.error(f"{ns.run_dir} has no validation records")
+    best = max(validations, key=lambda r: r["return"])
+    checkpoint = ns.run_dir / f"checkpoint_{best['update']:07d}.pt"
+    try:
+        payload = load_checkpoint(checkpoint)
+    except CheckpointError as error:
+        sys.exit(f"ship_model: {error}")
+    last_update = max(r["update"] for r in records if r.get("kind") == "update")
+    last_checkpoint = ns.run_dir / (ns.run_dir / "latest.txt").read_text().strip()
+    payload["training"] = {
+        "command": ns.command,
+        "seed": payload["args"]["seed"],
+        "method": payload.get("method", "ours"),
+        "env_steps": int(payload["step"]),
+        "run_env_steps": int(last_update * payload["step"] / max(payload["update"], 1)),
+        "run_wall_s": round(run_wall_s(ns.run_dir, last_checkpoint, records), 1),
+        "selected_by": "highest validation return of the run (train.jsonl 'val' records)",
+        "validation_returns": {int(r["update"]): round(float(r["return"]), 2) for r in validations},
+    }
+    out = MODELS / f"{ns.name}.pt"
+    save_checkpoint(out, {k: v for k, v in payload.items() if k != "format"})
+    if (ns.run_dir / "reward.png").exists():
+        shutil.copyfile(ns.run_dir / "reward.png", MODELS / f"{ns.name}_reward.png")
+    size_mb = out.stat().st_size / 1e6
+    training = payload["training"]
+    print(f"{out}: update {payload['update']} of {last_update}, {payload['step']} env steps; the run: "
+          f"{training['run_env_steps']} env steps in {training['run_wall_s'] / 60:.1f} min; {size_mb:.1f} MB")
+    if size_mb > 20:
+        sys.exit(f"ship_model: {out} is {size_mb:.1f} MB, over the 20 MB a shipped model may take")
+
+
+if __name__ == "__main__":
+    main()

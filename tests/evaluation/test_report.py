@@ -1,0 +1,39 @@
+"""The report's comparison with the paper: ordering verdicts from paired differences, and the ablation table."""
+
+import numpy as np
+
+from semantic_exploration.evaluation.report import ablation_markdown, ordering_markdown, table1_markdown
+
+
+def _entry(scores: np.ndarray, buildings: np.ndarray) -> dict:
+    cell = {"mean": float(scores.mean()), "low": float(scores.min()), "high": float(scores.max())}
+    return {"score_m2": cell, "coverage_pct": cell, "collisions": cell,
+            "per_episode": {"building_seed": buildings.tolist(), "score_m2": scores.tolist()}}
+
+
+def _payload(means: dict[str, float]) -> dict:
+    rng = np.random.default_rng(0)
+    buildings = np.repeat(np.arange(10), 4)
+    noise = rng.normal(0.0, 1.0, len(buildings))
+    table = {m: {k: _entry(mean + noise + rng.normal(0, 0.1, len(buildings)), buildings)
+                 for k in ("room", "corridor")} for m, mean in means.items()}
+    protocol = {"starts_per_kind": 40, "buildings": 10, "split": "test", "episode_steps": 200, "interval": "95%"}
+    return {"table1": table, "protocol": protocol, "provenance": {}}
+
+
+def test_orderings_hold_reverse_or_tie_by_the_paired_interval() -> None:
+    payload = _payload({"random": 10.0, "rgb-lstm": 20.0, "ours": 15.0, "depth-lstm-8m": 15.02})
+    text = ordering_markdown(payload)
+    rows = {line.split("|")[1].strip(): line for line in text.splitlines()[2:] if line.startswith("|")}
+    assert rows["random < rgb-lstm"].count("| yes") == 2
+    assert rows["rgb-lstm < ours"].count("reversed") == 2
+    assert rows["depth-lstm-8m < ours"].count("tie") == 2
+    assert "depth-lstm" not in " ".join(k for k in rows if "depth-lstm <" in k)  # absent methods are left out
+
+
+def test_ablations_leave_table1_and_get_the_papers_ratios() -> None:
+    payload = _payload({"ours": 30.0, "random": 10.0, "cnn-projection": 12.0})
+    assert "cnn-projection" not in table1_markdown(payload)
+    ablation = ablation_markdown(payload)
+    assert "| cnn-projection |" in ablation and f"{84.40 / 57.34:.2f} / {102.65 / 102.80:.2f}" in ablation
+    assert ablation_markdown(_payload({"ours": 1.0, "random": 1.0})) == ""
