@@ -2,12 +2,14 @@
 
 * :mod:`.grid` the allocentric odom-frame map layout (and its border rule),
 * :mod:`.projection` P(F_t), the planar-floor projection of the floor confidence image,
+* :mod:`.depth_free_space` the free space a depth camera sees (the depth+LSTM baselines' maps),
 * :mod:`.maps` the AEM/BEM state and its per-step update,
 * :mod:`.crops` the policy's egocentric multi-scale crops,
 * :mod:`.occupancy` the OccupancyGrid encodings shared by training and the ROS nodes.
 """
 
 from semantic_exploration.mapping.crops import egocentric_crops
+from semantic_exploration.mapping.depth_free_space import DepthFreeSpaceProjector
 from semantic_exploration.mapping.maps import MapState, init_maps, reset_maps, update_maps
 from semantic_exploration.mapping.occupancy import (
     crop_grid_geometry,
@@ -22,6 +24,7 @@ from semantic_exploration.mapping.occupancy import (
 from semantic_exploration.mapping.projection import FloorProjector, ProjectedFrame
 
 __all__ = [
+    "DepthFreeSpaceProjector",
     "FloorProjector",
     "MapState",
     "ProjectedFrame",
