@@ -3,8 +3,9 @@ record of how it was trained (command, seed, env steps, wall time) stored in it,
 
     .venv/bin/python scripts/ship_model.py runs/baselines/rgb-lstm --name lite-rgb-lstm
 
-The selection rule is the one ``lite.pt`` was chosen by: the highest in-training validation return (``val``
-records of train.jsonl, validation buildings only). The run's budget is its env steps and wall time to its last
+The selection rule: the highest in-training validation score (the paper's m^2, ``val`` records of train.jsonl,
+validation buildings only), or for runs that logged no score the highest validation return (how ``lite.pt`` was
+chosen). The run's budget is its env steps and wall time to its last
 checkpoint (from the updates' ``wall_s``, or for runs logged before that field from the birth time of ``RUN.log``
 beside the run directory).
 """
@@ -49,7 +50,9 @@ def main(argv: list[str] | None = None) -> None:
     validations = [r for r in records if r.get("kind") == "val"]
     if not validations:
         parser.error(f"{ns.run_dir} has no validation records")
-    best = max(validations, key=lambda r: r["return"])
+    # The paper's score on the validation buildings where the run logged it, else the validation return.
+    metric = "score_m2" if all("score_m2" in r for r in validations) else "return"
+    best = max(validations, key=lambda r: r[metric])
     checkpoint = ns.run_dir / f"checkpoint_{best['update']:07d}.pt"
     try:
         payload = load_checkpoint(checkpoint)
@@ -64,8 +67,8 @@ def main(argv: list[str] | None = None) -> None:
         "env_steps": int(payload["step"]),
         "run_env_steps": int(last_update * payload["step"] / max(payload["update"], 1)),
         "run_wall_s": round(run_wall_s(ns.run_dir, last_checkpoint, records), 1),
-        "selected_by": "highest validation return of the run (train.jsonl 'val' records)",
-        "validation_returns": {int(r["update"]): round(float(r["return"]), 2) for r in validations},
+        "selected_by": f"highest validation {metric} of the run (train.jsonl 'val' records)",
+        "validation": {int(r["update"]): round(float(r[metric]), 2) for r in validations},
     }
     out = MODELS / f"{ns.name}.pt"
     save_checkpoint(out, {k: v for k, v in payload.items() if k != "format"})

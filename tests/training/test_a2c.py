@@ -35,6 +35,7 @@ def tiny_args(run_dir: Path, updates: int, **changes: object) -> Args:
         "checkpoint_every": 2,
         "eval_every": 0,
         "eval_envs": 2,
+        "eval_buildings": 1,
         "threads": 1,
         "progress": False,
     }
@@ -77,6 +78,8 @@ def test_one_update_logs_finite_losses_curves_and_a_checkpoint(tmp_path: Path) -
     episodes = [r for r in records if r["kind"] == "episodes"]
     assert [(r["update"], r["count"]) for r in episodes] == [(2, 2)]
     assert any(r["kind"] == "val" and math.isfinite(r["return"]) for r in records)
+    validation = next(r for r in records if r["kind"] == "val")
+    assert validation["score_m2_low"] <= validation["score_m2"] <= validation["score_m2_high"]
     assert (tmp_path / "reward.png").stat().st_size > 0
     payload = torch.load(tmp_path / "checkpoint_0000002.pt", weights_only=True)
     assert payload["update"] == 2 and payload["step"] == 2 * STEPS_PER_UPDATE

@@ -39,6 +39,7 @@ from semantic_exploration.agent import (
 from semantic_exploration.checkpoint import NETWORK_SECTIONS, CheckpointError, check_preset, load_checkpoint
 from semantic_exploration.config import CameraConfig, MapConfig, Preset
 from semantic_exploration.mapping.crops import egocentric_crops, window_crop_gradient
+from semantic_exploration.mapping.depth_free_space import DepthFreeSpaceProjector
 from semantic_exploration.mapping.grid import cell_centre_xy, nearest_cell
 from semantic_exploration.mapping.mapper import Mapper, MoveReport
 from semantic_exploration.mapping.maps import MapState
@@ -74,8 +75,6 @@ class CameraLSTMAgent(nn.Module):
         self.depth_range_m = min(depth_range_m or camera.max_depth_m, camera.max_depth_m)
         self.depth_projector = None
         if sensor == "depth":
-            from semantic_exploration.mapping.depth_free_space import DepthFreeSpaceProjector  # TODO top-level
-
             self.depth_projector = DepthFreeSpaceProjector(camera, preset.map, self.depth_range_m)
         channels = 3 if sensor == "rgb" else 1
         self.policy = build_recurrent_policy(preset.network, channels, (camera.height, camera.width), generator)

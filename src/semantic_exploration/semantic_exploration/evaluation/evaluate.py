@@ -435,7 +435,7 @@ def provenance(
         "checkpoint_sha256": digest,
         "training": {
             name: load_checkpoint(path).get("training")
-            for name, path in ({"ours": checkpoint} if checkpoint else {}) | (baselines or {}).items()
+            for name, path in {**({"ours": checkpoint} if checkpoint else {}), **(baselines or {})}.items()
         },
         "baseline_checkpoints": {
             name: {"path": path, "sha256": hashlib.sha256(Path(path).read_bytes()).hexdigest()}

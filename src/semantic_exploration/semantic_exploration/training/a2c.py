@@ -68,6 +68,7 @@ from semantic_exploration.checkpoint import (
     save_checkpoint,
 )
 from semantic_exploration.config import SECTIONS
+from semantic_exploration.evaluation.statistics import interval
 from semantic_exploration.hardware import resolve_precision
 from semantic_exploration.mapping.mapper import move_report
 from semantic_exploration.mapping.maps import MapState
@@ -123,8 +124,10 @@ class Args:
     """Updates per segment: a checkpoint is written and the env reseeded from (seed, rank, update) at each boundary."""
     eval_every: int = 100
     """Updates between validation runs on 'val' buildings (0: only at the end)."""
-    eval_envs: int = 8
-    """Robots (one episode each) per validation run; 0 disables validation."""
+    eval_envs: int = 32
+    """Robots (one episode each, the same starts every time) per validation run; 0 disables validation."""
+    eval_buildings: int = 16
+    """Validation buildings those robots start in (the paper's score gets a cluster-bootstrap interval over them)."""
     eval_greedy: bool = False
     """Validate with the most likely action instead of sampling."""
     resume: str = ""
@@ -364,12 +367,15 @@ def _check_resumable(payload: dict[str, Any], args: Args, num_envs: int, world_s
 def validate(
     agent: LearningAgent, env: ExplorationVectorEnv, seed: int, greedy: bool, device: torch.device
 ) -> dict[str, float]:
-    """One episode per robot of ``env`` from ``reset(seed)``, eval mode: mean return and explored area."""
+    """One episode per robot of ``env`` from ``reset(seed)``, eval mode: mean return, explored area, and the paper's
+    score (correct minus falsely-free m^2 of the final maps) with its 95% cluster-bootstrap interval over buildings
+    (the checkpoint-selection metric)."""
     was_training = agent.training
     agent.eval()
     stepper = Stepper(agent, env, device, SectionTimer(device))
     generator = torch.Generator().manual_seed(seed)
     maps, crops = stepper.reset(seed)
+    score, buildings = torch.zeros(env.num_envs), np.zeros(env.num_envs, np.int64)
     state = agent.initial_state(env.num_envs, device)
     starts = torch.ones(env.num_envs, dtype=torch.bool)
     returns = torch.zeros(env.num_envs, device=device)
@@ -381,13 +387,22 @@ def validate(
         state, starts = acted.state, torch.zeros_like(starts)
         step = stepper.advance(acted.actions, maps)
         maps, crops = step.maps, step.crops
+        if bool(step.ended.all()):
+            final = step.info["final_info"]
+            free = step.scored_maps.bem & ~step.scored_maps.bumped
+            score = env.score_maps(free, agent.preset.map.cell_m, final["start_pose"], final["building_index"])[2]
+            buildings = np.asarray(final["building_seed"])
         returns += step.terms.total
         free_cells += step.terms.newly_free_cells
         false_pixels += step.terms.false_free_pixels
         collisions += step.terms.collisions
     agent.train(was_training)
     cell_m2 = agent.preset.map.cell_m**2
+    paper_score = interval(score.cpu().double().numpy(), buildings)
     return {
+        "score_m2": paper_score.mean,
+        "score_m2_low": paper_score.low,
+        "score_m2_high": paper_score.high,
         "return": float(returns.mean()),
         "return_std": float(returns.std(unbiased=False)),
         "explored_m2": float(free_cells.mean() * cell_m2),
@@ -499,7 +514,7 @@ def _train(args: Args, context: DistContext, device: torch.device) -> dict[str, 
     val_env = None
     if context.is_main and args.eval_envs > 0:
         val_env = ExplorationVectorEnv(
-            preset, args.eval_envs, split="val", device=device, building_pool=args.building_pool
+            preset, args.eval_envs, split="val", device=device, building_pool=args.eval_buildings
         )
     progress = ProgressBar(total_updates * steps_per_update, update * steps_per_update) if (
         context.is_main and args.progress) else None
