@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 import pytest
 import torch
+from rclpy.node import Node
 from ros_harness import Harness
 
 from policy_node.node import PolicyNode
@@ -15,6 +17,7 @@ from semantic_exploration.agent import build_agent
 from semantic_exploration.checkpoint import CheckpointError, resolve_checkpoint, shipped_checkpoint
 from semantic_exploration.config import LITE
 from semantic_exploration.ros.launch import default_params_file
+from semantic_exploration.ros.parameters import declare_float, declare_int
 
 pytestmark = pytest.mark.ros
 
@@ -69,3 +72,25 @@ def test_the_shipped_model_on_a_preset_it_does_not_fit_names_the_way_out(ros: Ha
 def test_the_launchers_params_file_asks_for_the_shipped_model() -> None:
     text = default_params_file().read_text()
     assert "checkpoint: shipped" in text
+
+
+@pytest.mark.parametrize(
+    ("declare_number", "setting", "expected"),
+    [(declare_int, "7", 7), (declare_int, "-3", -3), (declare_float, "2.5", 2.5), (declare_float, "2", 2.0)],
+)
+def test_number_parameters_come_back_as_their_type(
+    ros: Harness, declare_number: Callable[..., float], setting: str, expected: float
+) -> None:
+    node = ros.add(Node("numbers", cli_args=["--ros-args", "-p", f"value:={setting}"]))
+    value = declare_number(node, "value", 1, "a number")
+    assert value == expected and type(value) is type(expected)
+
+
+@pytest.mark.parametrize("declare_number", [declare_int, declare_float])
+@pytest.mark.parametrize("setting", ["[1, 2]", "abc", "true"])
+def test_a_number_parameter_of_another_type_is_one_value_error_naming_it(
+    ros: Harness, declare_number: Callable[..., float], setting: str
+) -> None:
+    node = ros.add(Node("numbers", cli_args=["--ros-args", "-p", f"value:={setting}"]))
+    with pytest.raises(ValueError, match=r"numbers: parameter value must be"):
+        declare_number(node, "value", 1, "a number")

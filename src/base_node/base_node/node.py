@@ -34,7 +34,7 @@ from semantic_exploration.base.odometry import OdomHistory
 from semantic_exploration.ros import convert, qos, topics
 from semantic_exploration.ros.base import declare_base_config, stop_on_signals, twist_msg
 from semantic_exploration.ros.node_main import run_node
-from semantic_exploration.ros.parameters import declare, declare_preset
+from semantic_exploration.ros.parameters import declare, declare_float, declare_int, declare_preset
 
 WATCHDOG_PERIOD_S = 0.05
 """How often odometry freshness and the startup conditions are checked."""
@@ -47,18 +47,18 @@ class BaseNode(Node):
         super().__init__("base_node", **node_options)
         self.preset = declare_preset(self, ("robot", "train"))
         self.config = declare_base_config(self)
-        episodes = int(declare(self, "episodes", 0, "Stop taking frames after this many episodes; 0 = never."))
-        settle_s = float(declare(self, "settle_s", 0.1, "A frame is the first image stamped this long after a move."))
+        episodes = declare_int(self, "episodes", 0, "Stop taking frames after this many episodes; 0 = never.")
+        settle_s = declare_float(self, "settle_s", 0.1, "A frame is the first image stamped this long after a move.")
         self.odom_timeout_ns = int(
-            1e9 * float(declare(self, "odom_timeout_s", 0.5, "Stop the base when odometry is this old (s)."))
+            1e9 * declare_float(self, "odom_timeout_s", 0.5, "Stop the base when odometry is this old (s).")
         )
         self.use_bumper = bool(declare(self, "use_bumper", False, "Refuse a move when 'bumper' (Bool) is true."))
-        self.startup_delay_s = float(declare(self, "startup_delay_s", 1.0, "Wait this long once the graph is up."))
-        self.min_frame_subscribers = int(
-            declare(self, "min_frame_subscribers", 1, "Start once this many listen to frames (a recorder too).")
+        self.startup_delay_s = declare_float(self, "startup_delay_s", 1.0, "Wait this long once the graph is up.")
+        self.min_frame_subscribers = declare_int(
+            self, "min_frame_subscribers", 1, "Start once this many listen to frames (a recorder too)."
         )
-        self.resend_after_s = float(
-            declare(self, "resend_after_s", 30.0, "Publish the current frame again if no action answers it this long.")
+        self.resend_after_s = declare_float(
+            self, "resend_after_s", 30.0, "Publish the current frame again if no action answers it this long."
         )
         if self.odom_timeout_ns <= 0 or settle_s < 0:
             raise ValueError("odom_timeout_s must be > 0 and settle_s >= 0")
@@ -117,8 +117,8 @@ class BaseNode(Node):
             return
         if was_stale and self.stale_result is not None:
             self.get_logger().info("odometry is back; reporting the aborted move")
-            result, self.stale_result = self.stale_result, None
-            self.end_move(result)
+            aborted, self.stale_result = self.stale_result, None
+            self.end_move(aborted)
         if self.mover.busy:
             command, result = self.mover.update(pose, now_ns / 1e9, self.bumped)
             self.command(command)

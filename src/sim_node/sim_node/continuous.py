@@ -16,16 +16,15 @@ import numpy as np
 from exploration_msgs.msg import ExplorationStatus, MoveFeedback
 from geometry_msgs.msg import Twist
 from nav_msgs.msg import OccupancyGrid
-from rclpy.node import Node
 from std_msgs.msg import Bool
 
 from semantic_exploration.mapping.occupancy import decode_bem
 from semantic_exploration.ros import convert, frames, qos, topics
 from semantic_exploration.ros.ground_truth import ground_truth_grid
-from semantic_exploration.ros.parameters import declare
+from semantic_exploration.ros.parameters import declare, declare_float
 from semantic_exploration.sim.continuous import DRIVES, ContinuousRobot
 from semantic_exploration.sim.score import OdomMapScorer
-from sim_node.common import create_sensor_publishers, declare_world
+from sim_node.common import SimWorldNode, create_sensor_publishers, declare_world
 
 MOTIONS = ("discrete", "continuous")
 """Values of sim_node's ``motion`` parameter."""
@@ -48,7 +47,7 @@ class ScoredFrame:
     action: int
 
 
-class ContinuousSimNode(Node):
+class ContinuousSimNode(SimWorldNode):
     """One simulated robot moving continuously in a procedural building."""
 
     def __init__(self, **node_options: Any) -> None:
@@ -58,9 +57,9 @@ class ContinuousSimNode(Node):
         if motion != "continuous":
             raise ValueError(f"ContinuousSimNode runs motion:=continuous, got motion:={motion}")
         drive = str(declare(self, "drive", "holonomic", f"Motion model with motion:=continuous: one of {DRIVES}."))
-        physics_hz = float(declare(self, "physics_rate_hz", 50.0, "Integration and odometry rate (Hz)."))
-        camera_hz = float(declare(self, "camera_rate_hz", 10.0, "Camera frame rate (Hz)."))
-        cmd_timeout_s = float(declare(self, "cmd_timeout_s", 0.5, "Stop when no cmd_vel came for this long (s)."))
+        physics_hz = declare_float(self, "physics_rate_hz", 50.0, "Integration and odometry rate (Hz).")
+        camera_hz = declare_float(self, "camera_rate_hz", 10.0, "Camera frame rate (Hz).")
+        cmd_timeout_s = declare_float(self, "cmd_timeout_s", 0.5, "Stop when no cmd_vel came for this long (s).")
         self.cmd_timeout_ns = int(cmd_timeout_s * 1e9)
         self.publish_bumper = bool(declare(self, "publish_bumper", False, "Publish contact on 'bumper' (Bool)."))
         if drive not in DRIVES:
@@ -128,10 +127,10 @@ class ContinuousSimNode(Node):
             self.integrated_until_ns = now_ns - MAX_SUBSTEPS * self.period_ns
             steps = MAX_SUBSTEPS
         fresh = self.last_cmd_ns is not None and now_ns - self.last_cmd_ns <= self.cmd_timeout_ns
-        twist = self.twist if fresh else np.zeros(3)
+        linear_x, linear_y, angular_z = (float(v) for v in self.twist) if fresh else (0.0, 0.0, 0.0)
         blocked = False
         for _ in range(int(steps)):
-            blocked |= self.robot.tick(*twist, self.period_ns / 1e9).blocked
+            blocked |= self.robot.tick(linear_x, linear_y, angular_z, self.period_ns / 1e9).blocked
         self.integrated_until_ns += int(steps) * self.period_ns
         stamp = convert.stamp_of_ns(self.integrated_until_ns)
         odom = convert.odometry_msg(self.robot.odom_pose, convert.header(stamp, topics.ODOM_FRAME), topics.BASE_FRAME)

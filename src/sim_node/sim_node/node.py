@@ -21,9 +21,9 @@ from semantic_exploration.mapping.occupancy import decode_bem
 from semantic_exploration.ros import convert, frames, qos, topics
 from semantic_exploration.ros.ground_truth import ground_truth_grid
 from semantic_exploration.ros.node_main import run_node
-from semantic_exploration.ros.parameters import declare
+from semantic_exploration.ros.parameters import declare, declare_float, declare_int
 from semantic_exploration.sim.score import OdomMapScorer
-from sim_node.common import create_sensor_publishers, declare_world
+from sim_node.common import SimWorldNode, create_sensor_publishers, declare_world
 from sim_node.continuous import MOTIONS, ContinuousSimNode
 
 FRAME_PERIOD_NS = 100_000_000
@@ -40,21 +40,21 @@ class FrameRecord:
     scorer: OdomMapScorer
 
 
-class SimNode(Node):
+class SimNode(SimWorldNode):
     """One simulated robot in a procedural building."""
 
     def __init__(self, **node_options: Any) -> None:
         super().__init__("sim_node", **node_options)
         self.env = declare_world(self)
-        self.rate_hz = float(declare(self, "rate_hz", 0.0, "Actions per second; 0 = lock-step."))
-        self.startup_delay_s = float(
-            declare(self, "startup_delay_s", 1.0, "Wait this long after a /cmd_vel publisher appears.")
+        self.rate_hz = declare_float(self, "rate_hz", 0.0, "Actions per second; 0 = lock-step.")
+        self.startup_delay_s = declare_float(
+            self, "startup_delay_s", 1.0, "Wait this long after a /cmd_vel publisher appears."
         )
-        self.min_image_subscribers = int(
-            declare(self, "min_image_subscribers", 1, "Start once this many listen to camera/odom (a recorder too).")
+        self.min_image_subscribers = declare_int(
+            self, "min_image_subscribers", 1, "Start once this many listen to camera/odom (a recorder too)."
         )
-        self.resend_after_s = float(
-            declare(self, "resend_after_s", 30.0, "Publish the current frame again if nothing answers it this long.")
+        self.resend_after_s = declare_float(
+            self, "resend_after_s", 30.0, "Publish the current frame again if nothing answers it this long."
         )
         create_sensor_publishers(self)
         self.feedback_pub = self.create_publisher(MoveFeedback, topics.MOVE_FEEDBACK, qos.LOCKSTEP)

@@ -21,14 +21,14 @@ from typing import Any
 
 import foxglove
 import rclpy
-from foxglove.websocket import ChannelView, Client
+from foxglove.websocket import ChannelView, Client, ServerListener
 from rclpy.node import Node
 from rclpy.subscription import Subscription
 
 from semantic_exploration.ros.bag.qos import adapt_request_to_offers
 from semantic_exploration.ros.bag.schema import MessageDefinitionNotFoundError, import_message_type, message_definition
 from semantic_exploration.ros.node_main import spin
-from semantic_exploration.ros.parameters import declare
+from semantic_exploration.ros.parameters import declare, declare_float, declare_int
 
 EXCLUDED_TOPICS = frozenset({"/parameter_events"})
 """Topics not offered to clients (every node's parameter changes: noise in a viewer)."""
@@ -40,7 +40,7 @@ def _hidden(topic: str) -> bool:
     return any(part.startswith("_") for part in topic.split("/"))
 
 
-class SubscriptionRequests:
+class SubscriptionRequests(ServerListener):
     """The SDK's server listener. Its callbacks run on the server's threads: they only queue the change, which
     the node applies on its own thread (rclpy entities are made and destroyed there), and never raise."""
 
@@ -70,8 +70,8 @@ class FoxgloveBridge(Node):
     def __init__(self, **node_options: Any) -> None:
         super().__init__("foxglove_bridge", **node_options)
         host = str(declare(self, "host", "127.0.0.1", "Address to listen on (the protocol has no authentication)."))
-        port = int(declare(self, "port", 8765, "WebSocket port (0 = any free port)."))
-        period = float(declare(self, "discovery_period_s", 0.5, "How often new and vanished topics are looked for."))
+        port = declare_int(self, "port", 8765, "WebSocket port (0 = any free port).")
+        period = declare_float(self, "discovery_period_s", 0.5, "How often new and vanished topics are looked for.")
         self.requests = SubscriptionRequests()
         self.foxglove_context = foxglove.Context()
         try:

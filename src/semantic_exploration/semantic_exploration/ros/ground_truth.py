@@ -11,7 +11,9 @@ from semantic_exploration.sim.building import Building
 FREE, OCCUPIED, OUTSIDE = 0, 100, -1
 
 
-def ground_truth_grid(building: Building, start_pose_world: np.ndarray) -> tuple[np.ndarray, float, tuple[float, ...]]:
+def ground_truth_grid(
+    building: Building, start_pose_world: np.ndarray
+) -> tuple[np.ndarray, float, tuple[float, float, float]]:
     """(int8 data, resolution, origin (x, y, yaw) in odom) of the building's free/occupied cells.
 
     The odom frame is the robot's true start pose, so the building grid keeps its cells and only its

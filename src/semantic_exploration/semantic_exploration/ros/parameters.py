@@ -24,6 +24,28 @@ def declare(node: Node, name: str, default: object, description: str) -> object:
     return node.declare_parameter(name, default, descriptor).value
 
 
+def declare_int(node: Node, name: str, default: int, description: str) -> int:
+    """``declare`` of an integer parameter; ValueError naming it when its value is no integer (a bool neither)."""
+    value = declare(node, name, default, description)
+    if isinstance(value, int | float | str) and not isinstance(value, bool):
+        try:
+            return int(value)
+        except ValueError:
+            pass
+    raise ValueError(f"{node.get_name()}: parameter {name} must be an integer, got {value!r}")
+
+
+def declare_float(node: Node, name: str, default: float, description: str) -> float:
+    """``declare`` of a number parameter; ValueError naming it when its value is no number (a bool neither)."""
+    value = declare(node, name, default, description)
+    if isinstance(value, int | float | str) and not isinstance(value, bool):
+        try:
+            return float(value)
+        except ValueError:
+            pass
+    raise ValueError(f"{node.get_name()}: parameter {name} must be a number, got {value!r}")
+
+
 def declare_preset(node: Node, sections: tuple[str, ...] = SECTIONS) -> Preset:
     """Declare ``preset`` and the ``<section>.<field>`` overrides of ``sections``; return the result."""
     name = str(declare(node, "preset", "lite", "Configuration preset: 'paper' (the paper's sizes) or 'lite'."))
@@ -59,7 +81,7 @@ def declare_checkpoint(node: Node) -> str:
 
 def declare_seed(node: Node) -> int:
     """Declare ``seed`` (weight initialisation, action sampling, simulator)."""
-    return int(declare(node, "seed", 0, "Seed of weight initialisation, action sampling and the simulator."))
+    return declare_int(node, "seed", 0, "Seed of weight initialisation, action sampling and the simulator.")
 
 
 @dataclass
