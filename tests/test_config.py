@@ -42,6 +42,19 @@ def test_overrides_and_errors() -> None:
         get_preset("huge")
 
 
+@pytest.mark.parametrize(
+    ("key", "value", "error"),
+    [
+        ("map.crop_scales", 3, "must be a list"),
+        ("camera.width", [32], "must be int"),
+        ("camera.width", "wide", "invalid literal"),
+    ],
+)
+def test_an_override_of_the_wrong_type_is_one_value_error(key: str, value: object, error: str) -> None:
+    with pytest.raises(ValueError, match=error):
+        with_overrides(LITE, {key: value})
+
+
 def test_precision_is_checked() -> None:
     assert with_overrides(LITE, {"train.precision": "float32"}).train.precision == "float32"
     with pytest.raises(ValueError, match="precision must be one of auto, float32, bfloat16"):

@@ -10,6 +10,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -190,7 +191,7 @@ class Preset:
     reward: RewardConfig = field(default_factory=RewardConfig)
     train: TrainConfig = field(default_factory=TrainConfig)
 
-    def replace(self, **sections: object) -> Preset:
+    def replace(self, **sections: Any) -> Preset:
         """A copy with whole sections replaced, e.g. ``preset.replace(robot=noisy_robot)``."""
         return dataclasses.replace(self, **sections)
 
@@ -255,10 +256,14 @@ def with_overrides(preset: Preset, overrides: dict[str, object]) -> Preset:
         if current is None and name not in {f.name for f in dataclasses.fields(getattr(preset, section))}:
             raise ValueError(f"unknown preset field {key!r}")
         if isinstance(current, tuple):
-            value = tuple(type(current[0])(v) for v in value)  # type: ignore[union-attr]
+            if not isinstance(value, list | tuple):
+                raise ValueError(f"preset field {key!r} must be a list, got {value!r}")
+            value = tuple(type(current[0])(v) for v in value)
         elif isinstance(current, bool):
             value = bool(value)
         elif isinstance(current, (int, float, str)):
+            if not isinstance(value, int | float | str):
+                raise ValueError(f"preset field {key!r} must be {type(current).__name__}, got {value!r}")
             value = type(current)(value)
         changes.setdefault(section, {})[name] = value
     return preset.replace(**{s: dataclasses.replace(getattr(preset, s), **c) for s, c in changes.items()})
