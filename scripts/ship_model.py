@@ -19,6 +19,7 @@ import sys
 from pathlib import Path
 
 from semantic_exploration.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
+from semantic_exploration.hardware import capability
 from semantic_exploration.training.metrics import read_jsonl
 
 MODELS = Path(__file__).resolve().parents[1] / "src" / "semantic_exploration" / "semantic_exploration" / "models"
@@ -45,13 +46,17 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("run_dir", type=Path)
     parser.add_argument("--name", required=True, help="model name: models/NAME.pt (e.g. lite-rgb-lstm)")
     parser.add_argument("--command", default="", help="the training command, recorded in the model")
+    parser.add_argument("--metric", choices=("auto", "score_m2", "return"), default="auto",
+                        help="validation metric to select by (auto: score_m2 where the run logged it)")
     ns = parser.parse_args(argv)
     records = read_jsonl(ns.run_dir / "train.jsonl")
     validations = [r for r in records if r.get("kind") == "val"]
     if not validations:
         parser.error(f"{ns.run_dir} has no validation records")
     # The paper's score on the validation buildings where the run logged it, else the validation return.
-    metric = "score_m2" if all("score_m2" in r for r in validations) else "return"
+    metric = ns.metric
+    if metric == "auto":
+        metric = "score_m2" if all("score_m2" in r for r in validations) else "return"
     best = max(validations, key=lambda r: r[metric])
     checkpoint = ns.run_dir / f"checkpoint_{best['update']:07d}.pt"
     try:
@@ -67,6 +72,8 @@ def main(argv: list[str] | None = None) -> None:
         "env_steps": int(payload["step"]),
         "run_env_steps": int(last_update * payload["step"] / max(payload["update"], 1)),
         "run_wall_s": round(run_wall_s(ns.run_dir, last_checkpoint, records), 1),
+        "machine": "{cpu}, {cores} cores, {vector}, torch {torch}".format(**{**capability(), "vector": ", ".join(
+            name for name in ("avx2", "avx512", "amx") if capability().get(name)) or "no AVX2"}),
         "selected_by": f"highest validation {metric} of the run (train.jsonl 'val' records)",
         "validation": {int(r["update"]): round(float(r[metric]), 2) for r in validations},
     }
