@@ -26,6 +26,7 @@ import shutil
 import subprocess
 import sys
 import tempfile
+from _ctypes import CFuncPtr
 from collections.abc import Callable
 from pathlib import Path
 from typing import TypeVar
@@ -93,7 +94,7 @@ def library_path(compiler: str, threading: tuple[str, ...] = _THREADING[0]) -> P
     """The cached library of this version of the kernels built by ``compiler`` with OpenMP flags ``threading``."""
     digest = hashlib.sha256()
     files = (file.read_bytes() for file in (*SOURCES, *HEADERS))
-    parts = (*files, " ".join(_FLAGS + threading), _version(compiler), _cpu())
+    parts: tuple[bytes | str, ...] = (*files, " ".join(_FLAGS + threading), _version(compiler), _cpu())
     for part in parts:
         part = part.encode() if isinstance(part, str) else part
         digest.update(part)
@@ -240,7 +241,7 @@ def _openmp_runtimes() -> list[str]:
     return sorted({line.split()[-1] for line in maps.splitlines() if any(name in line for name in names)})
 
 
-def range_function(name: str, struct: type[ctypes.Structure]) -> Callable[..., None] | None:
+def range_function(name: str, struct: type[ctypes.Structure]) -> CFuncPtr | None:
     """The library's ``void name(const struct *call, int64_t begin, int64_t end)`` (a kernel over the items
     begin .. end - 1 of a call), typed for ctypes; None where the library cannot be had."""
     library = load()
@@ -248,7 +249,7 @@ def range_function(name: str, struct: type[ctypes.Structure]) -> Callable[..., N
 
 
 @functools.cache
-def _typed(library: ctypes.CDLL, name: str, struct: type[ctypes.Structure]) -> Callable[..., None]:
+def _typed(library: ctypes.CDLL, name: str, struct: type[ctypes.Structure]) -> CFuncPtr:
     function = getattr(library, name)
     function.argtypes = [ctypes.POINTER(struct), ctypes.c_int64, ctypes.c_int64]
     function.restype = None
@@ -256,7 +257,7 @@ def _typed(library: ctypes.CDLL, name: str, struct: type[ctypes.Structure]) -> C
 
 
 def run_ranges(
-    function: Callable[..., None], call: ctypes.Structure, total: int, chunks: int, threads: int | None = None
+    function: CFuncPtr, call: ctypes.Structure, total: int, chunks: int, threads: int | None = None
 ) -> None:
     """A ``range_function`` over items 0 .. total - 1 of ``call`` in ``chunks`` ranges, shared out one at a time
     to the free threads among up to ``threads`` (default: ``chunks``, at most ``torch.get_num_threads()``) of

@@ -19,7 +19,9 @@ from __future__ import annotations
 
 import ctypes
 import math
+from _ctypes import CFuncPtr
 from collections.abc import Callable
+from typing import Any
 
 import torch
 import torch.nn.functional as F
@@ -206,7 +208,7 @@ def _aligned_crops_native(
     maps: torch.Tensor,
     aligned: tuple[list[int], list[int], list[int]],
     map_cfg: MapConfig,
-    kernel: Callable[..., None],
+    kernel: CFuncPtr,
 ) -> torch.Tensor:
     """All scales of ``_aligned_crops`` in one pass of the C kernel (``crops_kernel.c``), same bits."""
     batch, size_rows, size_cols = maps.shape
@@ -361,7 +363,7 @@ def _window_gradient_native(
     aligned: tuple[list[int], list[int], list[int]],
     window_shape: torch.Size,
     map_cfg: MapConfig,
-    kernel: Callable[..., None],
+    kernel: CFuncPtr,
 ) -> Callable[[torch.Tensor], torch.Tensor]:
     """``_window_gradient`` in the C kernel (``crops_kernel.c``), same bits."""
     rows, cols, turns, scales = _lattice_tensors(aligned, map_cfg.crop_scales)
@@ -391,8 +393,8 @@ class _CropGradient(torch.autograd.Function):
     """Zero crops forward; backward, each window cell's share of its crop cells' gradients (``scatter``)."""
 
     @staticmethod
-    def forward(  # type: ignore[override]
-        ctx: torch.autograd.function.FunctionCtx,
+    def forward(
+        ctx: Any,  # autograd's context object (torch types it Any): forward leaves backward's inputs on it
         window: torch.Tensor,
         scatter: Callable[[torch.Tensor], torch.Tensor],
         crops_shape: tuple[int, ...],
@@ -401,5 +403,5 @@ class _CropGradient(torch.autograd.Function):
         return window.new_zeros(crops_shape)
 
     @staticmethod
-    def backward(ctx: torch.autograd.function.FunctionCtx, grad: torch.Tensor) -> tuple[torch.Tensor | None, ...]:
+    def backward(ctx: Any, grad: torch.Tensor) -> tuple[torch.Tensor | None, ...]:
         return ctx.scatter(grad), None, None

@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import ctypes
 import math
-from collections.abc import Callable
+from _ctypes import CFuncPtr
 from dataclasses import dataclass
 
 import numpy as np
@@ -240,7 +240,7 @@ def _kernel_can_update(state: MapState, frame: ProjectedFrame) -> bool:
 
 
 def _update_window_native(
-    state: MapState, frame: ProjectedFrame, map_cfg: MapConfig, kernel: Callable[..., None]
+    state: MapState, frame: ProjectedFrame, map_cfg: MapConfig, kernel: CFuncPtr
 ) -> torch.Tensor:
     """``_update_window_by_slices`` in the C kernel (``maps_kernel.c``), same maps."""
     batch = state.aem.shape[0]

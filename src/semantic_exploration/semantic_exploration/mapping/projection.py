@@ -20,8 +20,9 @@ from __future__ import annotations
 
 import ctypes
 import math
-from collections.abc import Callable
+from _ctypes import CFuncPtr
 from dataclasses import dataclass, fields
+from typing import Any
 
 import numpy as np
 import torch
@@ -98,19 +99,19 @@ class _SampleObserved(torch.autograd.Function):
     (torch's grid_sample backward walks every cell of the window, most of which see nothing)."""
 
     @staticmethod
-    def forward(  # type: ignore[override]
-        ctx: torch.autograd.function.FunctionCtx,
+    def forward(
+        ctx: Any,  # autograd's context object (torch types it Any): forward leaves backward's inputs on it
         confidence: torch.Tensor,
         grid: torch.Tensor,
         observed: torch.Tensor,
-        kernel: Callable[..., None],
+        kernel: CFuncPtr,
     ) -> torch.Tensor:
         ctx.save_for_backward(grid, observed)
         ctx.kernel, ctx.image_shape = kernel, confidence.shape
         return _sample_observed(confidence, grid, observed)
 
     @staticmethod
-    def backward(ctx: torch.autograd.function.FunctionCtx, grad: torch.Tensor) -> tuple[torch.Tensor | None, ...]:
+    def backward(ctx: Any, grad: torch.Tensor) -> tuple[torch.Tensor | None, ...]:
         grid, observed = ctx.saved_tensors
         robots, height, width = ctx.image_shape
         grad_image = torch.zeros(ctx.image_shape, dtype=torch.float32)
@@ -269,6 +270,7 @@ class FloorProjector:
 
     def _geometry_native(self, window: _Window) -> tuple[torch.Tensor, torch.Tensor]:
         """``_geometry`` in one pass of the C kernel (``projection_kernel.c``), same bits."""
+        assert self._kernel is not None  # called only where the kernel was built
         robots, cells = window.row_offsets.shape
         grid = torch.empty((robots, cells, cells, 2), dtype=torch.float32)
         observed = torch.empty((robots, cells, cells), dtype=torch.bool)

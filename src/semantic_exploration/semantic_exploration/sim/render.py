@@ -31,11 +31,12 @@ from __future__ import annotations
 
 import ctypes
 import math
-from collections.abc import Callable
+from _ctypes import CFuncPtr
 from dataclasses import dataclass
 
 import numpy as np
 import torch
+from numpy.typing import ArrayLike
 
 from .. import native
 from ..config import CameraConfig
@@ -289,10 +290,12 @@ class Renderer:
         self.face_footprint = 1.0 / (f * TEXEL_M)
         self.top_footprint = inv_row_slope.abs()[:, None] * self.face_footprint
         self._pack(buildings, row_slope)
+        # What the render loops call: the methods, or this renderer's torch.compile'd versions of them.
+        self._run_events, self._run_shade, self._run_pixel_events = self._events, self._shade, self._pixel_events
         if compile_kernels:
-            self._events = torch.compile(self._events, dynamic=True)
-            self._shade = torch.compile(self._shade, dynamic=True)
-            self._pixel_events = torch.compile(self._pixel_events, dynamic=True)
+            self._run_events = torch.compile(self._events, dynamic=True)
+            self._run_shade = torch.compile(self._shade, dynamic=True)
+            self._run_pixel_events = torch.compile(self._pixel_events, dynamic=True)
         atlas, offsets = _padded_atlas()
         self.atlas = torch.from_numpy(atlas).to(self.device)
         self.mip_offsets = torch.from_numpy(offsets).to(self.device)
@@ -302,7 +305,7 @@ class Renderer:
         self.noise_bank = torch.from_numpy(np.clip(np.round(bank), -127, 127).astype(np.float32)).to(self.device)
         self._kernel, self._scene = self._native_kernel(backend)
 
-    def _native_kernel(self, backend: str) -> tuple[Callable[..., None] | None, Scene | None]:
+    def _native_kernel(self, backend: str) -> tuple[CFuncPtr | None, Scene | None]:
         """The fused kernel and its scene description, or (None, None) where the torch path renders."""
         if backend == "torch":
             return None, None
@@ -400,7 +403,7 @@ class Renderer:
         )
         ceiling_material = np.array([b.ceiling_material for b in buildings])
 
-        def with_virtual(real: np.ndarray, ceiling_value: object, floor_value: object) -> np.ndarray:
+        def with_virtual(real: np.ndarray, ceiling_value: ArrayLike, floor_value: ArrayLike) -> np.ndarray:
             """``real`` flattened, followed per building by its ceiling and far-floor value."""
             virtual = np.stack(np.broadcast_arrays(ceiling_value, floor_value, np.zeros(count))[:2], 1)
             return np.concatenate([real.reshape(-1), virtual.reshape(-1).astype(real.dtype)])
@@ -525,6 +528,7 @@ class Renderer:
         )
         # Threads take one tile at a time, however unequal the columns' depths; a small batch stays on fewer.
         tiles = batch * -(-cam.width // self._tile_columns)
+        assert self._kernel is not None and self._scene is not None  # the native path runs only with both
         render_call = RenderCall(ctypes.pointer(self._scene), ctypes.pointer(call))
         native.run_ranges(self._kernel, render_call, tiles, tiles, threads=call.rays * cam.height // _MIN_CHUNK_PIXELS)
         return out
@@ -568,7 +572,7 @@ class Renderer:
         step = max(1, (1 << 18) // (height * width))
         for lo in range(0, batch, step):
             sl = slice(lo, min(lo + step, batch))
-            colour, labels[sl], depth[sl], *appearance = self._shade(key[sl], rays[:, sl], exposure[sl])
+            colour, labels[sl], depth[sl], *appearance = self._run_shade(key[sl], rays[:, sl], exposure[sl])
             if material is not None and surface is not None:
                 material[sl], surface[sl] = appearance
             if noise is not None:
@@ -635,7 +639,7 @@ class Renderer:
         best = best.expand(-1, -1, width).contiguous().view(-1)
         top_row_min = torch.full((num_rays,), math.inf, device=dev)
         active = torch.arange(num_rays, device=dev)
-        params = (*families, offsets_long)
+        params: tuple[torch.Tensor, ...] = (*families, offsets_long)
         start = 0.0
         while active.numel() > 0 and start < cam.max_depth_m:
             end = min(start + _WINDOW_M, cam.max_depth_m)
@@ -645,7 +649,7 @@ class Renderer:
                 begin = counters[axis]
                 stop, offsets = _crossings_until(family, begin, end)
                 if offsets is not None:
-                    slot, key, full, top_min = self._events(family, params[2], begin, stop, offsets, axis)
+                    slot, key, full, top_min = self._run_events(family, params[2], begin, stop, offsets, axis)
                     best.scatter_reduce_(0, slot.reshape(-1), key.reshape(-1), "amin")
                     top_row_min = torch.minimum(top_row_min, top_min)
                     done |= full
@@ -787,7 +791,7 @@ class Renderer:
         best = self.sentinel_key[ray_building] + (descent >= 0).long() * 2
         counters = [torch.full((num_rays,), -1.0, device=dev), torch.zeros(num_rays, device=dev)]
         active = torch.arange(num_rays, device=dev)
-        params = (*families, ray_base)
+        params: tuple[torch.Tensor, ...] = (*families, ray_base)
         start = 0.0
         while active.numel() > 0 and start < cam.max_depth_m:
             end = min(start + _PIXEL_WINDOW_M, cam.max_depth_m)
@@ -797,7 +801,7 @@ class Renderer:
                 begin = counters[axis]
                 stop, offsets = _crossings_until(family, begin, end)
                 if offsets is not None:
-                    found = torch.minimum(found, self._pixel_events(family, params[2], begin, stop, offsets, axis))
+                    found = torch.minimum(found, self._run_pixel_events(family, params[2], begin, stop, offsets, axis))
                 counters[axis] = torch.maximum(stop, begin)
             # Every cell entered before ``end`` has been tested, so a hit in this window is the first one.
             hit = found != _NO_HIT
