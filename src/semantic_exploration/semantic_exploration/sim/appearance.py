@@ -46,7 +46,8 @@ def _value_noise(rng: np.random.Generator, cells: int) -> np.ndarray:
 
 def _fractal(rng: np.random.Generator, octaves: tuple[int, ...]) -> np.ndarray:
     """Sum of value-noise octaves, normalised to zero mean and unit range."""
-    total = sum(_value_noise(rng, c) / (i + 1) for i, c in enumerate(octaves))
+    layers = [_value_noise(rng, c) / (i + 1) for i, c in enumerate(octaves)]
+    total = sum(layers[1:], start=layers[0])
     return (total - total.mean()) / (np.ptp(total) + 1e-6)
 
 

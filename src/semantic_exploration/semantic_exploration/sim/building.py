@@ -405,7 +405,7 @@ def _furnish(plan: _FloorPlan, room: _Region) -> None:
             against_wall(int(rng.integers(6, 10)), int(rng.integers(16, 41)), float(rng.uniform(1.0, 2.2)),
                          FineClass.BOOKCASE, colour())
     elif room_type == "conference":
-        long_ = int(min(max(cols, rows) - 50, rng.integers(40, 81)))
+        long_ = min(max(cols, rows) - 50, int(rng.integers(40, 81)))
         short = int(rng.integers(20, 33))
         dims = (short, long_) if cols >= rows else (long_, short)
         table(dims[0], dims[1], float(rng.uniform(0.72, 0.78)), chairs=int(rng.integers(4, 12)))
@@ -418,7 +418,7 @@ def _furnish(plan: _FloorPlan, room: _Region) -> None:
         for _ in range(int(rng.integers(2, 7))):
             against_wall(int(rng.integers(6, 10)), int(rng.integers(16, 41)), float(rng.uniform(1.0, 2.2)),
                          FineClass.BOOKCASE, colour())
-    for _ in range(int(rng.integers(1, 4 + area / 8))):
+    for _ in range(int(rng.integers(1, int(4 + area / 8)))):  # numpy truncates a float bound the same way
         size = int(rng.integers(4, 13)), int(rng.integers(4, 13))
         fine = FineClass.OTHER if rng.random() < 0.3 else FineClass.CLUTTER
         place = against_wall if rng.random() < 0.6 else anywhere
@@ -486,8 +486,8 @@ def generate_building(seed: int) -> Building:
         if kind != REGION_ROOM:
             continue
         faces_north = band_index + 1 < len(bands) and bands[band_index + 1][0] == REGION_CORRIDOR
-        crossed = spine is not None and spine[0] <= r0 and r1 <= spine[1]
-        segments = [(t, spine[2] - t), (spine[3] + t, cols - t)] if crossed else [(t, cols - t)]
+        crossing = spine if spine is not None and spine[0] <= r0 and r1 <= spine[1] else None  # spine across the band
+        segments = [(t, crossing[2] - t), (crossing[3] + t, cols - t)] if crossing is not None else [(t, cols - t)]
         for seg0, seg1 in segments:
             c = seg0
             for length in _split_length(rng, seg1 - seg0, 60, 200):
@@ -500,9 +500,9 @@ def generate_building(seed: int) -> Building:
             width = int(rng.integers(16, 25))
             start = int(rng.integers(room.c0 + 6, room.c1 - width - 5))
             plan.door(room, "n" if faces_north else "s", start, width)
-            if crossed and rng.random() < 0.5 and room.c1 + t == spine[2]:
+            if crossing is not None and rng.random() < 0.5 and room.c1 + t == crossing[2]:
                 plan.door(room, "e", int(rng.integers(room.r0 + 6, room.r1 - width - 5)), width)
-            elif crossed and rng.random() < 0.5 and room.c0 - t == spine[3]:
+            elif crossing is not None and rng.random() < 0.5 and room.c0 - t == crossing[3]:
                 plan.door(room, "w", int(rng.integers(room.r0 + 6, room.r1 - width - 5)), width)
     for room, _ in rooms:
         _windows(plan, room, rows)
