@@ -247,10 +247,8 @@ class FrontierExplorer:
         robot_rc = np.array(self._cells(np.array([pose[0]]), np.array([pose[1]]))).ravel() - np.array(origin)
         visited = state.visited[window]
         near_trail = within(visited, cfg.blind_zone_m, cell, strict=False)
-        holes = enclosed_unknown(free | occupied | (near_trail if near_trail is not None else False),
-                                 cfg.hole_max_m2 / cell**2)
-        groups = find_frontiers(free, occupied, robot_rc, cell, cfg.min_frontier_size_m,
-                                blind=near_trail if near_trail is not None else None, holes=holes)
+        holes = enclosed_unknown(free | occupied | near_trail, cfg.hole_max_m2 / cell**2)
+        groups = find_frontiers(free, occupied, robot_rc, cell, cfg.min_frontier_size_m, blind=near_trail, holes=holes)
         lattice = _Lattice(free, occupied, robot_rc, pose, self.map_cfg, self.robot, cfg)
         lattice.set_origin(origin)
         ordered = sorted(groups, key=lambda g: cfg.potential_scale * g.distance_m - cfg.gain_scale * g.size_m)
@@ -453,11 +451,11 @@ def _window(
     margin: int, size: int,
 ) -> tuple[slice, slice]:
     r, c = (int(v[0]) for v in to_cells(np.array([pose[0]]), np.array([pose[1]])))
-    any_row, any_col = known.any(axis=1), known.any(axis=0)
+    known_rows, known_cols = np.flatnonzero(known.any(axis=1)), np.flatnonzero(known.any(axis=0))
     lo_r, hi_r, lo_c, hi_c = r, r, c, c
-    if any_row.any():
-        lo_r, hi_r = min(lo_r, int(np.argmax(any_row))), max(hi_r, len(any_row) - 1 - int(np.argmax(any_row[::-1])))
-        lo_c, hi_c = min(lo_c, int(np.argmax(any_col))), max(hi_c, len(any_col) - 1 - int(np.argmax(any_col[::-1])))
+    if known_rows.size:
+        lo_r, hi_r = min(lo_r, int(known_rows[0])), max(hi_r, int(known_rows[-1]))
+        lo_c, hi_c = min(lo_c, int(known_cols[0])), max(hi_c, int(known_cols[-1]))
     lo_r, hi_r, lo_c, hi_c = lo_r - margin, hi_r + margin + 1, lo_c - margin, hi_c + margin + 1
     return slice(max(lo_r, 0), min(hi_r, size)), slice(max(lo_c, 0), min(hi_c, size))
 

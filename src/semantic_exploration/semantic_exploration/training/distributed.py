@@ -51,7 +51,9 @@ def init_distributed(device: str) -> tuple[DistContext, torch.device]:
     local_rank = int(os.environ.get("LOCAL_RANK", "0"))
     torch_device = torch.device(device)
     if torch_device.type == "cuda":
-        torch_device = torch.device("cuda", local_rank if torch_device.index is None else torch_device.index)
+        # torch's stubs type device.index as int; it is None for a device named without one, e.g. "cuda".
+        index = local_rank if torch_device.index is None else torch_device.index  # type: ignore[redundant-expr]
+        torch_device = torch.device("cuda", index)
         torch.cuda.set_device(torch_device)
     if world_size > 1 and not dist.is_initialized():
         dist.init_process_group(backend="nccl" if torch_device.type == "cuda" else "gloo")
@@ -76,11 +78,12 @@ def average_gradients(parameters: list[nn.Parameter], context: DistContext) -> N
     """Replace every gradient by its mean over ranks, in one all-reduce of the flattened gradients."""
     if not context.enabled:
         return
+    grads: list[torch.Tensor] = []
     for parameter in parameters:
         if parameter.grad is None:
             # A parameter unused on this rank still takes part, or the flattened buffers would not line up.
             parameter.grad = torch.zeros_like(parameter)
-    grads = [parameter.grad for parameter in parameters]
+        grads.append(parameter.grad)
     flat = torch.cat([grad.reshape(-1) for grad in grads])
     dist.all_reduce(flat)
     flat /= context.world_size

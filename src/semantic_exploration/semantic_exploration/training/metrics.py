@@ -12,7 +12,7 @@ import math
 import sys
 import time
 from collections import defaultdict
-from collections.abc import Iterator, Sequence
+from collections.abc import Iterable, Iterator, Sequence
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Any, TextIO
@@ -118,7 +118,7 @@ class SectionTimer:
         return seconds
 
 
-def smooth(values: Sequence[float], weight: float = SMOOTHING) -> np.ndarray:
+def smooth(values: Iterable[float], weight: float = SMOOTHING) -> np.ndarray:
     """Exponential moving average with TensorBoard's debiasing (the first value is not pulled towards 0)."""
     smoothed, running = [], 0.0
     for count, value in enumerate(values, start=1):
@@ -141,7 +141,7 @@ def plot_curves(
     """Write a PNG of ``{label: (x, y)}`` curves: raw translucent, smoothed (weight 0.85) bold, shared axes."""
     width, height = size
     left, right, top, bottom = 90, 50, 40, 60
-    canvas = np.full((height, width, 3), 255, np.uint8)
+    canvas: np.ndarray = np.full((height, width, 3), 255, np.uint8)
     series = {k: (np.asarray(x, np.float64), np.asarray(y, np.float64)) for k, (x, y) in curves.items() if len(x)}
     cv2.putText(canvas, title, (left, 25), cv2.FONT_HERSHEY_SIMPLEX, 0.6, (0, 0, 0), 1, cv2.LINE_AA)
     if series:
