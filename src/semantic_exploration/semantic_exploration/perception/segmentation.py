@@ -66,6 +66,9 @@ def _conv_bn_relu(in_channels: int, out_channels: int, kernel: int, dilation: in
 class SegmentationNet(nn.Module):
     """Backbone + ASPP + 1x1 classifier; logits are upsampled bilinearly to the input size."""
 
+    mean: torch.Tensor  # buffers [1, 3, 1, 1]: the ImageNet normalisation
+    std: torch.Tensor
+
     def __init__(
         self,
         backbone: ResNet,
@@ -83,7 +86,8 @@ class SegmentationNet(nn.Module):
         self.classifier = nn.Conv2d(aspp_channels, num_classes, 1)
         reset_resnet_parameters(self.aspp, generator)
         nn.init.normal_(self.classifier.weight, std=0.01, generator=generator)
-        nn.init.zeros_(self.classifier.bias)
+        if self.classifier.bias is not None:
+            nn.init.zeros_(self.classifier.bias)
 
     def forward(self, images: torch.Tensor) -> torch.Tensor:
         """Float images [B, 3, H, W] in [0, 1] -> class logits [B, num_classes, H, W]."""
@@ -157,7 +161,7 @@ def build_segmenter(cfg: NetworkConfig, generator: torch.Generator | None = None
         raise ValueError(f"unknown seg_backbone {cfg.seg_backbone!r}; expected 'resnet50' or 'lite'")
     net = SegmentationNet(backbone, cfg.aspp_channels, cfg.aspp_rates, cfg.num_classes, generator)
     # NHWC, like the RGB frames it reads: oneDNN's CPU convolutions run a quarter to a third faster so.
-    return net.to(memory_format=torch.channels_last)
+    return net.to(memory_format=torch.channels_last)  # type: ignore[call-overload]  # torch's stubs lack memory_format
 
 
 def rgb_to_input(rgb: torch.Tensor) -> torch.Tensor:

@@ -42,7 +42,8 @@ HIDDEN_GAIN = math.sqrt(2.0)
 def _orthogonal(layer: nn.Conv2d | nn.Linear, gain: float, generator: torch.Generator | None) -> None:
     """Orthogonal weights with ``gain`` and zero bias (cleanrl's ``layer_init``)."""
     nn.init.orthogonal_(layer.weight, gain, generator=generator)
-    nn.init.zeros_(layer.bias)
+    if layer.bias is not None:
+        nn.init.zeros_(layer.bias)
 
 
 class LiteConvTrunk(nn.Module):
@@ -115,6 +116,7 @@ def build_policy(
 
     ``generator=None`` draws from torch's global RNG, so ``torch.manual_seed`` also makes it repeatable.
     """
+    trunk: ResNet | LiteConvTrunk
     if cfg.policy_trunk == "resnet18":
         trunk = resnet18(in_channels=num_scales, norm_layer=group_norm, generator=generator)
     elif cfg.policy_trunk == "lite":
