@@ -10,7 +10,9 @@ import torch
 from exploration_msgs.msg import MoveFeedback
 from nav_msgs.msg import OccupancyGrid, Odometry, Path
 from rclpy.node import Node
+from rclpy.publisher import Publisher
 from sensor_msgs.msg import CameraInfo, Image
+from std_msgs.msg import Header
 
 from semantic_exploration.mapping.mapper import NO_ACTION, Mapper, MoveReport
 from semantic_exploration.mapping.occupancy import (
@@ -35,7 +37,7 @@ class MapperNode(Node):
         self.mapper = Mapper(self.preset)  # the mapping stage only: no network lives in this node
         self.maps = self.mapper.init_maps(1, self.device)
         self.trajectory = Path(header=convert.header(convert.stamp_of_ns(0), topics.ODOM_FRAME))
-        self.last_outputs: list[tuple[object, OccupancyGrid]] = []
+        self.last_outputs: list[tuple[Publisher, OccupancyGrid]] = []
         self.sync = ExactStampSync((topics.FLOOR_CONFIDENCE, topics.ODOM, topics.MOVE_FEEDBACK))
         self.camera_checked = False
 
@@ -92,13 +94,13 @@ class MapperNode(Node):
                 "the projection uses the configured one; set the camera.* parameters to match"
             )
 
-    def add(self, topic: str, header: object, value: object) -> None:
-        stamp = convert.stamp_ns(header.stamp)  # type: ignore[attr-defined]
+    def add(self, topic: str, header: Header, value: object) -> None:
+        stamp = convert.stamp_ns(header.stamp)
         if stamp == self.sync.last_complete:
             # A re-sent frame: the policy may not have had our answer, so say it again (once), unchanged.
             if topic == topics.FLOOR_CONFIDENCE:
                 for publisher, msg in self.last_outputs:
-                    publisher.publish(msg)  # type: ignore[attr-defined]
+                    publisher.publish(msg)
             return
         frame, warning = self.sync.add(topic, stamp, value)
         if warning:
@@ -107,10 +109,10 @@ class MapperNode(Node):
             self.on_frame(header, frame)
 
     # -- one synchronised frame -------------------------------------------------------------------
-    def on_frame(self, header: object, frame: dict[str, object]) -> None:
-        feedback: MoveFeedback = frame[topics.MOVE_FEEDBACK]  # type: ignore[assignment]
+    def on_frame(self, header: Header, frame: dict[str, object]) -> None:
+        feedback: MoveFeedback = frame[topics.MOVE_FEEDBACK]
         pose = np.asarray(frame[topics.ODOM], dtype=np.float64)
-        confidence = torch.from_numpy(frame[topics.FLOOR_CONFIDENCE]).unsqueeze(0).to(self.device)  # type: ignore[arg-type]
+        confidence = torch.from_numpy(frame[topics.FLOOR_CONFIDENCE]).unsqueeze(0).to(self.device)
         action = NO_ACTION if feedback.action == MoveFeedback.NO_ACTION else int(feedback.action)
         move = MoveReport(
             last_action=torch.tensor([action], device=self.device),
@@ -126,16 +128,16 @@ class MapperNode(Node):
             )
         self.publish(header, pose, crops[0].cpu(), final=bool(feedback.episode_end))
 
-    def publish(self, header: object, pose: np.ndarray, crops: torch.Tensor, final: bool) -> None:
+    def publish(self, header: Header, pose: np.ndarray, crops: torch.Tensor, final: bool) -> None:
         map_cfg = self.preset.map
-        odom_header = convert.header(header.stamp, topics.ODOM_FRAME)  # type: ignore[attr-defined]
+        odom_header = convert.header(header.stamp, topics.ODOM_FRAME)
         origin = (*map_origin_xy(map_cfg), 0.0)
         # /map first, while the sim waits for the command: a latched (keep-last 1) writer can drop a map that
         # the sim's process gets no CPU to receive before the next one, as when it arrives mid-render (seen
         # under load with crops first). The AEM is only for viewers: after the crops, and only if subscribed.
         # Only the known part of the map: a few percent of the whole grid's cells to encode, send and score.
         free, bumped = self.maps.bem[0].cpu().numpy(), self.maps.bumped[0].cpu().numpy()
-        sent: list[tuple[object, OccupancyGrid]] = [
+        sent: list[tuple[Publisher, OccupancyGrid]] = [
             (self.map_pub, convert.known_map_msg(free, bumped, map_cfg, odom_header))
         ]
         if not final:
@@ -148,7 +150,7 @@ class MapperNode(Node):
                 )
                 sent.append((self.crop_pubs[scale], grid))
         for publisher, msg in sent:
-            publisher.publish(msg)  # type: ignore[attr-defined]
+            publisher.publish(msg)
         if self.aem_pub.get_subscription_count():  # encoding the AEM costs as much as the BEM: only for listeners
             aem = encode_aem(self.maps.aem[0].detach().cpu().numpy(), map_cfg.aem_saturation)
             sent.append((self.aem_pub, convert.occupancy_grid_msg(aem, map_cfg.cell_m, origin, odom_header)))

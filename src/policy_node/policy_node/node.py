@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from functools import partial
 from typing import Any
 
 import torch
@@ -33,7 +34,7 @@ class PolicyNode(Node):
         self.last_twist: Twist | None = None
         for scale in scales:
             topic = topics.crop_topic(scale)
-            self.create_subscription(OccupancyGrid, topic, lambda msg, t=topic: self.on_crop(t, msg), qos.LOCKSTEP)
+            self.create_subscription(OccupancyGrid, topic, partial(self.on_crop, topic), qos.LOCKSTEP)
 
     def on_crop(self, topic: str, msg: OccupancyGrid) -> None:
         cells = self.preset.map.crop_cells

@@ -40,7 +40,7 @@ class LocalDelivery:
     def __init__(self, nodes: Sequence[Node]) -> None:
         self.queue: deque[tuple[Callable[[Any], None], Any]] = deque()
         self.local_topics: list[str] = []
-        subscriptions: dict[tuple[str, type], list[Subscription]] = {}
+        subscriptions: dict[tuple[str, object], list[Subscription]] = {}  # by (topic, message class)
         for node in nodes:
             for subscription in node.subscriptions:
                 if not subscription.raw:

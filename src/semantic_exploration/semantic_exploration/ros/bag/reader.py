@@ -190,7 +190,7 @@ class _FileScan:
 
     @staticmethod
     def _decode(record_type: type[McapRecord], body: bytes) -> tuple[McapRecord, list[McapRecord]]:
-        stream = ReadDataStream(_BytesReader(body))
+        stream = ReadDataStream(_BytesReader(body))  # type: ignore[arg-type]  # mcap types IO[bytes], calls read()
         if record_type is Message:
             return Message.read(stream, len(body)), []
         record = record_type.read(stream)  # type: ignore[attr-defined]

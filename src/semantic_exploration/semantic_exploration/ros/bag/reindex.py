@@ -273,7 +273,8 @@ def _partial_chunk_records(
         start = position + _RECORD_HEADER.size
         if start + length > len(data):
             break  # the record the file stops in
-        stream = ReadDataStream(_BytesReader(data[start : start + length]))
+        # mcap annotates ReadDataStream's stream IO[bytes]; it only calls read().
+        stream = ReadDataStream(_BytesReader(data[start : start + length]))  # type: ignore[arg-type]
         position = start + length
         try:
             if opcode == Opcode.SCHEMA:

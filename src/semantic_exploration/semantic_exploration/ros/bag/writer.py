@@ -96,8 +96,8 @@ class BagWriter:
         self._sink = _UnbufferedSink(self.mcap_path)
         try:
             self._mcap = Writer(
-                self._sink,
-                chunk_size=chunk_size,  # type: ignore[arg-type]
+                self._sink,  # type: ignore[arg-type]  # mcap annotates file objects; it calls write, tell, flush
+                chunk_size=chunk_size,
                 compression=_COMPRESSIONS[compression],
             )
         except UnsupportedCompressionError as error:
