@@ -108,8 +108,8 @@ def build_recurrent_policy(
     """The recurrent actor-critic of ``cfg.policy_trunk`` ('resnet18' selects the paper's ResNet-50, as the
     paper's baselines use; 'lite' the small CNN) for images [B, in_channels, H, W] of ``image_size``."""
     if cfg.policy_trunk == "resnet18":
-        trunk = resnet50(in_channels=in_channels, norm_layer=group_norm, generator=generator)
-        return RecurrentActorCritic(trunk, trunk.out_channels, pool=True, generator=generator)
+        resnet = resnet50(in_channels=in_channels, norm_layer=group_norm, generator=generator)
+        return RecurrentActorCritic(resnet, resnet.out_channels, pool=True, generator=generator)
     if cfg.policy_trunk == "lite":
         trunk = LiteConvTrunk(in_channels, cfg.policy_width, generator)
         height, width = (trunk.output_size(size) for size in image_size)
