@@ -73,9 +73,9 @@ def table1_markdown(payload: dict[str, Any], methods: tuple[str, ...] | None = N
             (_cell(by_kind[k], "ratio_vs_random", 2) if "ratio_vs_random" in by_kind[k] else "1")
             for k in ("room", "corridor")
         ]
-        paper = paper_table.get(method)
+        paper_row = paper_table.get(method)
         base = PAPER_TABLE1["random"]
-        paper_cell = f"{paper[0] / base[0]:.2f} / {paper[1] / base[1]:.2f}" if paper else "—"
+        paper_cell = f"{paper_row[0] / base[0]:.2f} / {paper_row[1] / base[1]:.2f}" if paper_row else "—"
         collisions = [_cell(by_kind[k], "collisions") for k in ("room", "corridor")]
         ratio_lines.append(f"| {method} | " + " | ".join([*ratios, paper_cell, *collisions]) + " |")
     note = (
