@@ -141,11 +141,11 @@ class ProjectingFeaturesAgent(ExplorationAgent):
     ) -> Observed:
         """Segment, map the floor as ours does, and project and crop the other classes the same way."""
         device = maps.aem.device
-        assert maps.features is not None, "maps from init_maps() of this agent carry the feature maps"
         seg_logits, _ = self.perceive(obs["rgb"].to(device), bfloat16)
         probabilities = torch.softmax(seg_logits, dim=1)
         odom = obs["odom"].to(device).to(torch.float32)
         maps, newly_free, floor_input = self.mapper.step(maps, probabilities[:, FLOOR_CLASS], odom, move)
+        assert maps.features is not None, "maps from init_maps() of this agent carry the feature maps"
         map_cfg = self.preset.map
         inputs = [floor_input]
         others = [k for k in range(probabilities.shape[1]) if k != FLOOR_CLASS]
@@ -324,16 +324,15 @@ def build_method_agent(
     weights for this preset), in eval mode on ``device``."""
     if method not in AGENT_BUILDERS:
         raise ValueError(f"unknown method {method!r}; trainable methods: {', '.join(AGENT_BUILDERS)}")
-    if checkpoint:
-        payload = load_checkpoint(checkpoint)
-        if checkpoint_method(payload) != method:
-            raise CheckpointError(
-                f"checkpoint {checkpoint} holds a {checkpoint_method(payload)!r} agent, not a {method!r} one"
-            )
+    payload = load_checkpoint(checkpoint) if checkpoint else None
+    if payload is not None and checkpoint_method(payload) != method:
+        raise CheckpointError(
+            f"checkpoint {checkpoint} holds a {checkpoint_method(payload)!r} agent, not a {method!r} one"
+        )
     if method == "ours":
         return build_agent(preset, seed, checkpoint, device)
     agent = AGENT_BUILDERS[method](preset, torch.Generator().manual_seed(seed))
-    if checkpoint:
+    if checkpoint and payload is not None:
         check_preset(payload, preset, checkpoint, NETWORK_SECTIONS)
         try:
             agent.load_state_dict(payload["model"])
