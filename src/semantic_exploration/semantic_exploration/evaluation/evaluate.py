@@ -220,8 +220,8 @@ def run_suite(args: SuiteArgs) -> tuple[dict[str, Any], dict[str, Any]]:
     checkpoint = str(path) if path is not None else None
     build_agent(preset, seed=args.seed, checkpoint=checkpoint)  # fail early on a mismatched checkpoint
     baselines = resolve_baseline_checkpoints(args)
-    for name, path in baselines.items():
-        build_method_agent(name, preset, args.seed, path)
+    for name, baseline_checkpoint in baselines.items():
+        build_method_agent(name, preset, args.seed, baseline_checkpoint)
     origin = provenance(args, preset, checkpoint, baselines)  # the commit the run starts from, not the one it ends at
     jobs = sorted(plan_jobs(args), key=lambda j: (str(j.overrides), j.kind, j.method, j.round_index))
     initargs = (preset, checkpoint, args.split, args.buildings, args.batch, args.threads, args.seed, baselines)
