@@ -57,7 +57,7 @@ import torch
 from torch.distributions import Categorical
 from torch.nn.functional import mse_loss
 
-from semantic_exploration.agent import NO_ACTION, Observed, PolicyState, select_actions
+from semantic_exploration.agent import NO_ACTION, ExplorationAgent, Observed, PolicyState, select_actions
 from semantic_exploration.baselines.learned import AGENT_BUILDERS, LearningAgent, build_method_agent, checkpoint_method
 from semantic_exploration.checkpoint import (
     CheckpointError,
@@ -476,7 +476,7 @@ def _train(args: Args, context: DistContext, device: torch.device) -> dict[str, 
         generator.set_state(payload["rng"]["action_sampling"][context.rank])
         update = int(payload["update"])
     elif args.init_from:
-        if not hasattr(agent, "segmenter"):
+        if not isinstance(agent, ExplorationAgent):  # the camera-LSTM agents have no segmenter
             raise CheckpointError(f"--init-from loads a segmenter, and method {args.method!r} has none")
         load_agent_part(agent.segmenter, args.init_from, preset, "segmenter")
         init_payload = load_checkpoint(args.init_from)
@@ -485,10 +485,10 @@ def _train(args: Args, context: DistContext, device: torch.device) -> dict[str, 
                 raise CheckpointError(f"--init-from {args.init_from} holds a {checkpoint_method(init_payload)!r} "
                                       f"policy, not a {args.method!r} one")
             load_agent_part(agent.policy, args.init_from, preset, "policy")
-    elif args.pretrain_steps and not hasattr(agent, "segmenter"):
+    elif args.pretrain_steps and not isinstance(agent, ExplorationAgent):
         if context.is_main:
             print(f"explore-train: method {args.method!r} has no segmenter; --pretrain-steps ignored", file=sys.stderr)
-    elif args.pretrain_steps:
+    elif args.pretrain_steps and isinstance(agent, ExplorationAgent):
         # Every rank pre-trains the same way (same seed, same frames), so no rank waits for another's file.
         pretrained = pretrain(PretrainArgs(
             preset=args.preset, override=args.override, steps=args.pretrain_steps, seed=args.seed,
@@ -597,10 +597,10 @@ def _train(args: Args, context: DistContext, device: torch.device) -> dict[str, 
         carry.policy_state, carry.starts = detach_state(state), starts
         update += 1
 
-        stats = torch.stack([loss.detach(), policy_loss.detach(), value_loss.detach(), entropy.detach(),
-                             seg_loss.detach(), grad_norm.detach().to(loss.device), returns.mean().detach(),
-                             torch.stack(rewards).mean(), *torch.stack(terms).float().mean(dim=(0, 2))])
-        stats = mean_over_ranks(stats, context).tolist()
+        local_stats = torch.stack([loss.detach(), policy_loss.detach(), value_loss.detach(), entropy.detach(),
+                                   seg_loss.detach(), grad_norm.detach().to(loss.device), returns.mean().detach(),
+                                   torch.stack(rewards).mean(), *torch.stack(terms).float().mean(dim=(0, 2))])
+        stats = mean_over_ranks(local_stats, context).tolist()
         all_episodes = [episode for rank_episodes in gather_objects(episodes, context) for episode in rank_episodes]
         seconds = timer.pop()
         for name, value in seconds.items():
