@@ -37,3 +37,37 @@ def test_ablations_leave_table1_and_get_the_papers_ratios() -> None:
     ablation = ablation_markdown(payload)
     assert "| cnn-projection |" in ablation and f"{84.40 / 57.34:.2f} / {102.65 / 102.80:.2f}" in ablation
     assert ablation_markdown(_payload({"ours": 1.0, "random": 1.0})) == ""
+
+
+def _run(methods: dict[str, float], **protocol: object) -> dict:
+    payload = _payload(methods)
+    payload["protocol"].update({"batch": 25, "seed": 0, **protocol})
+    payload["provenance"] = {"preset_sha256": "p", "checkpoint_weights_sha256": "w", "baseline_checkpoints": {}}
+    payload["methods"] = {m: m for m in methods}
+    payload["timing"] = {"cpu_ms_per_robot_step": {m: 1.0 for m in methods}, "wall_s": 1.0}
+    return payload
+
+
+def test_a_merged_run_is_paired_with_the_base_runs_ours_and_random() -> None:
+    import pytest
+
+    from semantic_exploration.evaluation.evaluate import merge_payloads
+
+    base, extra = _run({"ours": 30.0, "random": 10.0}), _run({"depth-lstm": 40.0})
+    merged = merge_payloads(base, extra)
+    assert list(merged["table1"]) == ["ours", "random", "depth-lstm"]
+    entry = merged["table1"]["depth-lstm"]["room"]
+    expected = np.mean(np.subtract(entry["per_episode"]["score_m2"], base["table1"]["ours"]["room"]["per_episode"][
+        "score_m2"]))
+    assert entry["difference_vs_ours_m2"]["mean"] == pytest.approx(expected)
+    assert entry["ratio_vs_random"]["mean"] == pytest.approx(4.0, rel=0.05)
+    assert merged["provenance"]["merged_runs"][0]["methods"] == ["depth-lstm"]
+    assert "depth-lstm" not in base["table1"]  # the base payload is left as it was
+    with pytest.raises(ValueError, match="protocol starts_per_kind"):
+        merge_payloads(base, _run({"depth-lstm": 1.0}, starts_per_kind=20))
+    with pytest.raises(ValueError, match="'ours' is in both runs"):
+        merge_payloads(base, _run({"ours": 1.0}))
+    other_weights = _run({"depth-lstm": 1.0})
+    other_weights["provenance"]["checkpoint_weights_sha256"] = "v"
+    with pytest.raises(ValueError, match="different weights"):
+        merge_payloads(base, other_weights)

@@ -10,6 +10,7 @@ import pytest
 import torch
 
 from semantic_exploration.agent import build_agent
+from semantic_exploration.baselines.learned import build_method_agent
 from semantic_exploration.checkpoint import shipped_checkpoint
 from semantic_exploration.config import LITE
 from semantic_exploration.evaluation import evaluate
@@ -27,6 +28,21 @@ def agent() -> torch.nn.Module:
     return build_agent(LITE, checkpoint=str(shipped_checkpoint("lite")))
 
 
+_LEARNED: dict[str, torch.nn.Module] = {}
+
+
+def _agent_of(method: str, ours: torch.nn.Module) -> torch.nn.Module:
+    """The agent a method runs with: ours, or a learned baseline's own, loaded from its committed checkpoint."""
+    name = METHODS[method].learned_agent
+    if name is None:
+        return ours
+    if name not in _LEARNED:
+        path = shipped_checkpoint(f"lite-{name}")
+        assert path is not None, f"no committed checkpoint for {name}"
+        _LEARNED[name] = build_method_agent(name, LITE, checkpoint=str(path))
+    return _LEARNED[name]
+
+
 def _env(kind: str = "room", steps: int = STEPS, batch: int = 3) -> ExplorationVectorEnv:
     return ExplorationVectorEnv(LITE, num_envs=batch, split="val", start_kind=kind, building_pool=2,
                                 episode_steps=steps)
@@ -35,7 +51,7 @@ def _env(kind: str = "room", steps: int = STEPS, batch: int = 3) -> ExplorationV
 @pytest.mark.parametrize("method", sorted(METHODS))
 def test_final_metrics_equal_the_paper_score_of_the_final_map(agent: torch.nn.Module, method: str) -> None:
     env = _env()
-    episodes = run_method_episodes(agent, env, METHODS[method], seed=3)
+    episodes = run_method_episodes(_agent_of(method, agent), env, METHODS[method], seed=3)
     assert episodes.score_m2.shape == (3, STEPS + 1)
     assert episodes.actions.shape == (3, STEPS)
     for i in range(3):
@@ -50,7 +66,7 @@ def test_final_metrics_equal_the_paper_score_of_the_final_map(agent: torch.nn.Mo
 
 
 def test_all_methods_start_from_the_same_poses(agent: torch.nn.Module) -> None:
-    starts = {name: run_method_episodes(agent, _env(steps=2), method, seed=5).start_pose
+    starts = {name: run_method_episodes(_agent_of(name, agent), _env(steps=2), method, seed=5).start_pose
               for name, method in METHODS.items()}
     first = next(iter(starts.values()))
     for pose in starts.values():
@@ -80,9 +96,9 @@ def test_random_maps_come_from_ground_truth_segmentation(agent: torch.nn.Module,
 
 
 def test_episodes_are_deterministic_by_seed(agent: torch.nn.Module) -> None:
-    for method in ("ours", "frontier"):
-        a = run_method_episodes(agent, _env(), METHODS[method], seed=7)
-        b = run_method_episodes(agent, _env(), METHODS[method], seed=7)
+    for method in ("ours", "frontier", "rgb-lstm"):
+        a = run_method_episodes(_agent_of(method, agent), _env(), METHODS[method], seed=7)
+        b = run_method_episodes(_agent_of(method, agent), _env(), METHODS[method], seed=7)
         np.testing.assert_array_equal(a.actions, b.actions)
         np.testing.assert_array_equal(a.score_m2, b.score_m2)
 

@@ -364,6 +364,51 @@ def summarise(
     }, _samples(results, args)
 
 
+MERGE_PROTOCOL = ("split", "starts_per_kind", "buildings", "batch", "seed", "episode_steps")
+"""Protocol fields two runs must share for their tables to be merged (then every method ran the same starts)."""
+
+
+def merge_payloads(base: dict[str, Any], extra: dict[str, Any]) -> dict[str, Any]:
+    """``base`` (an earlier run's JSON with ours and random) with the Table 1 rows of ``extra`` added: each new row
+    gets its paired difference and ratio to ours and to random from the base run's episodes, which started from
+    the same poses (same protocol and seed). ValueError where the runs cannot be merged."""
+    for key in MERGE_PROTOCOL:
+        if base["protocol"].get(key) != extra["protocol"].get(key):
+            raise ValueError(f"cannot merge: protocol {key} is {base['protocol'].get(key)!r} in the base run and "
+                             f"{extra['protocol'].get(key)!r} in this one")
+    if base["provenance"]["preset_sha256"] != extra["provenance"]["preset_sha256"]:
+        raise ValueError("cannot merge: the runs used different presets")
+    key = "checkpoint_weights_sha256"
+    weights = (base["provenance"].get(key), extra["provenance"].get(key))
+    if None not in weights and weights[0] != weights[1]:
+        raise ValueError("cannot merge: the runs evaluated different weights of ours")
+    for needed in ("ours", "random"):
+        if needed not in base["table1"]:
+            raise ValueError(f"cannot merge: the base run has no {needed!r} rows to pair the new ones with")
+    merged = json.loads(json.dumps(base))
+    for method, by_kind in extra["table1"].items():
+        if method in base["table1"]:
+            raise ValueError(f"cannot merge: {method!r} is in both runs")
+        for kind, entry in by_kind.items():
+            clusters = np.asarray(entry["per_episode"]["building_seed"])
+            final = np.asarray(entry["per_episode"]["score_m2"])
+            for name, reference in (("vs_ours", "ours"), ("vs_random", "random")):
+                other = base["table1"][reference][kind]["per_episode"]
+                if not np.array_equal(np.asarray(other["building_seed"]), clusters):
+                    raise ValueError(f"cannot merge: {method} and {reference} did not run in the same buildings")
+                other_score = np.asarray(other["score_m2"])
+                entry[f"difference_{name}_m2"] = interval(final - other_score, clusters).as_dict()
+                entry[f"ratio_{name}"] = ratio_interval(final, other_score, clusters).as_dict()
+        merged["table1"][method] = by_kind
+        merged["methods"][method] = extra["methods"][method]
+        merged["timing"]["cpu_ms_per_robot_step"][method] = extra["timing"]["cpu_ms_per_robot_step"][method]
+    merged["provenance"].setdefault("training", {}).update(extra["provenance"].get("training", {}))
+    merged["provenance"].setdefault("baseline_checkpoints", {}).update(extra["provenance"]["baseline_checkpoints"])
+    merged["provenance"].setdefault("merged_runs", []).append(
+        {**extra["provenance"], "methods": list(extra["table1"]), "wall_s": extra["timing"]["wall_s"]})
+    return merged
+
+
 def _samples(results: list[dict[str, Any]], args: SuiteArgs) -> dict[str, Any]:
     """Maps for the figures: the first start of each kind for every method, and the worst episodes of ours."""
     samples: dict[str, Any] = {"first": {}, "worst_ours": []}
@@ -413,6 +458,18 @@ def resolve_baseline_checkpoints(args: SuiteArgs) -> dict[str, str]:
     return paths
 
 
+def weights_digest(path: str) -> str:
+    """sha256 of a checkpoint's weights alone (names, shapes, dtypes and values of its model tensors): equal for
+    two files that hold the same networks whatever else they record."""
+    model = load_checkpoint(path).get("model", {})
+    digest = hashlib.sha256()
+    for name in sorted(model):
+        tensor = model[name].contiguous()
+        digest.update(f"{name}:{tuple(tensor.shape)}:{tensor.dtype}".encode())
+        digest.update(tensor.numpy().tobytes() if tensor.dtype != torch.bfloat16 else tensor.float().numpy().tobytes())
+    return digest.hexdigest()
+
+
 def provenance(
     args: SuiteArgs, preset: Preset, checkpoint: str | None, baselines: dict[str, str] | None = None
 ) -> dict[str, Any]:
@@ -427,12 +484,14 @@ def provenance(
             return None
 
     digest = hashlib.sha256(Path(checkpoint).read_bytes()).hexdigest() if checkpoint else None
+    weights = weights_digest(checkpoint) if checkpoint else None
     fingerprint = json.dumps(preset_fingerprint(preset), sort_keys=True, default=list)
     return {
         "git_commit": git("rev-parse", "HEAD"),
         "git_dirty": bool(git("status", "--porcelain", "--untracked-files=no")),
         "checkpoint": checkpoint,
         "checkpoint_sha256": digest,
+        "checkpoint_weights_sha256": weights,
         "training": {
             name: load_checkpoint(path).get("training")
             for name, path in {**({"ours": checkpoint} if checkpoint else {}), **(baselines or {})}.items()
@@ -533,6 +592,13 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--threads", type=int, default=1, help="torch threads per process")
     parser.add_argument("--out", type=Path, default=Path("out/eval"), help="JSON, tables and figures go here")
     parser.add_argument("--no-progress", action="store_true")
+    parser.add_argument(
+        "--merge",
+        type=Path,
+        default=None,
+        metavar="EVALUATION_JSON",
+        help="add this run's methods to an earlier run's JSON of the same protocol (paired with its ours and random)",
+    )
     return parser
 
 
@@ -561,16 +627,28 @@ def main(argv: list[str] | None = None) -> None:
         progress=not ns.no_progress,
     )
     try:
+        base = json.loads(ns.merge.read_text()) if ns.merge else None
+    except (OSError, json.JSONDecodeError) as error:
+        print(f"explore-evaluate: error: cannot read --merge {ns.merge}: {error}", file=sys.stderr)
+        sys.exit(2)
+    try:
         with_overrides(get_preset(args.preset), args.overrides)
         payload, samples = run_suite(args)
+        run_payload = payload
+        if base is not None:
+            payload = merge_payloads(base, payload)
     except (CheckpointError, ValueError, TypeError) as error:
         print(f"explore-evaluate: error: {error}", file=sys.stderr)
         sys.exit(2)
-    from semantic_exploration.evaluation.report import write_report
+    from semantic_exploration.evaluation.report import plot_maps, write_report
 
     json_path = ns.out / "evaluation.json"
     write_json_atomically(payload, json_path)
-    write_report(payload, samples, ns.out)
+    if base is None:
+        write_report(payload, samples, ns.out)
+    else:  # the base run's map figures stay; this run's methods get their own
+        write_report(payload, None, ns.out)
+        plot_maps(samples, run_payload, ns.out / "maps_merged.png", ns.out / "worst_merged.png")
     print((ns.out / "tables.md").read_text())
     print(f"wrote {json_path}, {ns.out / 'tables.md'} and figures in {ns.out} ({payload['timing']['wall_s']:.0f} s)")
 
