@@ -1,7 +1,8 @@
 # Developer entry points. Everything runs inside .venv (Python 3.11), created by scripts/bootstrap.sh.
 #   make venv    create/refresh .venv (idempotent; content-hash stamps in .venv/.stamp-*; a no-op rerun is ~0.3 s)
-#   make test    bootstrap, ruff check, pytest -q tests
+#   make test    bootstrap, ruff check, mypy, pytest -q tests
 #   make lint    bootstrap, ruff check
+#   make typecheck  bootstrap, mypy on src/ (the library and the node packages; config in pyproject.toml)
 #   make demo    bootstrap, .venv/bin/explore-demo $(ARGS)
 #   make bench   bootstrap, .venv/bin/python benchmarks/run_all.py $(ARGS)
 #   make eval    bootstrap, explore-evaluate at its defaults (Table 1 + noise tables) into out/eval $(ARGS)
@@ -15,7 +16,7 @@ VENV := .venv
 VPY := $(VENV)/bin/python
 ARGS ?=
 
-.PHONY: help venv bootstrap test lint format demo bench eval clean
+.PHONY: help venv bootstrap test lint typecheck format demo bench eval clean
 
 help:
 	@sed -n 's/^#   //p' $(firstword $(MAKEFILE_LIST))
@@ -26,19 +27,25 @@ venv bootstrap:
 lint: venv
 	$(VENV)/bin/ruff check .
 
+# mypy's cache lives in .venv: about 1 s warm, 40 s cold on 2 busy cores.
+typecheck: venv
+	$(VENV)/bin/mypy
+
 # Fix what ruff can fix (import order, pyupgrade) in place.
 format: venv
 	$(VENV)/bin/ruff check --fix .
 
-# ruff and pytest both run so one report shows everything; either failing fails the target.
+# ruff, mypy and pytest all run so one report shows everything; any failing fails the target.
 # pytest exit code 5 (no tests collected) is a failure too, with a message saying so.
 test: venv
 	@lint_rc=0; $(VENV)/bin/ruff check . || lint_rc=$$?; \
+	type_rc=0; $(VENV)/bin/mypy || type_rc=$$?; \
 	test_rc=0; $(VPY) -m pytest -q tests || test_rc=$$?; \
 	if [ $$test_rc -eq 5 ]; then echo "make test: FAILED: pytest collected no tests (exit 5)" >&2; fi; \
 	if [ $$lint_rc -ne 0 ]; then echo "make test: FAILED: ruff check (exit $$lint_rc)" >&2; fi; \
+	if [ $$type_rc -ne 0 ]; then echo "make test: FAILED: mypy (exit $$type_rc)" >&2; fi; \
 	if [ $$test_rc -ne 0 ] && [ $$test_rc -ne 5 ]; then echo "make test: FAILED: pytest (exit $$test_rc)" >&2; fi; \
-	[ $$lint_rc -eq 0 ] && [ $$test_rc -eq 0 ]
+	[ $$lint_rc -eq 0 ] && [ $$type_rc -eq 0 ] && [ $$test_rc -eq 0 ]
 
 demo: venv
 	$(VENV)/bin/explore-demo $(ARGS)
