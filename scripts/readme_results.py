@@ -403,7 +403,7 @@ def take(directory: Path) -> None:
     target = ROOT / FIGURES
     target.mkdir(parents=True, exist_ok=True)
     shutil.copy(directory / "evaluation.json", RESULTS / "evaluation.json")
-    for name in ("curves.png", "maps.png", "worst.png", "tables.md"):
+    for name in ("curves.png", "maps.png", "worst.png", "maps_merged.png", "tables.md"):
         if (directory / name).is_file():
             shutil.copy(directory / name, target / name)
 

@@ -300,6 +300,13 @@ def readme_block(payload: dict[str, Any], figures: str, json_path: str | None = 
         f"{payload['timing']['wall_s'] / 60:.0f} min with {payload['timing']['workers']} processes; "
         f"checkpoint sha256 `{(prov['checkpoint_sha256'] or 'none')[:12]}`)."
     )
+    for run in prov.get("merged_runs", []):
+        head += (
+            f" Rows {', '.join(run['methods'])}: `{run['command']}` at commit `{(run['git_commit'] or '?')[:10]}` on "
+            f"{run['date'][:10]} ({run['machine']['cpu']}, {run['wall_s'] / 60:.0f} min), paired with this run's "
+            f"episodes (same protocol and seed, so the same starts; ours' weights sha256 "
+            f"`{(run.get('checkpoint_weights_sha256') or '?')[:12]}`)."
+        )
     parts = [BEGIN, head, "", table1_markdown(payload)]
     for title, section in (("Ablations of ours (the paper's Table 4)", ablation_markdown(payload)),
                            ("Does the paper's ordering hold here?", ordering_markdown(payload)),
@@ -315,6 +322,8 @@ def readme_block(payload: dict[str, Any], figures: str, json_path: str | None = 
         "",
         f"![final maps from the same start]({figures}/maps.png)",
         "",
+        *([f"![the same starts, the methods of the merged runs]({figures}/maps_merged.png)", ""]
+          if prov.get("merged_runs") else []),
         f"![worst episodes of ours]({figures}/worst.png)",
         END,
     ]
