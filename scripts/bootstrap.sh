@@ -362,15 +362,16 @@ PY
 fi
 
 # ---------------------------------------------------------------- 5b. the fused C kernels
-# The renderer's and the projection's kernels, compiled once per version into the user's cache (native.py);
-# without a compiler their callers keep their torch paths, so a failure here is reported and not fatal.
+# Every *_kernel.c of the library (and their header), compiled once per version into the user's cache
+# (native.py); without a compiler their callers keep their torch paths, so a failure here is reported and not fatal.
+mapfile -t KERNEL_FILES < <(find src/semantic_exploration/semantic_exploration \( -name '*_kernel.c' -o -name '*.h' \) \
+  | LC_ALL=C sort)
 KERNEL_HASH="$(hash_str "$EDIT_HASH" "$(hash_files src/semantic_exploration/semantic_exploration/native.py \
-  src/semantic_exploration/semantic_exploration/sim/level_kernel.c \
-  src/semantic_exploration/semantic_exploration/mapping/projection_kernel.c)")"
+  "${KERNEL_FILES[@]}")")"
 if stamp_ok kernel "$KERNEL_HASH"; then
   say "C kernels: up to date"
 else
-  say "C kernels: compiling sim/level_kernel.c and mapping/projection_kernel.c"
+  say "C kernels: compiling ${#KERNEL_FILES[@]} sources"
   vpy_clean -m semantic_exploration.native
   stamp_write kernel "$KERNEL_HASH"
 fi

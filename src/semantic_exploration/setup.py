@@ -3,7 +3,7 @@
 from setuptools import find_packages, setup
 
 PACKAGE_NAME = "semantic_exploration"
-DATA_PATTERNS = ["*.rviz", "*.yaml", "*.pt"]
+DATA_PATTERNS = ["*.rviz", "*.yaml", "*.pt", "*.c", "*.h"]  # the C kernels compile from the installed sources
 
 setup(
     name=PACKAGE_NAME,
