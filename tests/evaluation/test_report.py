@@ -35,7 +35,8 @@ def test_ablations_leave_table1_and_get_the_papers_ratios() -> None:
     payload = _payload({"ours": 30.0, "random": 10.0, "cnn-projection": 12.0})
     assert "cnn-projection" not in table1_markdown(payload)
     ablation = ablation_markdown(payload)
-    assert "| cnn-projection |" in ablation and f"{84.40 / 57.34:.2f} / {102.65 / 102.80:.2f}" in ablation
+    assert "| cnn-projection |" in ablation
+    assert f"({84.40 / 57.34:.2f})" in ablation and f"({102.65 / 102.80:.2f})" in ablation
     assert ablation_markdown(_payload({"ours": 1.0, "random": 1.0})) == ""
 
 

@@ -85,12 +85,48 @@ def table1_markdown(payload: dict[str, Any], methods: tuple[str, ...] | None = N
     return "\n".join(lines + ratio_lines) + note
 
 
+def table1_compact_markdown(payload: dict[str, Any]) -> str:
+    """Table 1 in one table for the README: score, paired difference to ours and ratio to Random per start kind,
+    and the paper's ratio (%Cov and collisions: tables.md)."""
+    protocol = payload["protocol"]
+    lines = ["| Method | rooms: score m² | − ours | × Random | corridors: score m² | − ours | × Random "
+             "| paper: × Random |", "|---|---|---|---|---|---|---|---|"]
+    base = PAPER_TABLE1["random"]
+    for method, by_kind in payload["table1"].items():
+        if method in ABLATIONS:
+            continue
+        cells = []
+        for kind in ("room", "corridor"):
+            entry = by_kind[kind]
+            cells += [_cell(entry),
+                      _cell(entry, "difference_vs_ours_m2") if "difference_vs_ours_m2" in entry else "—",
+                      _cell(entry, "ratio_vs_random", 2) if "ratio_vs_random" in entry else "1"]
+        paper = PAPER_TABLE1.get(method)
+        cells.append(f"{paper[0] / base[0]:.2f} / {paper[1] / base[1]:.2f}" if paper else "—")
+        lines.append(f"| {method} | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + (
+        f"\n\n{protocol['starts_per_kind']} starts per kind over {protocol['buildings']} `{protocol['split']}` "
+        f"buildings, {protocol['episode_steps']} steps; mean [{protocol['interval']}]."
+    )
+
+
 def ablation_markdown(payload: dict[str, Any]) -> str:
     """The paper's ablations of ours (its Table 4) beside ours and Random, same columns as Table 1."""
-    present = tuple(m for m in ("ours", "random", *ABLATIONS) if m in payload["table1"])
-    if not any(m in ABLATIONS for m in present):
+    present = [m for m in ABLATIONS if m in payload["table1"]]
+    if not present:
         return ""
-    return table1_markdown(payload, present, PAPER_ABLATIONS)
+    lines = ["| Ablation | rooms: score m² | rooms: − ours m² | × Random (paper) | corridors: score m² "
+             "| corridors: − ours m² | × Random (paper) |", "|---|---|---|---|---|---|---|"]
+    base = PAPER_TABLE1["random"]
+    for method in present:
+        cells = []
+        for index, kind in enumerate(("room", "corridor")):
+            entry = payload["table1"][method][kind]
+            diff = _cell(entry, "difference_vs_ours_m2") if "difference_vs_ours_m2" in entry else "—"
+            ratio = _cell(entry, "ratio_vs_random", 2) if "ratio_vs_random" in entry else "—"
+            cells += [_cell(entry), diff, f"{ratio} ({PAPER_ABLATIONS[method][index] / base[index]:.2f})"]
+        lines.append(f"| {method} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
 
 
 def ordering_markdown(payload: dict[str, Any]) -> str:
@@ -307,16 +343,16 @@ def readme_block(payload: dict[str, Any], figures: str, json_path: str | None = 
             f"episodes (same protocol and seed, so the same starts; ours' weights sha256 "
             f"`{(run.get('checkpoint_weights_sha256') or '?')[:12]}`)."
         )
-    parts = [BEGIN, head, "", table1_markdown(payload)]
+    parts = [BEGIN, head, "", table1_compact_markdown(payload)]
     for title, section in (("Ablations of ours (the paper's Table 4)", ablation_markdown(payload)),
-                           ("Does the paper's ordering hold here?", ordering_markdown(payload)),
-                           ("Training budget of each learned method", budget_markdown(payload))):
+                           ("Does the paper's ordering hold here?", ordering_markdown(payload))):
         if section:
             parts += ["", f"**{title}**", "", section]
-    noise = noise_markdown(payload)
-    if noise:
-        parts += ["", noise]
     parts += [
+        "",
+        f"%Cov, collisions, the odometry-noise tables (the paper's Tables 2-3) and each learned method's training "
+        f"budget: "
+        f"[{figures}/tables.md]({figures}/tables.md).",
         "",
         f"![score and %Cov curves]({figures}/curves.png)",
         "",
