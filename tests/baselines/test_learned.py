@@ -106,3 +106,12 @@ def test_the_bird_view_patch_lies_where_the_calibrated_projection_does(yaw: floa
     learned_target, projected = cells(placed), cells(calibrated)
     overlap = len(learned_target & projected) / len(learned_target | projected)
     assert overlap > 0.9, overlap
+
+
+@pytest.mark.parametrize("method", [m for m in AGENT_BUILDERS if m != "ours"])
+def test_every_baseline_builds_at_the_papers_sizes(method: str) -> None:
+    from semantic_exploration.config import PAPER
+
+    agent = AGENT_BUILDERS[method](PAPER, torch.Generator().manual_seed(0))
+    size = sum(p.numel() for p in agent.parameters())
+    assert size > 10_000_000  # a ResNet trunk (50 for the recurrent baselines, 18 for the map policies)

@@ -90,11 +90,13 @@ def table1_compact_markdown(payload: dict[str, Any]) -> str:
     and the paper's ratio (%Cov and collisions: tables.md)."""
     protocol = payload["protocol"]
     lines = ["| Method | rooms: score m² | − ours | × Random | corridors: score m² | − ours | × Random "
-             "| paper: × Random |", "|---|---|---|---|---|---|---|---|"]
+             "| paper: × Random | training |", "|---|---|---|---|---|---|---|---|---|"]
     base = PAPER_TABLE1["random"]
+    trained = payload["provenance"].get("training", {})
     for method, by_kind in payload["table1"].items():
         if method in ABLATIONS:
             continue
+        record = trained.get(method)
         cells = []
         for kind in ("room", "corridor"):
             entry = by_kind[kind]
@@ -103,11 +105,17 @@ def table1_compact_markdown(payload: dict[str, Any]) -> str:
                       _cell(entry, "ratio_vs_random", 2) if "ratio_vs_random" in entry else "1"]
         paper = PAPER_TABLE1.get(method)
         cells.append(f"{paper[0] / base[0]:.2f} / {paper[1] / base[1]:.2f}" if paper else "—")
+        cells.append(_budget(record) if record else "—")
         lines.append(f"| {method} | " + " | ".join(cells) + " |")
     return "\n".join(lines) + (
         f"\n\n{protocol['starts_per_kind']} starts per kind over {protocol['buildings']} `{protocol['split']}` "
         f"buildings, {protocol['episode_steps']} steps; mean [{protocol['interval']}]."
     )
+
+
+def _budget(record: dict[str, Any]) -> str:
+    """A training record as '640k steps, 16 min'."""
+    return f"{record['run_env_steps'] / 1000:.0f}k steps, {record['run_wall_s'] / 60:.0f} min"
 
 
 def ablation_markdown(payload: dict[str, Any]) -> str:
@@ -116,7 +124,8 @@ def ablation_markdown(payload: dict[str, Any]) -> str:
     if not present:
         return ""
     lines = ["| Ablation | rooms: score m² | rooms: − ours m² | × Random (paper) | corridors: score m² "
-             "| corridors: − ours m² | × Random (paper) |", "|---|---|---|---|---|---|---|"]
+             "| corridors: − ours m² | × Random (paper) | training |", "|---|---|---|---|---|---|---|---|"]
+    trained = payload["provenance"].get("training", {})
     base = PAPER_TABLE1["random"]
     for method in present:
         cells = []
@@ -125,6 +134,8 @@ def ablation_markdown(payload: dict[str, Any]) -> str:
             diff = _cell(entry, "difference_vs_ours_m2") if "difference_vs_ours_m2" in entry else "—"
             ratio = _cell(entry, "ratio_vs_random", 2) if "ratio_vs_random" in entry else "—"
             cells += [_cell(entry), diff, f"{ratio} ({PAPER_ABLATIONS[method][index] / base[index]:.2f})"]
+        record = trained.get(method)
+        cells.append(_budget(record) if record else "—")
         lines.append(f"| {method} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
