@@ -7,7 +7,7 @@ The selection rule: the highest in-training validation score (the paper's m^2, `
 validation buildings only), or for runs that logged no score the highest validation return (how ``lite.pt`` was
 chosen). The run's budget is its env steps and wall time to its last
 checkpoint (from the updates' ``wall_s``, or for runs logged before that field from the birth time of ``RUN.log``
-beside the run directory).
+beside the run directory); a resumed run's processes add up.
 """
 
 from __future__ import annotations
@@ -37,8 +37,16 @@ def run_wall_s(run_dir: Path, checkpoint: Path, records: list[dict]) -> float:
             started = float(subprocess.run(["stat", "-c", "%W", str(log)], capture_output=True, text=True,
                                            check=True).stdout)
         return checkpoint.stat().st_mtime - started
+    # A resumed run logs on into the same train.jsonl with its clock restarted: add up the processes' times.
     update = int(load_checkpoint(checkpoint)["update"])
-    return max(r["wall_s"] for r in records if r.get("kind") == "update" and r["update"] <= update)
+    total, previous = 0.0, 0.0
+    for record in (r for r in records if r.get("kind") == "update" and "wall_s" in r):
+        if record["wall_s"] < previous:
+            total += previous
+        previous = record["wall_s"]
+        if record["update"] == update:
+            break
+    return total + previous
 
 
 def main(argv: list[str] | None = None) -> None:
