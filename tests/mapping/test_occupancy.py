@@ -141,3 +141,15 @@ def test_known_window_is_the_bounding_box_of_known_cells() -> None:
     assert (rows, cols) == (slice(10, 17), slice(5, 30))
     codes = encode_bem(free, bumped)
     np.testing.assert_array_equal(paste_window(codes[rows, cols], rows.start, cols.start, 41), codes)
+
+
+def test_policy_input_codes_round_trip_to_the_same_policy_input() -> None:
+    import torch
+
+    from semantic_exploration.mapping.occupancy import decode_aem_code, policy_input, policy_input_codes
+
+    crops = torch.linspace(-300.0, 300.0, 2 * 9 * 9).view(1, 2, 9, 9)
+    value = policy_input(crops, 40.0)
+    codes = policy_input_codes(value)
+    assert codes.dtype == torch.int8 and int(codes.min()) == -127 and int(codes.max()) == 127
+    assert torch.equal(decode_aem_code(codes), value.detach())

@@ -20,6 +20,7 @@ from semantic_exploration.mapping.occupancy import (
     crop_to_grid_rows,
     encode_aem,
     map_origin_xy,
+    policy_input_codes,
 )
 from semantic_exploration.ros import convert, qos, topics
 from semantic_exploration.ros.node_main import run_node
@@ -96,7 +97,7 @@ class MapperNode(Node):
 
     def add(self, topic: str, header: Header, value: object) -> None:
         stamp = convert.stamp_ns(header.stamp)
-        if stamp == self.sync.last_complete:
+        if self.sync.is_repeat(stamp):
             # A re-sent frame: the policy may not have had our answer, so say it again (once), unchanged.
             if topic == topics.FLOOR_CONFIDENCE:
                 for publisher, msg in self.last_outputs:
@@ -143,7 +144,7 @@ class MapperNode(Node):
         if not final:
             # The last frame of an episode is only mapped and scored: no action follows it.
             for index, scale in enumerate(map_cfg.crop_scales):
-                code = torch.round(crops[index] * 127.0).to(torch.int8).numpy()
+                code = policy_input_codes(crops[index]).numpy()
                 geometry = crop_grid_geometry(pose, map_cfg.crop_cells, scale, map_cfg.cell_m)
                 grid = convert.occupancy_grid_msg(
                     crop_to_grid_rows(code), map_cfg.cell_m * scale, geometry, odom_header

@@ -12,7 +12,7 @@ from rclpy.node import Node
 
 from semantic_exploration.actions import twist_of_action
 from semantic_exploration.agent import select_actions
-from semantic_exploration.mapping.occupancy import crop_to_grid_rows
+from semantic_exploration.mapping.occupancy import crop_to_grid_rows, decode_aem_code
 from semantic_exploration.ros import convert, qos, topics
 from semantic_exploration.ros.node_main import run_node
 from semantic_exploration.ros.parameters import declare, declare_agent
@@ -44,7 +44,7 @@ class PolicyNode(Node):
             self.get_logger().warning(f"{topic}: {error}; dropped")
             return
         stamp = convert.stamp_ns(msg.header.stamp)
-        if stamp == self.sync.last_complete and self.last_twist is not None:
+        if self.sync.is_repeat(stamp) and self.last_twist is not None:
             # The sim re-sent a frame it got no answer to: our command was lost, so send it again.
             if topic == self.sync.topics[0]:
                 self.cmd_pub.publish(self.last_twist)
@@ -56,7 +56,7 @@ class PolicyNode(Node):
             return
         codes = torch.stack([torch.from_numpy(frame[t].astype("float32")) for t in self.sync.topics])
         with torch.no_grad():
-            logits, _ = self.agent.act((codes / 127.0).unsqueeze(0).to(self.device))
+            logits, _ = self.agent.act(decode_aem_code(codes).unsqueeze(0).to(self.device))
         action = int(select_actions(logits.cpu(), self.generator, self.greedy)[0])
         linear_x, linear_y, angular_z = twist_of_action(action)
         twist = Twist()

@@ -88,6 +88,12 @@ def decode_aem_code(codes: ArrayLike) -> ArrayLike:
     return _like(_to_tensor(codes).float() / AEM_CODE_MAX, codes)  # type: ignore[return-value]
 
 
+def policy_input_codes(policy_input_crops: torch.Tensor) -> torch.Tensor:
+    """int8 AEM codes of a policy input (the values :func:`policy_input` returns are ``code / 127`` exactly):
+    what mapper_node sends as crops and :func:`decode_aem_code` turns back into the same policy input."""
+    return torch.round(policy_input_crops.detach() * AEM_CODE_MAX).to(torch.int8)
+
+
 def policy_input(crops: torch.Tensor, saturation: float) -> torch.Tensor:
     """The policy's input from float AEM crops: forward exactly ``decode_aem_code(encode_aem(crops))``,
     backward the gradient of ``tanh(crops / saturation)`` (straight through the rounding)."""

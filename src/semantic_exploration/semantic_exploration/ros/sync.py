@@ -41,6 +41,11 @@ class ExactStampSync:
         self.last_complete = stamp
         return slot, warning
 
+    def is_repeat(self, stamp: int) -> bool:
+        """Whether ``stamp`` is the frame last completed: the upstream re-sent it because our answer to it was
+        lost, so the node answers it again (unchanged) instead of processing it."""
+        return stamp == self.last_complete
+
     def reset(self) -> None:
         """Forget everything (e.g. the upstream restarted its clock)."""
         self.pending.clear()
