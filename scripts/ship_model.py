@@ -22,6 +22,8 @@ from semantic_exploration.checkpoint import CheckpointError, load_checkpoint, sa
 from semantic_exploration.hardware import capability
 from semantic_exploration.training.metrics import read_jsonl
 
+MAX_BYTES = 20_000_000
+"""The most a shipped model may take."""
 MODELS = Path(__file__).resolve().parents[1] / "src" / "semantic_exploration" / "semantic_exploration" / "models"
 
 
@@ -87,13 +89,18 @@ def main(argv: list[str] | None = None) -> None:
     }
     out = MODELS / f"{ns.name}.pt"
     save_checkpoint(out, {k: v for k, v in payload.items() if k != "format"})
+    if out.stat().st_size > MAX_BYTES:
+        # Adam's two moments are twice the weights: without them the model still loads and evaluates by name,
+        # and training can start from it (--init-from), but --resume cannot continue it.
+        payload["training"]["resumable"] = False
+        save_checkpoint(out, {k: v for k, v in payload.items() if k not in ("format", "optimizer")})
     if (ns.run_dir / "reward.png").exists():
         shutil.copyfile(ns.run_dir / "reward.png", MODELS / f"{ns.name}_reward.png")
     size_mb = out.stat().st_size / 1e6
     training = payload["training"]
     print(f"{out}: update {payload['update']} of {last_update}, {payload['step']} env steps; the run: "
           f"{training['run_env_steps']} env steps in {training['run_wall_s'] / 60:.1f} min; {size_mb:.1f} MB")
-    if size_mb > 20:
+    if out.stat().st_size > MAX_BYTES:
         sys.exit(f"ship_model: {out} is {size_mb:.1f} MB, over the 20 MB a shipped model may take")
 
 

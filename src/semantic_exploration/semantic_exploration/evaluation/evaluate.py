@@ -651,7 +651,8 @@ def main(argv: list[str] | None = None) -> None:
         write_report(payload, None, ns.out)
         plot_maps(samples, run_payload, ns.out / "maps_merged.png", ns.out / "worst_merged.png")
     print((ns.out / "tables.md").read_text())
-    print(f"wrote {json_path}, {ns.out / 'tables.md'} and figures in {ns.out} ({payload['timing']['wall_s']:.0f} s)")
+    print(f"wrote {json_path}, {ns.out / 'tables.md'} and figures in {ns.out} "
+          f"({run_payload['timing']['wall_s']:.0f} s)")
 
 
 if __name__ == "__main__":
