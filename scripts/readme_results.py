@@ -403,9 +403,11 @@ def take(directory: Path) -> None:
     target = ROOT / FIGURES
     target.mkdir(parents=True, exist_ok=True)
     shutil.copy(directory / "evaluation.json", RESULTS / "evaluation.json")
-    for name in ("curves.png", "maps.png", "worst.png", "maps_merged.png", "tables.md"):
+    for name in ("curves.png", "maps.png", "worst.png", "tables.md"):
         if (directory / name).is_file():
             shutil.copy(directory / name, target / name)
+    for merged in directory.glob("maps_*.png"):  # a merged run's own map figure
+        shutil.copy(merged, target / merged.name)
 
 
 def main() -> None:

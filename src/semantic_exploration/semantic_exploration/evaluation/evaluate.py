@@ -369,6 +369,11 @@ MERGE_PROTOCOL = ("split", "starts_per_kind", "buildings", "batch", "seed", "epi
 """Protocol fields two runs must share for their tables to be merged (then every method ran the same starts)."""
 
 
+def merged_maps_name(methods: list[str]) -> str:
+    """File name of the map figure of a merged run's methods (one per merged run, beside the base's maps.png)."""
+    return f"maps_{methods[0]}.png"
+
+
 def merge_payloads(base: dict[str, Any], extra: dict[str, Any]) -> dict[str, Any]:
     """``base`` (an earlier run's JSON with ours and random) with the Table 1 rows of ``extra`` added: each new row
     gets its paired difference and ratio to ours and to random from the base run's episodes, which started from
@@ -649,7 +654,8 @@ def main(argv: list[str] | None = None) -> None:
         write_report(payload, samples, ns.out)
     else:  # the base run's map figures stay; this run's methods get their own
         write_report(payload, None, ns.out)
-        plot_maps(samples, run_payload, ns.out / "maps_merged.png", ns.out / "worst_merged.png")
+        name = merged_maps_name(list(run_payload["table1"]))
+        plot_maps(samples, run_payload, ns.out / name, ns.out / "worst_merged.png")
     print((ns.out / "tables.md").read_text())
     print(f"wrote {json_path}, {ns.out / 'tables.md'} and figures in {ns.out} "
           f"({run_payload['timing']['wall_s']:.0f} s)")

@@ -367,11 +367,13 @@ def readme_block(payload: dict[str, Any], figures: str, json_path: str | None = 
         "",
         f"![score and %Cov curves]({figures}/curves.png)",
         "",
-        f"![final maps from the same start]({figures}/maps.png)",
-        "",
-        *([f"![the same starts, the methods of the merged runs]({figures}/maps_merged.png)", ""]
-          if prov.get("merged_runs") else []),
-        f"![worst episodes of ours]({figures}/worst.png)",
+        # One paragraph: the map figures (the base run's, each merged run's, ours' worst) side by side.
+        " ".join([
+            f"![final maps from the same start]({figures}/maps.png)",
+            *(f"![the same starts: {', '.join(run['methods'])}]({figures}/maps_{run['methods'][0]}.png)"
+              for run in prov.get("merged_runs", [])),
+            f"![worst episodes of ours]({figures}/worst.png)",
+        ]),
         END,
     ]
     return "\n".join(parts)
