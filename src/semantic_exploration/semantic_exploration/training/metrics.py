@@ -1,14 +1,11 @@
-"""Training telemetry: a JSONL log, a plain-text progress bar with ETA, section timers and PNG reward curves.
-
-No plotting library: the curves are drawn with OpenCV (already a dependency), raw values thin and
-translucent, the exponentially smoothed ones (TensorBoard's smoothing, weight 0.85) bold, like the
-paper's reward figure.
+"""Training telemetry: a JSONL log, a tqdm progress bar, section timers and PNG reward curves (matplotlib):
+raw values thin and translucent, the exponentially smoothed ones (TensorBoard's smoothing, weight 0.85) bold,
+like the paper's reward figure.
 """
 
 from __future__ import annotations
 
 import json
-import math
 import sys
 import time
 from collections import defaultdict
@@ -17,7 +14,6 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any, TextIO
 
-import cv2
 import numpy as np
 import torch
 
@@ -55,38 +51,23 @@ def read_jsonl(path: str | Path) -> list[dict[str, Any]]:
 
 
 class ProgressBar:
-    """``[#####.....]  42%  8400/20000 steps  512 steps/s  ETA 0:00:23  <text>`` redrawn in place on a stream."""
+    """tqdm's bar over env steps (rate, ETA) with the latest training figures as its postfix."""
 
-    def __init__(self, total: int, start: int = 0, stream: TextIO = sys.stderr, width: int = 30) -> None:
-        self.total = max(total, 1)
-        self.start = start
-        self.stream = stream
-        self.width = width
-        self._started = time.perf_counter()
+    def __init__(self, total: int, start: int = 0, stream: TextIO = sys.stderr) -> None:
+        from tqdm import tqdm
+
+        self.bar = tqdm(total=max(total, 1), initial=start, unit="step", unit_scale=True, file=stream,
+                        dynamic_ncols=True, smoothing=0.1)
 
     def update(self, done: int, text: str = "") -> None:
-        """Redraw for ``done`` units finished; the ETA is based on the rate since construction."""
-        elapsed = time.perf_counter() - self._started
-        rate = (done - self.start) / elapsed if elapsed > 0 else 0.0
-        remaining = (self.total - done) / rate if rate > 0 else math.inf
-        fraction = min(done / self.total, 1.0)
-        filled = int(round(fraction * self.width))
-        eta = _clock(remaining) if math.isfinite(remaining) else "?"
-        bar = "#" * filled + "." * (self.width - filled)
-        line = f"[{bar}] {fraction * 100:3.0f}%  {done}/{self.total} steps  {rate:.0f} steps/s  ETA {eta}  {text}"
-        self.stream.write("\r" + line[:200].ljust(120))
-        self.stream.flush()
+        """Advance to ``done`` units finished and show ``text``."""
+        self.bar.update(done - self.bar.n)
+        if text:
+            self.bar.set_postfix_str(text, refresh=False)
 
     def close(self) -> None:
         """End the bar's line."""
-        self.stream.write("\n")
-        self.stream.flush()
-
-
-def _clock(seconds: float) -> str:
-    """h:mm:ss."""
-    whole = int(seconds)
-    return f"{whole // 3600}:{whole // 60 % 60:02d}:{whole % 60:02d}"
+        self.bar.close()
 
 
 class SectionTimer:
@@ -127,10 +108,6 @@ def smooth(values: Iterable[float], weight: float = SMOOTHING) -> np.ndarray:
     return np.asarray(smoothed, dtype=np.float64)
 
 
-_COLOURS = ((200, 90, 30), (40, 40, 220), (40, 160, 40))
-"""BGR line colours of the curves, in order."""
-
-
 def plot_curves(
     path: str | Path,
     curves: dict[str, tuple[Sequence[float], Sequence[float]]],
@@ -139,61 +116,26 @@ def plot_curves(
     size: tuple[int, int] = (900, 540),
 ) -> None:
     """Write a PNG of ``{label: (x, y)}`` curves: raw translucent, smoothed (weight 0.85) bold, shared axes."""
-    width, height = size
-    left, right, top, bottom = 90, 50, 40, 60
-    canvas: np.ndarray = np.full((height, width, 3), 255, np.uint8)
-    series = {k: (np.asarray(x, np.float64), np.asarray(y, np.float64)) for k, (x, y) in curves.items() if len(x)}
-    cv2.putText(canvas, title, (left, 25), cv2.FONT_HERSHEY_SIMPLEX, 0.6, (0, 0, 0), 1, cv2.LINE_AA)
-    if series:
-        x_all = np.concatenate([x for x, _ in series.values()])
-        y_all = np.concatenate([y for _, y in series.values()])
-        x_lo, x_hi = float(x_all.min()), float(x_all.max())
-        y_lo, y_hi = float(y_all.min()), float(y_all.max())
-        x_hi = x_hi if x_hi > x_lo else x_lo + 1.0
-        pad = 0.05 * (y_hi - y_lo) if y_hi > y_lo else 1.0
-        y_lo, y_hi = y_lo - pad, y_hi + pad
+    import matplotlib
 
-        def to_pixels(x: np.ndarray, y: np.ndarray) -> np.ndarray:
-            px = left + (x - x_lo) / (x_hi - x_lo) * (width - left - right)
-            py = height - bottom - (y - y_lo) / (y_hi - y_lo) * (height - top - bottom)
-            return np.stack([px, py], axis=1).round().astype(np.int32)
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
 
-        _draw_axes(canvas, (left, right, top, bottom), (x_lo, x_hi, y_lo, y_hi), x_label)
-        raw_layer = canvas.copy()
-        for index, (x, y) in enumerate(series.values()):
-            colour = _COLOURS[index % len(_COLOURS)]
-            cv2.polylines(raw_layer, [to_pixels(x, y)], False, colour, 1, cv2.LINE_AA)
-        # Blend the raw curves at 30 % so the smoothed ones stand out, as in the paper's figure.
-        canvas = cv2.addWeighted(raw_layer, 0.3, canvas, 0.7, 0.0)
-        for index, (label, (x, y)) in enumerate(series.items()):
-            colour = _COLOURS[index % len(_COLOURS)]
-            cv2.polylines(canvas, [to_pixels(x, smooth(y))], False, colour, 2, cv2.LINE_AA)
-            legend_y = top + 18 * (index + 1)
-            cv2.line(canvas, (width - right - 170, legend_y - 4), (width - right - 145, legend_y - 4), colour, 2)
-            cv2.putText(
-                canvas, label, (width - right - 140, legend_y), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (0, 0, 0), 1,
-                cv2.LINE_AA,
-            )
+    dpi = 100
+    fig, ax = plt.subplots(figsize=(size[0] / dpi, size[1] / dpi), dpi=dpi)
+    for label, (x, y) in curves.items():
+        if not len(x):
+            continue
+        x_values, y_values = np.asarray(x, np.float64), np.asarray(y, np.float64)
+        (line,) = ax.plot(x_values, y_values, alpha=0.3, lw=1)
+        ax.plot(x_values, smooth(y_values), color=line.get_color(), lw=2, label=label)
+    ax.set_title(title, fontsize=10)
+    ax.set_xlabel(x_label)
+    ax.grid(alpha=0.3)
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(fontsize=8)
+    fig.tight_layout()
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    cv2.imwrite(str(path), canvas)
-
-
-def _draw_axes(
-    canvas: np.ndarray, margins: tuple[int, int, int, int], limits: tuple[float, float, float, float], x_label: str
-) -> None:
-    """Frame, five ticks per axis with values, and the x label."""
-    height, width = canvas.shape[:2]
-    left, right, top, bottom = margins
-    x_lo, x_hi, y_lo, y_hi = limits
-    cv2.rectangle(canvas, (left, top), (width - right, height - bottom), (0, 0, 0), 1)
-    font, grey = cv2.FONT_HERSHEY_SIMPLEX, (90, 90, 90)
-    for tick in range(5):
-        fraction = tick / 4
-        px = int(left + fraction * (width - left - right))
-        py = int(height - bottom - fraction * (height - top - bottom))
-        cv2.line(canvas, (px, height - bottom), (px, height - bottom + 5), (0, 0, 0), 1)
-        cv2.putText(canvas, f"{x_lo + fraction * (x_hi - x_lo):.3g}", (px - 25, height - bottom + 20), font, 0.4, grey)
-        cv2.line(canvas, (left - 5, py), (left, py), (0, 0, 0), 1)
-        cv2.putText(canvas, f"{y_lo + fraction * (y_hi - y_lo):.3g}", (5, py + 4), font, 0.4, grey)
-    cv2.putText(canvas, x_label, (width // 2 - 30, height - 15), font, 0.5, (0, 0, 0), 1, cv2.LINE_AA)
+    fig.savefig(path)
+    plt.close(fig)
