@@ -245,7 +245,9 @@ def test_a_client_sees_the_launched_graphs_map_live(ros: Harness) -> None:
         assert client.until(lambda: bool(client.messages.get(1)), 60)
         grid = deserialize_message(client.messages[1][-1], OccupancyGrid)
         assert grid.header.frame_id == topics.ODOM_FRAME and len(grid.data) == grid.info.width * grid.info.height > 0
-        assert {"/camera/image_raw", "/floor_confidence", "/trajectory", topics.TF_STATIC} <= set(client.channels)
+        # The bridge advertises topics as it discovers them: /tf_static's latched writer may come a moment later.
+        expected = {"/camera/image_raw", "/floor_confidence", "/trajectory", topics.TF_STATIC}
+        assert client.until(lambda: expected <= set(client.channels), 30), sorted(expected - set(client.channels))
         client.ws.close()
     finally:
         output = launcher.communicate(timeout=150)[0].decode()
