@@ -216,8 +216,7 @@ class BirdViewPatch:
         half = self.half + 1
         offsets = torch.arange(-half, half + 1, device=device)
         rows, cols = row_c[:, None] + offsets, col_c[:, None] + offsets
-        cell_x, _ = cell_centre_xy(rows.double(), cols.double(), map_cfg)
-        _, cell_y = cell_centre_xy(rows.double(), cols.double(), map_cfg)
+        cell_x, cell_y = cell_centre_xy(rows.double(), cols.double(), map_cfg)  # x varies by column, y by row
         dx = (cell_x - x[:, None])[:, None, :]  # columns vary x
         dy = (cell_y - y[:, None])[:, :, None]  # rows vary y
         cos, sin = torch.cos(yaw)[:, None, None], torch.sin(yaw)[:, None, None]
