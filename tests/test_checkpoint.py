@@ -64,3 +64,12 @@ def test_a_failed_write_keeps_the_old_file(tmp_path: Path) -> None:
         save_checkpoint(target, {"model": object.__new__(type("Unpicklable", (), {"__reduce__": None}))})
     assert target.read_bytes() == before
     assert not list(tmp_path.glob(".c.pt.*"))
+
+
+def test_a_field_added_after_the_checkpoint_passes_only_at_its_default(tmp_path: Path) -> None:
+    stored = preset_fingerprint(LITE)
+    del stored["train"]["lr_final_fraction"]  # as written before the field existed
+    loaded = {"preset": stored}
+    check_preset(loaded, with_overrides(LITE, {"train.lr_final_fraction": 1.0}), "c.pt", ("train",))
+    with pytest.raises(CheckpointError, match=r"train.lr_final_fraction: checkpoint None, configured 0.5"):
+        check_preset(loaded, with_overrides(LITE, {"train.lr_final_fraction": 0.5}), "c.pt", ("train",))

@@ -87,6 +87,15 @@ def test_one_update_logs_finite_losses_curves_and_a_checkpoint(tmp_path: Path) -
     assert prefixes == {"segmenter", "policy"}
 
 
+def test_learning_rate_and_entropy_bonus_decay_linearly(tmp_path: Path) -> None:
+    schedules = ["train.learning_rate=1e-3", "train.lr_final_fraction=0", "train.entropy_coef=0.04",
+                 "train.entropy_final_fraction=0.5"]
+    train(tiny_args(tmp_path, 4, override=TINY + schedules))
+    updates = [r for r in read_jsonl(tmp_path / "train.jsonl") if r["kind"] == "update"]
+    assert [r["learning_rate"] for r in updates] == pytest.approx([1e-3, 0.75e-3, 0.5e-3, 0.25e-3])
+    assert [r["entropy_coef"] for r in updates] == pytest.approx([0.04, 0.035, 0.03, 0.025])
+
+
 def test_resume_reproduces_the_straight_run(tmp_path: Path) -> None:
     straight = train(tiny_args(tmp_path / "straight", 4))["agent"].state_dict()
     halfway = train(tiny_args(tmp_path / "half", 2))["agent"].state_dict()
@@ -95,6 +104,18 @@ def test_resume_reproduces_the_straight_run(tmp_path: Path) -> None:
     state = resumed["agent"].state_dict()
     assert all(torch.equal(state[k], straight[k]) for k in straight)
     assert not all(torch.equal(halfway[k], straight[k]) for k in straight)
+
+
+def test_resume_continues_the_decaying_schedules(tmp_path: Path) -> None:
+    # The checkpoint halfway through a 4-update run is what a run killed there leaves behind.
+    decaying = TINY + ["train.lr_final_fraction=0.2", "train.entropy_final_fraction=0.5"]
+    decaying += ["train.learning_rate=3e-4"]
+    straight = train(tiny_args(tmp_path / "straight", 4, override=decaying))["agent"].state_dict()
+    halfway = tmp_path / "straight" / "checkpoint_0000002.pt"
+    resumed = train(tiny_args(tmp_path / "resumed", 4, override=decaying, resume=str(halfway)))["agent"].state_dict()
+    assert all(torch.equal(resumed[k], straight[k]) for k in straight)
+    records = read_jsonl(tmp_path / "resumed" / "train.jsonl")
+    assert [r["learning_rate"] for r in records if r["kind"] == "update"] == pytest.approx([1.8e-4, 1.2e-4])
 
 
 def test_bad_checkpoints_are_named(tmp_path: Path) -> None:

@@ -61,14 +61,23 @@ def load_checkpoint(path: str | Path, map_location: str | torch.device = "cpu") 
     return payload
 
 
+def _field_default(section: str, key: str) -> object:
+    """The default of field ``key`` of the preset section ``section`` (a MISSING sentinel where it has none)."""
+    fields = {f.name: f for f in dataclasses.fields(type(getattr(Preset(name=""), section)))}
+    return fields[key].default if key in fields else dataclasses.MISSING
+
+
 def check_preset(payload: dict[str, Any], preset: Preset, path: str | Path, sections: tuple[str, ...]) -> None:
     """Raise CheckpointError naming every field of ``sections`` where the checkpoint's preset differs."""
     stored = payload.get("preset", {})
     wanted = preset_fingerprint(preset)
     mismatches = []
     for section in sections:
+        stored_section = stored.get(section, {})
         for key, value in wanted[section].items():
-            have = stored.get(section, {}).get(key)
+            if key not in stored_section and value == _field_default(section, key):
+                continue  # a field added after the checkpoint was written, at the value it behaved as
+            have = stored_section.get(key)
             if isinstance(value, tuple):
                 have = tuple(have) if isinstance(have, (list, tuple)) else have
             if have != value:

@@ -163,6 +163,10 @@ class TrainConfig:
     """Scale of the critic loss."""
     entropy_coef: float = 0.01
     """Scale of the entropy bonus."""
+    entropy_final_fraction: float = 1.0
+    """Fraction of entropy_coef left at the last update, reached linearly (1 keeps the bonus constant)."""
+    lr_final_fraction: float = 1.0
+    """Fraction of learning_rate left at the last update, reached linearly (1 keeps the rate constant)."""
     seg_coef: float = 1.0
     """Scale of the segmentation cross-entropy."""
     segmenter_policy_grad: float = 1.0

@@ -118,6 +118,8 @@ METHODS: dict[str, Method] = {
     for method in (
         Method("ours", SEGMENTER, lambda batch, preset: PolicyController(), True,
                "the agent: segmentation, floor projection, AEM/BEM, actor-critic (sampled actions)"),
+        Method("ours-gt", GROUND_TRUTH, lambda batch, preset: PolicyController(), True,
+               "diagnostic: ours' policy on maps from ground-truth floor segmentation (what perception costs)"),
         Method("random", GROUND_TRUTH, lambda batch, preset: UniformRandomController(), False,
                "the paper's Random: uniform actions, maps from ground-truth floor segmentation"),
         Method("random-seg", SEGMENTER, lambda batch, preset: UniformRandomController(), True,

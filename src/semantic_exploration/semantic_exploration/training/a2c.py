@@ -550,6 +550,12 @@ def _train(args: Args, context: DistContext, device: torch.device) -> dict[str, 
             carry = Carry(maps, crops, agent.initial_state(num_envs, device), torch.ones(num_envs, dtype=torch.bool),
                           zeros, zeros.clone())
         maps, crops, state, starts = carry.maps, carry.crops, carry.policy_state, carry.starts
+        # Linear schedules over the planned updates (cleanrl's anneal_lr); a resumed run continues them exactly.
+        done_fraction = update / total_updates
+        entropy_coef = cfg.entropy_coef * (1.0 - (1.0 - cfg.entropy_final_fraction) * done_fraction)
+        learning_rate = cfg.learning_rate * (1.0 - (1.0 - cfg.lr_final_fraction) * done_fraction)
+        for group in optimizer.param_groups:
+            group["lr"] = learning_rate
         log_probs, entropies, values, rewards, ended, seg_ce, terms = [], [], [], [], [], [], []
         episodes: list[dict[str, float]] = []
         for _ in range(cfg.n_steps):
@@ -584,7 +590,7 @@ def _train(args: Args, context: DistContext, device: torch.device) -> dict[str, 
             value_loss = mse_loss(values_t, returns)
             entropy = torch.stack(entropies).mean()
             seg_loss = torch.cat(seg_ce).mean()
-            loss = policy_loss + cfg.value_coef * value_loss - cfg.entropy_coef * entropy + cfg.seg_coef * seg_loss
+            loss = policy_loss + cfg.value_coef * value_loss - entropy_coef * entropy + cfg.seg_coef * seg_loss
         with timer("backward"):
             optimizer.zero_grad(set_to_none=True)
             loss.backward()
@@ -612,7 +618,8 @@ def _train(args: Args, context: DistContext, device: torch.device) -> dict[str, 
                 "kind": "update", "update": update, "step": step_count, "steps_per_s": steps_per_update / elapsed,
                 "wall_s": time.perf_counter() - run_started,
                 "loss": stats[0], "policy_loss": stats[1], "value_loss": stats[2], "entropy": stats[3],
-                "seg_ce": stats[4], "grad_norm": stats[5], "return_target": stats[6], "reward": stats[7],
+                "seg_ce": stats[4], "grad_norm": stats[5], "entropy_coef": entropy_coef,
+                "learning_rate": learning_rate, "return_target": stats[6], "reward": stats[7],
                 "new_free_cells": stats[8], "explored_m2_per_step": stats[8] * cell_m2,
                 "false_free_pixels": stats[9], "collisions": stats[10], "seconds": seconds,
             })
