@@ -33,9 +33,9 @@ from rclpy.serialization import serialize_message  # noqa: E402
 from sensor_msgs.msg import Image  # noqa: E402
 from std_msgs.msg import Header  # noqa: E402
 
-from semantic_exploration.ros.bag import BagReader, BagWriter, Player, Recorder  # noqa: E402
-from semantic_exploration.ros.bag.schema import message_definition, type_description_hash  # noqa: E402
-from semantic_exploration.ros.bag.writer import DEFAULT_CHUNK_SIZE  # noqa: E402
+from bag_tools import BagReader, BagWriter, Player, Recorder  # noqa: E402
+from bag_tools.schema import message_definition, type_description_hash  # noqa: E402
+from bag_tools.writer import DEFAULT_CHUNK_SIZE  # noqa: E402
 
 IMAGE_SIZE = 257
 IMAGE_TYPE = "sensor_msgs/msg/Image"

@@ -260,7 +260,8 @@ def in_process_steps_per_s(steps: int, seed: int) -> dict[str, float]:
     from semantic_exploration.agent import build_agent
     from semantic_exploration.checkpoint import shipped_checkpoint
     from semantic_exploration.config import get_preset, with_overrides
-    from semantic_exploration.evaluation.rollout import policy_actions, run_episodes
+    from semantic_exploration.evaluation.methods import METHODS
+    from semantic_exploration.evaluation.rollout import run_method_episodes
     from semantic_exploration.sim.env import ExplorationVectorEnv
 
     torch.set_num_threads(1)  # as each node process does
@@ -268,7 +269,7 @@ def in_process_steps_per_s(steps: int, seed: int) -> dict[str, float]:
     agent = build_agent(preset, seed=seed, checkpoint=str(shipped_checkpoint("lite")))  # as the nodes load
     env = ExplorationVectorEnv(preset, num_envs=1, split="test", building_pool=1)
     start, cpu_start = time.perf_counter(), time.process_time()
-    run_episodes(agent, env, seed=seed, choose=policy_actions(), generator=torch.Generator().manual_seed(seed))
+    run_method_episodes(agent, env, METHODS["ours"], seed=seed)  # scored every step, as sim_node's status is
     elapsed, cpu_s = time.perf_counter() - start, time.process_time() - cpu_start
     print(f"in-process: {steps / elapsed:.1f} steps/s, {1e3 * cpu_s / steps:.1f} CPU-ms per step", flush=True)
     return {"steps": steps, "seconds": elapsed, "steps_per_s": steps / elapsed, "cpu_ms_per_step": 1e3 * cpu_s / steps}

@@ -19,7 +19,7 @@ PYTHON="${PYTHON:-python3.11}"
 VENV="$ROOT/.venv"
 VPY="$VENV/bin/python"
 JOBS="${BOOTSTRAP_JOBS:-2}"
-PY_PACKAGES=(src/semantic_exploration src/sim_node src/sem_seg_node src/mapper_node src/policy_node src/base_node)
+PY_PACKAGES=(src/semantic_exploration src/bag_tools src/sim_node src/sem_seg_node src/mapper_node src/policy_node src/base_node)
 
 say() { printf '==> bootstrap: %s\n' "$*"; }
 die() { printf '\nbootstrap: ERROR: %s\n' "$*" >&2; exit 1; }

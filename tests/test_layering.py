@@ -63,10 +63,16 @@ def test_imports_go_downhill(path: Path) -> None:
 @pytest.mark.parametrize("path", sorted(SRC.rglob("*.py")), ids=lambda p: str(p.relative_to(SRC)))
 def test_rclpy_only_in_ros_glue_and_nodes(path: Path) -> None:
     relative = path.relative_to(SRC)
-    allowed = relative.parts[0].endswith("_node") or relative.parts[:3] == (
+    allowed = relative.parts[0].endswith("_node") or relative.parts[0] == "bag_tools" or relative.parts[:3] == (
         "semantic_exploration", "semantic_exploration", "ros")
     uses_ros = [m for m in _imports(path) if m.split(".")[0] in ("rclpy", "launch", "launch_ros")]
     assert allowed or not uses_ros, f"{relative} imports {uses_ros} outside ros/ and the node packages"
+
+
+@pytest.mark.parametrize("path", sorted((SRC / "bag_tools").rglob("*.py")), ids=lambda p: p.name)
+def test_bag_tools_import_nothing_of_the_exploration_graph(path: Path) -> None:
+    graph = ("semantic_exploration", "exploration_msgs", *(p.name for p in SRC.glob("*_node")))
+    assert not [m for m in _imports(path) if m.split(".")[0] in graph]
 
 
 def test_mapper_node_holds_no_network() -> None:

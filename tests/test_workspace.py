@@ -17,7 +17,7 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 VENV = Path(sys.prefix)
 NODE_PACKAGES = ["sim_node", "sem_seg_node", "mapper_node", "policy_node", "base_node"]
-PYTHON_PACKAGES = ["semantic_exploration", *NODE_PACKAGES]
+PYTHON_PACKAGES = ["semantic_exploration", "bag_tools", *NODE_PACKAGES]
 MSG_DEPENDENCIES = {"std_msgs", "geometry_msgs", "nav_msgs", "sensor_msgs", "exploration_msgs"}
 CONSOLE_SCRIPTS = {
     "semantic_exploration": {
@@ -27,8 +27,8 @@ CONSOLE_SCRIPTS = {
         "explore-pretrain-seg": "semantic_exploration.training.pretrain_seg:main",
         "explore-evaluate": "semantic_exploration.evaluation.evaluate:main",
         "explore-launch": "semantic_exploration.ros.launch:main",
-        "explore-bag": "semantic_exploration.ros.bag.cli:main",
     },
+    "bag_tools": {"explore-bag": "bag_tools.cli:main"},
     **{pkg: {pkg: f"{pkg}.node:main"} for pkg in NODE_PACKAGES},
 }
 BUILD_MACHINE_PREFIX = "/opt/python/cp311-cp311"
@@ -114,7 +114,10 @@ def test_python_package_is_ament_python(pkg: str) -> None:
     assert _build_type(root) == "ament_python"
     depends = _texts(root, "exec_depend") | _texts(root, "depend")
     assert "rclpy" in depends
-    assert depends >= MSG_DEPENDENCIES - ({"exploration_msgs"} if pkg == "semantic_exploration" else set())
+    if pkg == "bag_tools":  # general rosbag2 tooling: no message package of the exploration graph
+        assert {"builtin_interfaces", "rosgraph_msgs"} <= depends and not depends & MSG_DEPENDENCIES
+    else:
+        assert depends >= MSG_DEPENDENCIES - ({"exploration_msgs"} if pkg == "semantic_exploration" else set())
     if pkg in NODE_PACKAGES:
         assert "semantic_exploration" in depends
     # ament resource index marker, empty

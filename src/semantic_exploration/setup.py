@@ -32,7 +32,6 @@ setup(
             "explore-pretrain-seg = semantic_exploration.training.pretrain_seg:main",
             "explore-evaluate = semantic_exploration.evaluation.evaluate:main",
             "explore-launch = semantic_exploration.ros.launch:main",
-            "explore-bag = semantic_exploration.ros.bag.cli:main",
         ],
     },
 )

@@ -6,11 +6,11 @@ from collections.abc import Iterator
 
 import numpy as np
 import pytest
-import torch
 
 from semantic_exploration.agent import build_agent
 from semantic_exploration.checkpoint import shipped_checkpoint
-from semantic_exploration.evaluation.rollout import run_episodes, uniform_random_actions
+from semantic_exploration.evaluation.methods import METHODS
+from semantic_exploration.evaluation.rollout import run_method_episodes
 from semantic_exploration.gym.envs import build_preset
 from semantic_exploration.gym.scoring import ROUND_SEED_STRIDE, score_policy
 from semantic_exploration.sim.env import ExplorationVectorEnv
@@ -31,9 +31,7 @@ def test_replayed_evaluation_episodes_get_the_evaluations_scores(kind: str) -> N
     env = ExplorationVectorEnv(preset, num_envs=2, split="test", start_kind=kind, building_pool=2)
     seed = 5
     episodes = [
-        run_episodes(agent, env, seed=seed + ROUND_SEED_STRIDE * r, choose=uniform_random_actions,
-                     generator=torch.Generator().manual_seed(r))
-        for r in range(2)
+        run_method_episodes(agent, env, METHODS["random-seg"], seed=seed + ROUND_SEED_STRIDE * r) for r in range(2)
     ]
     steps = replay([episode.actions for episode in episodes])
     seen: list[np.ndarray] = []
@@ -45,9 +43,10 @@ def test_replayed_evaluation_episodes_get_the_evaluations_scores(kind: str) -> N
     scores = score_policy(policy, overrides=SHORT, starts=3, batch=2, buildings=2, seed=seed, start_kinds=(kind,))
     assert list(scores) == [kind]
     result = scores[kind]
-    expected = np.concatenate([e.score_m2 for e in episodes])[:3]
+    expected = np.concatenate([e.score_m2[:, -1] for e in episodes])[:3]
     np.testing.assert_allclose(result.score_m2, expected, rtol=0, atol=1e-9)
-    np.testing.assert_allclose(result.correct_m2, np.concatenate([e.correct_m2 for e in episodes])[:3], atol=1e-9)
+    correct = np.concatenate([e.correct_m2[:, -1] for e in episodes])[:3]
+    np.testing.assert_allclose(result.correct_m2, correct, rtol=0, atol=1e-9)
     assert len(seen) == 2 * 10 and seen[0].shape == (2, 2, 65, 65)
     assert next(steps, None) is None  # every recorded action was used
     assert result.summary()["episodes"] == 3

@@ -23,8 +23,8 @@ from ros_harness import Harness
 from tf2_msgs.msg import TFMessage
 from ws_client import BINARY, TEXT, ConnectionClosed, WebSocketClient
 
+from bag_tools.schema import message_definition
 from semantic_exploration.ros import convert, qos, topics
-from semantic_exploration.ros.bag.schema import message_definition
 from semantic_exploration.ros.foxglove_bridge import FoxgloveBridge
 from semantic_exploration.ros.launch import BRIDGE, build_commands, parse_args
 

@@ -15,10 +15,10 @@ from ros_harness import TINY, Harness
 from sensor_msgs.msg import CameraInfo, Image
 from tf2_msgs.msg import TFMessage
 
+from bag_tools.schema import message_definition, type_description_hash
 from semantic_exploration.actions import Action, twist_of_action
 from semantic_exploration.config import LITE
 from semantic_exploration.ros import convert, frames, qos, topics
-from semantic_exploration.ros.bag.schema import message_definition, type_description_hash
 from sim_node.node import SimNode
 
 pytestmark = pytest.mark.ros

@@ -17,17 +17,18 @@ from nav_msgs.msg import OccupancyGrid
 from rclpy.serialization import deserialize_message
 from ros_harness import Harness
 
+from bag_tools.player import Player
+from bag_tools.reader import BagReader
 from mapper_node.node import MapperNode
 from sem_seg_node.node import SemSegNode
 from semantic_exploration.actions import action_from_twist
 from semantic_exploration.agent import build_agent
 from semantic_exploration.checkpoint import preset_fingerprint, save_checkpoint
 from semantic_exploration.config import LITE, with_overrides
-from semantic_exploration.evaluation.rollout import policy_actions, run_episodes
+from semantic_exploration.evaluation.methods import METHODS
+from semantic_exploration.evaluation.rollout import run_method_episodes
 from semantic_exploration.mapping.occupancy import decode_bem
 from semantic_exploration.ros import convert, qos
-from semantic_exploration.ros.bag.player import Player
-from semantic_exploration.ros.bag.reader import BagReader
 from semantic_exploration.sim.env import ExplorationVectorEnv
 
 OVERRIDES = {
@@ -136,15 +137,13 @@ def test_graph_reproduces_the_in_process_episode(graph_run: GraphRun) -> None:
     agent = build_agent(preset, seed=SEED, checkpoint=str(tmp_path / "biased.pt"))
     env = ExplorationVectorEnv(preset, num_envs=1, split="test", building_pool=1)
     torch.set_num_threads(1)
-    episode = run_episodes(
-        agent, env, seed=SEED, choose=policy_actions(), generator=torch.Generator().manual_seed(SEED)
-    )
+    episode = run_method_episodes(agent, env, METHODS["ours"], seed=SEED)
 
     assert actions == episode.actions[0].tolist()
     np.testing.assert_array_equal(graph_free, episode.bem[0])
     final = statuses[-1]
     assert final.step == OVERRIDES["train.episode_steps"]
-    assert final.score_m2 == pytest.approx(float(episode.score_m2[0]), abs=1e-3)
+    assert final.score_m2 == pytest.approx(float(episode.score_m2[0, -1]), abs=1e-3)
     assert episode.bem[0].sum() > 100  # the comparison above is not between two empty maps
     assert [s.step for s in statuses] == list(range(OVERRIDES["train.episode_steps"] + 1))
     assert final.explored_free_area_m2 + final.falsely_free_area_m2 > 0

@@ -13,9 +13,9 @@ from geometry_msgs.msg import Twist
 from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import Image
 
+from bag_tools.reader import BagReader
 from semantic_exploration.actions import action_from_twist
 from semantic_exploration.ros import convert
-from semantic_exploration.ros.bag.reader import BagReader
 from semantic_exploration.ros.launch import build_commands, parse_args
 
 FAST = ["max_linear_mps:=0.8", "linear_accel_mps2:=2.0", "max_angular_rps:=3.0", "angular_accel_rps2:=8.0"]

@@ -5,7 +5,7 @@ from pathlib import Path
 import pytest
 import yaml
 
-from semantic_exploration.ros.bag.reader import BagReader
+from bag_tools.reader import BagReader
 
 SAMPLE = Path(__file__).resolve().parents[2] / "bags" / "sample_episode"
 

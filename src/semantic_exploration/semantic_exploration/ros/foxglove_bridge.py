@@ -2,7 +2,7 @@
 (foxglove-sdk), with no ROS desktop install. ``explore-launch --foxglove`` starts it next to the graph.
 
 Every ROS topic whose type's message definition is installed becomes a channel: ``cdr`` messages with the
-``ros2msg`` schema that rosbag2 stores (ros.bag.schema), so Foxglove decodes map, camera, floor confidence,
+``ros2msg`` schema that rosbag2 stores (bag_tools.schema), so Foxglove decodes map, camera, floor confidence,
 trajectory, /tf and the rest as it decodes our bags. A topic is subscribed in ROS when the first Foxglove client
 subscribes to it (QoS adapted to its publishers, as the recorder does, so latched maps arrive) and
 unsubscribed after the last; its messages are forwarded as received, serialised, never decoded here, so a
@@ -25,8 +25,8 @@ from foxglove.websocket import ChannelView, Client, ServerListener
 from rclpy.node import Node
 from rclpy.subscription import Subscription
 
-from semantic_exploration.ros.bag.qos import adapt_request_to_offers
-from semantic_exploration.ros.bag.schema import MessageDefinitionNotFoundError, import_message_type, message_definition
+from bag_tools.qos import adapt_request_to_offers
+from bag_tools.schema import MessageDefinitionNotFoundError, import_message_type, message_definition
 from semantic_exploration.ros.node_main import spin
 from semantic_exploration.ros.parameters import declare, declare_float, declare_int
 

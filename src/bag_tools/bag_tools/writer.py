@@ -5,6 +5,7 @@ from __future__ import annotations
 import logging
 import os
 from collections.abc import Callable
+from importlib.metadata import version
 from pathlib import Path
 from types import TracebackType
 from typing import Self
@@ -12,8 +13,7 @@ from typing import Self
 from mcap.exceptions import UnsupportedCompressionError
 from mcap.writer import CompressionType, Writer
 
-from semantic_exploration import __version__
-from semantic_exploration.ros.bag.metadata import (
+from bag_tools.metadata import (
     MCAP_METADATA_NAME,
     METADATA_FILENAME,
     BagMetadata,
@@ -21,8 +21,8 @@ from semantic_exploration.ros.bag.metadata import (
     TopicMetadata,
     write_metadata_file,
 )
-from semantic_exploration.ros.bag.reader import metadata_from_mcap
-from semantic_exploration.ros.bag.schema import (
+from bag_tools.reader import metadata_from_mcap
+from bag_tools.schema import (
     MessageDefinition,
     MessageDefinitionNotFoundError,
     message_definition,
@@ -30,7 +30,7 @@ from semantic_exploration.ros.bag.schema import (
 )
 
 DEFAULT_CHUNK_SIZE = 1024 * 1024
-LIBRARY = f"semantic_exploration.ros.bag {__version__} (rosbag2-compatible)"
+LIBRARY = f"bag_tools {version('bag_tools')} (rosbag2-compatible)"
 PROFILE = "ros2"
 _COMPRESSIONS = {"none": CompressionType.NONE, "lz4": CompressionType.LZ4, "zstd": CompressionType.ZSTD}
 _LOG = logging.getLogger(__name__)

@@ -5,11 +5,11 @@ rclpy nodes for in-process use; ``reindex`` rebuilds a damaged or unfinished bag
 ``explore-bag record | play | info | reindex``.
 """
 
-from semantic_exploration.ros.bag.player import Player
-from semantic_exploration.ros.bag.reader import BagError, BagMessage, BagProblem, BagReader, TopicInfo
-from semantic_exploration.ros.bag.recorder import Recorder
-from semantic_exploration.ros.bag.reindex import ReindexError, ReindexReport, reindex
-from semantic_exploration.ros.bag.writer import BagWriter
+from bag_tools.player import Player
+from bag_tools.reader import BagError, BagMessage, BagProblem, BagReader, TopicInfo
+from bag_tools.recorder import Recorder
+from bag_tools.reindex import ReindexError, ReindexReport, reindex
+from bag_tools.writer import BagWriter
 
 __all__ = [
     "BagError",

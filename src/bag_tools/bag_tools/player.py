@@ -14,9 +14,9 @@ from rclpy.publisher import Publisher
 from rclpy.qos import QoSProfile
 from rosgraph_msgs.msg import Clock
 
-from semantic_exploration.ros.bag.qos import adapt_offer_to_recorded_offers, parse_qos_profiles
-from semantic_exploration.ros.bag.reader import BagReader
-from semantic_exploration.ros.bag.schema import import_message_type
+from bag_tools.qos import adapt_offer_to_recorded_offers, parse_qos_profiles
+from bag_tools.reader import BagReader
+from bag_tools.schema import import_message_type
 
 CLOCK_TOPIC = "/clock"
 _NS_PER_S = 1_000_000_000

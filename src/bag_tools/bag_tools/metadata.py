@@ -9,7 +9,7 @@ from typing import Any
 
 import yaml
 
-from semantic_exploration.ros.bag.yaml_style import dump_yaml
+from bag_tools.yaml_style import dump_yaml
 
 METADATA_FILENAME = "metadata.yaml"
 METADATA_VERSION = 9

@@ -8,10 +8,10 @@ from typing import Any
 import pytest
 import yaml
 
-from semantic_exploration.ros.bag.metadata import parse_metadata
-from semantic_exploration.ros.bag.yaml_style import dump_yaml
+from bag_tools.metadata import parse_metadata
+from bag_tools.yaml_style import dump_yaml
 
-SAMPLE_METADATA = Path(__file__).resolve().parents[3] / "bags" / "sample_episode" / "metadata.yaml"
+SAMPLE_METADATA = Path(__file__).resolve().parents[2] / "bags" / "sample_episode" / "metadata.yaml"
 
 
 def test_the_sample_bags_metadata_is_rewritten_byte_for_byte():

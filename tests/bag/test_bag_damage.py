@@ -16,12 +16,12 @@ import pytest
 from mcap.reader import make_reader
 from mcap.writer import Writer
 
-from semantic_exploration.ros.bag.cli import main
-from semantic_exploration.ros.bag.metadata import parse_metadata
-from semantic_exploration.ros.bag.reader import BagError, BagReader
-from semantic_exploration.ros.bag.writer import BagWriter
+from bag_tools.cli import main
+from bag_tools.metadata import parse_metadata
+from bag_tools.reader import BagError, BagReader
+from bag_tools.writer import BagWriter
 
-SRC = Path(__file__).resolve().parents[3] / "src" / "semantic_exploration"
+SRC = Path(__file__).resolve().parents[2] / "src" / "bag_tools"
 MESSAGE_COUNT = 60
 PAYLOAD = 500
 
@@ -125,7 +125,7 @@ def test_sigkill_during_recording_leaves_complete_chunks(tmp_path: Path) -> None
     # A writer process killed mid-recording: no footer, no summary, no metadata.yaml.
     script = textwrap.dedent(f"""
         import sys, time
-        from semantic_exploration.ros.bag.writer import BagWriter
+        from bag_tools.writer import BagWriter
         writer = BagWriter({str(tmp_path / "killed")!r}, chunk_size=4_000)
         writer.add_topic("/blob", "std_msgs/msg/String")
         for index in range(1_000_000):

@@ -22,7 +22,7 @@ from mcap.opcode import Opcode
 from mcap.records import Channel, Chunk, DataEnd, Footer, Header, McapRecord, Message, Metadata, Schema
 from mcap.stream_reader import breakup_chunk
 
-from semantic_exploration.ros.bag.metadata import (
+from bag_tools.metadata import (
     MCAP_METADATA_NAME,
     METADATA_FILENAME,
     BagMetadata,
@@ -31,7 +31,7 @@ from semantic_exploration.ros.bag.metadata import (
     TopicMetadata,
     parse_metadata,
 )
-from semantic_exploration.ros.bag.schema import MessageDefinition
+from bag_tools.schema import MessageDefinition
 
 MCAP_MAGIC = b"\x89MCAP0\r\n"
 _RECORD_HEADER = struct.Struct("<BQ")

@@ -13,11 +13,11 @@ import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.signals import SignalHandlerOptions
 
-from semantic_exploration.ros.bag.player import Player
-from semantic_exploration.ros.bag.reader import BagError, BagReader, format_time
-from semantic_exploration.ros.bag.recorder import Recorder
-from semantic_exploration.ros.bag.reindex import reindex
-from semantic_exploration.ros.bag.writer import DEFAULT_CHUNK_SIZE
+from bag_tools.player import Player
+from bag_tools.reader import BagError, BagReader, format_time
+from bag_tools.recorder import Recorder
+from bag_tools.reindex import reindex
+from bag_tools.writer import DEFAULT_CHUNK_SIZE
 
 _LABEL_WIDTH = 19
 

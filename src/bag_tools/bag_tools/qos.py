@@ -16,7 +16,7 @@ from rclpy.qos import (
     QoSReliabilityPolicy,
 )
 
-from semantic_exploration.ros.bag.yaml_style import dump_yaml
+from bag_tools.yaml_style import dump_yaml
 
 DEFAULT_HISTORY_DEPTH = 10
 """rosbag2's default keep-last depth (``rmw_qos_profile_default.depth``)."""

@@ -23,27 +23,27 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import CameraInfo, Image
 from std_msgs.msg import Header
 
-from semantic_exploration.ros.bag.metadata import parse_metadata
-from semantic_exploration.ros.bag.qos import (
+from bag_tools.metadata import parse_metadata
+from bag_tools.qos import (
     adapt_offer_to_recorded_offers,
     adapt_request_to_offers,
     dump_qos_profiles,
     parse_qos_profiles,
 )
-from semantic_exploration.ros.bag.reader import BagReader
-from semantic_exploration.ros.bag.schema import (
+from bag_tools.reader import BagReader
+from bag_tools.schema import (
     DELIMITER_LINE,
     clear_definition_caches,
     import_message_type,
     message_definition,
     type_description_hash,
 )
-from semantic_exploration.ros.bag.writer import BagWriter
+from bag_tools.writer import BagWriter
 
 STAMP = Time(sec=1_700_000_000, nanosec=123_456_789)
 T0_NS = 1_700_000_000_000_000_000
-SRC = Path(__file__).resolve().parents[3] / "src" / "semantic_exploration"
-PROJECT_MSGS = Path(__file__).resolve().parents[3] / "msgs" / "msg"
+SRC = Path(__file__).resolve().parents[2] / "src" / "bag_tools"
+PROJECT_MSGS = Path(__file__).resolve().parents[2] / "msgs" / "msg"
 
 
 def _image(encoding: str, channels: int, dtype: type) -> Image:
@@ -339,7 +339,7 @@ def test_full_disk_keeps_written_chunks(tmp_path: Path) -> None:
     script = textwrap.dedent(f"""
         import resource, signal, sys
         signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
-        from semantic_exploration.ros.bag.writer import BagWriter
+        from bag_tools.writer import BagWriter
         writer = BagWriter({str(tmp_path / "bag")!r}, chunk_size=10_000)
         writer.add_topic("/blob", "std_msgs/msg/String")
         resource.setrlimit(resource.RLIMIT_FSIZE, (100_000, 100_000))

@@ -10,9 +10,9 @@ from typing import Any
 from rclpy.node import Node
 from rclpy.subscription import Subscription
 
-from semantic_exploration.ros.bag.qos import adapt_request_to_offers, dump_qos_profiles
-from semantic_exploration.ros.bag.schema import import_message_type, normalize_type_name, type_description_hash
-from semantic_exploration.ros.bag.writer import DEFAULT_CHUNK_SIZE, BagWriter
+from bag_tools.qos import adapt_request_to_offers, dump_qos_profiles
+from bag_tools.schema import import_message_type, normalize_type_name, type_description_hash
+from bag_tools.writer import DEFAULT_CHUNK_SIZE, BagWriter
 
 DEFAULT_SUBSCRIPTION_DEPTH = 100
 """Keep-last depth of the recording subscriptions: history does not affect QoS compatibility, and a deep queue

@@ -21,15 +21,15 @@ from rclpy.qos import DurabilityPolicy, QoSProfile
 from rclpy.serialization import deserialize_message
 from std_msgs.msg import String
 
-from semantic_exploration.ros.bag.cli import main
-from semantic_exploration.ros.bag.qos import dump_qos_profiles
-from semantic_exploration.ros.bag.reader import BagError, BagReader
-from semantic_exploration.ros.bag.reindex import reindex
-from semantic_exploration.ros.bag.schema import type_description_hash
-from semantic_exploration.ros.bag.writer import BagWriter
+from bag_tools.cli import main
+from bag_tools.qos import dump_qos_profiles
+from bag_tools.reader import BagError, BagReader
+from bag_tools.reindex import reindex
+from bag_tools.schema import type_description_hash
+from bag_tools.writer import BagWriter
 
-SRC = Path(__file__).resolve().parents[3] / "src" / "semantic_exploration"
-SAMPLE = Path(__file__).resolve().parents[3] / "bags" / "sample_episode"
+SRC = Path(__file__).resolve().parents[2] / "src" / "bag_tools"
+SAMPLE = Path(__file__).resolve().parents[2] / "bags" / "sample_episode"
 QOS_YAML = dump_qos_profiles([QoSProfile(depth=5, durability=DurabilityPolicy.TRANSIENT_LOCAL)])
 MESSAGE_COUNT = 60
 # Fractions of the file at which the cut tests cut it: drawn once from a fixed seed, so every run cuts the same.
@@ -272,7 +272,7 @@ def test_write_error_leaves_the_original_untouched(tmp_path: Path) -> None:
     script = textwrap.dedent(f"""
         import resource, signal, sys
         signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
-        from semantic_exploration.ros.bag.cli import main
+        from bag_tools.cli import main
         resource.setrlimit(resource.RLIMIT_FSIZE, ({size // 4}, {size // 4}))
         sys.exit(main(["reindex", {str(damaged)!r}]))
     """)
@@ -333,7 +333,7 @@ def test_info_suggests_reindex_for_damaged_bags_only(tmp_path: Path, capsys: pyt
 
 def _start_cli(args: list[str]) -> subprocess.Popen[str]:
     return subprocess.Popen(
-        [sys.executable, "-m", "semantic_exploration.ros.bag.cli", *args],
+        [sys.executable, "-m", "bag_tools.cli", *args],
         stdout=subprocess.PIPE,
         stderr=subprocess.STDOUT,
         text=True,
@@ -408,7 +408,7 @@ def test_play_of_a_damaged_bag_suggests_reindex(tmp_path: Path) -> None:
     size = next((tmp_path / "intact").glob("*.mcap")).stat().st_size
     damaged = _cut_copy(tmp_path / "intact", tmp_path / "damaged", size // 2)
     result = subprocess.run(
-        [sys.executable, "-m", "semantic_exploration.ros.bag.cli", "play", str(damaged), "--rate", "100"],
+        [sys.executable, "-m", "bag_tools.cli", "play", str(damaged), "--rate", "100"],
         capture_output=True,
         text=True,
         timeout=60,

@@ -33,7 +33,7 @@ from mcap.opcode import Opcode
 from mcap.records import Channel, Chunk, DataEnd, Header, McapRecord, Message, Metadata, Schema
 from mcap.writer import CompressionType, Writer
 
-from semantic_exploration.ros.bag.metadata import (
+from bag_tools.metadata import (
     MCAP_METADATA_NAME,
     METADATA_FILENAME,
     ROS_DISTRO,
@@ -44,7 +44,7 @@ from semantic_exploration.ros.bag.metadata import (
     parse_serialized_metadata,
     write_metadata_file,
 )
-from semantic_exploration.ros.bag.reader import (
+from bag_tools.reader import (
     _DECODE_ERRORS,
     _RECORD_HEADER,
     BagError,

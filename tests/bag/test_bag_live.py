@@ -18,10 +18,10 @@ from rclpy.serialization import deserialize_message, serialize_message
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import String
 
-from semantic_exploration.ros.bag import BagReader, BagWriter, Player, Recorder
+from bag_tools import BagReader, BagWriter, Player, Recorder
 
 pytestmark = pytest.mark.ros
-SRC = Path(__file__).resolve().parents[3] / "src" / "semantic_exploration"
+SRC = Path(__file__).resolve().parents[2] / "src" / "bag_tools"
 LATCHED_QOS = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 MESSAGES = 20
 
@@ -150,7 +150,7 @@ def test_replay_timing_and_clock(spinner, wait_for: Callable[..., bool], tmp_pat
 
 def _start_cli(args: list[str]) -> subprocess.Popen[str]:
     return subprocess.Popen(
-        [sys.executable, "-m", "semantic_exploration.ros.bag.cli", *args],
+        [sys.executable, "-m", "bag_tools.cli", *args],
         stdout=subprocess.PIPE,
         stderr=subprocess.STDOUT,
         text=True,
