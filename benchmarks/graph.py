@@ -56,7 +56,23 @@ STAGE_NAMES = (
 )
 
 
-def graph_steps_per_s(
+def graph_steps_per_s(*args: Any, attempts: int = 3, **kwargs: Any) -> dict[str, Any]:
+    """:func:`graph_run` until its observer hears the episode: the sim does not wait for the benchmark's
+    subscription, and on a loaded machine discovery can take longer than a short episode. Each failed attempt
+    is reported; after ``attempts`` the benchmark stops."""
+    for attempt in range(1, attempts + 1):
+        try:
+            return graph_run(*args, **kwargs)
+        except GraphRunFailed as failure:
+            print(f"{failure} (attempt {attempt} of {attempts})", file=sys.stderr, flush=True)
+    raise SystemExit(f"the graph benchmark heard no full episode in {attempts} attempts")
+
+
+class GraphRunFailed(RuntimeError):
+    """One launched episode that failed or that the observer did not hear."""
+
+
+def graph_run(
     steps: int,
     seed: int,
     observe_stages: bool = False,
@@ -133,7 +149,7 @@ def graph_steps_per_s(
     # The sim does not wait for this observer, so the first statuses may pass before it is discovered:
     # the rate is taken over the steps heard.
     if launcher.returncode != 0 or len(statuses) < steps // 2:
-        raise SystemExit(f"{label} failed (exit {launcher.returncode}, {len(statuses)} statuses)")
+        raise GraphRunFailed(f"{label} failed (exit {launcher.returncode}, {len(statuses)} statuses heard)")
     (first_step, first_time), (last_step, last_time) = statuses[0], statuses[-1]
     timed = last_step - first_step
     result = {"steps": timed, "seconds": last_time - first_time, "steps_per_s": timed / (last_time - first_time)}

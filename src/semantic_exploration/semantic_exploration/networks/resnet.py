@@ -6,6 +6,10 @@ method needs: any number of input channels (the policy reads 2-channel map crops
 width, stage count and stem kernel (for the small ``lite`` backbones), a pluggable normalisation layer,
 and ``replace_stride_with_dilation`` for DeepLab's dense features. There is no classifier head: the
 networks return their last feature map.
+
+Hand-written rather than torchvision's because (1) torchvision's BasicBlock refuses dilation, which the ``lite``
+segmenter's last stage uses, and its ResNet fixes the 64-512 widths the small backbones change, and (2) the only
+torchvision 0.28 wheel on this project's index is the CUDA build, which does not import against torch's CPU build.
 """
 
 from __future__ import annotations
