@@ -58,6 +58,10 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--command", default="", help="the training command, recorded in the model")
     parser.add_argument("--metric", choices=("auto", "score_m2", "return"), default="auto",
                         help="validation metric to select by (auto: score_m2 where the run logged it)")
+    parser.add_argument("--update", type=int, default=0,
+                        help="ship this update's checkpoint (one chosen with explore-evaluate --split val) instead")
+    parser.add_argument("--selected-by", default="",
+                        help="with --update: how it was chosen, recorded in the model")
     ns = parser.parse_args(argv)
     records = read_jsonl(ns.run_dir / "train.jsonl")
     validations = [r for r in records if r.get("kind") == "val"]
@@ -68,6 +72,9 @@ def main(argv: list[str] | None = None) -> None:
     if metric == "auto":
         metric = "score_m2" if all("score_m2" in r for r in validations) else "return"
     best = max(validations, key=lambda r: r[metric])
+    selected_by = f"highest validation {metric} of the run (train.jsonl 'val' records)"
+    if ns.update:
+        best, selected_by = {"update": ns.update}, ns.selected_by or f"update {ns.update}, chosen by hand"
     checkpoint = ns.run_dir / f"checkpoint_{best['update']:07d}.pt"
     try:
         payload = load_checkpoint(checkpoint)
@@ -84,7 +91,7 @@ def main(argv: list[str] | None = None) -> None:
         "run_wall_s": round(run_wall_s(ns.run_dir, last_checkpoint, records), 1),
         "machine": "{cpu}, {cores} cores, {vector}, torch {torch}".format(**{**capability(), "vector": ", ".join(
             name for name in ("avx2", "avx512", "amx") if capability().get(name)) or "no AVX2"}),
-        "selected_by": f"highest validation {metric} of the run (train.jsonl 'val' records)",
+        "selected_by": selected_by,
         "validation": {int(r["update"]): round(float(r[metric]), 2) for r in validations},
     }
     out = MODELS / f"{ns.name}.pt"

@@ -94,11 +94,16 @@ def test_learning_rate_and_entropy_bonus_decay_linearly(tmp_path: Path) -> None:
     updates = [r for r in read_jsonl(tmp_path / "train.jsonl") if r["kind"] == "update"]
     assert [r["learning_rate"] for r in updates] == pytest.approx([1e-3, 0.75e-3, 0.5e-3, 0.25e-3])
     assert [r["entropy_coef"] for r in updates] == pytest.approx([0.04, 0.035, 0.03, 0.025])
+    # A schedule planned over twice the steps (the run a wall-clock budget stopped halfway) decays half as fast.
+    train(tiny_args(tmp_path / "longer", 2, override=TINY + schedules, schedule_steps=4 * STEPS_PER_UPDATE))
+    updates = [r for r in read_jsonl(tmp_path / "longer" / "train.jsonl") if r["kind"] == "update"]
+    assert [r["learning_rate"] for r in updates] == pytest.approx([1e-3, 0.75e-3])
 
 
 def test_resume_reproduces_the_straight_run(tmp_path: Path) -> None:
     straight = train(tiny_args(tmp_path / "straight", 4))["agent"].state_dict()
-    halfway = train(tiny_args(tmp_path / "half", 2))["agent"].state_dict()
+    # The half run plans the straight run's schedule (lite's learning rate and entropy bonus decay).
+    halfway = train(tiny_args(tmp_path / "half", 2, schedule_steps=4 * STEPS_PER_UPDATE))["agent"].state_dict()
     resumed = train(tiny_args(tmp_path / "resumed", 4, resume=str(tmp_path / "half" / "checkpoint_0000002.pt")))
     assert resumed["updates"] == 4
     state = resumed["agent"].state_dict()
@@ -179,7 +184,7 @@ def test_recurrent_resume_reproduces_the_straight_run(tmp_path: Path) -> None:
     override = [*TINY, "train.episode_steps=6"]
     changes = {"method": "rgb-lstm", "override": override, "checkpoint_every": 3}
     straight = train(tiny_args(tmp_path / "straight", 6, **changes))["agent"].state_dict()
-    train(tiny_args(tmp_path / "half", 3, **changes))
+    train(tiny_args(tmp_path / "half", 3, schedule_steps=6 * STEPS_PER_UPDATE, **changes))
     resumed = train(tiny_args(tmp_path / "resumed", 6, resume=str(tmp_path / "half" / "checkpoint_0000003.pt"),
                               **changes))["agent"].state_dict()
     assert all(torch.equal(resumed[k], straight[k]) for k in straight)

@@ -211,7 +211,8 @@ LITE = Preset(
     ),
     reward=RewardConfig(false_free_pixel=0.2),
     train=TrainConfig(
-        num_envs=32, learning_rate=3e-4, entropy_coef=0.03, segmenter_policy_grad=0.1, precision="auto"
+        num_envs=32, learning_rate=3e-4, entropy_coef=0.03, segmenter_policy_grad=0.1, precision="auto",
+        lr_final_fraction=0.1, entropy_final_fraction=0.33,
     ),
 )
 

@@ -107,6 +107,9 @@ class Args:
     """Preset overrides 'section.field=value' (e.g. camera.width=32); they become part of the checkpoint's preset."""
     total_steps: int = 2_000_000
     """Env steps to train for, summed over all robots of all ranks (rounded up to whole updates)."""
+    schedule_steps: int = 0
+    """Env steps over which the lr and entropy schedules decay (0: total_steps); set it to give another run the
+    schedule of a run that its wall-clock budget stopped early."""
     max_minutes: float = 0.0
     """Wall-clock budget of the whole run, pre-training included (0: none); the update that crosses it is the last,
     and it is checkpointed and validated like the end of total_steps."""
@@ -456,6 +459,7 @@ def _train(args: Args, context: DistContext, device: torch.device) -> dict[str, 
     num_envs = args.num_envs or cfg.num_envs
     steps_per_update = cfg.n_steps * num_envs * context.world_size
     total_updates = math.ceil(args.total_steps / steps_per_update)
+    schedule_updates = math.ceil((args.schedule_steps or args.total_steps) / steps_per_update)
     run_dir = Path(args.run_dir)
     if context.is_main and (args.checkpoint_every * cfg.n_steps) % cfg.episode_steps:
         print(f"explore-train: warning: a segment ({args.checkpoint_every} updates x {cfg.n_steps} steps) is not a "
@@ -551,7 +555,7 @@ def _train(args: Args, context: DistContext, device: torch.device) -> dict[str, 
                           zeros, zeros.clone())
         maps, crops, state, starts = carry.maps, carry.crops, carry.policy_state, carry.starts
         # Linear schedules over the planned updates (cleanrl's anneal_lr); a resumed run continues them exactly.
-        done_fraction = update / total_updates
+        done_fraction = min(update / schedule_updates, 1.0)
         entropy_coef = cfg.entropy_coef * (1.0 - (1.0 - cfg.entropy_final_fraction) * done_fraction)
         learning_rate = cfg.learning_rate * (1.0 - (1.0 - cfg.lr_final_fraction) * done_fraction)
         for group in optimizer.param_groups:
