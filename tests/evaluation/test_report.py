@@ -22,12 +22,13 @@ def _payload(means: dict[str, float]) -> dict:
 
 
 def test_orderings_hold_reverse_or_tie_by_the_paired_interval() -> None:
-    payload = _payload({"random": 10.0, "rgb-lstm": 20.0, "ours": 15.0, "depth-lstm-8m": 15.02})
+    payload = _payload({"random": 10.0, "rgb-lstm": 20.0, "ours": 15.0, "depth-lstm-8m": 15.02, "frontier": 12.0})
     text = ordering_markdown(payload)
     rows = {line.split("|")[1].strip(): line for line in text.splitlines()[2:] if line.startswith("|")}
     assert rows["random < rgb-lstm"].count("| yes") == 2
     assert rows["rgb-lstm < ours"].count("reversed") == 2
     assert rows["depth-lstm-8m < ours"].count("tie") == 2
+    assert rows["frontier < ours (not in the paper)"].count("| yes") == 2
     assert "depth-lstm" not in " ".join(k for k in rows if "depth-lstm <" in k)  # absent methods are left out
 
 

@@ -36,6 +36,8 @@ PAPER_ORDER = (
 )
 """Pairs (lower, higher) as the paper's tables order them, from rooms and from corridors (cnn-projection and
 Random tie from corridors there: 102.65 vs 102.80)."""
+CLASSICAL_ORDER = (("frontier", "ours"),)
+"""Pairs the paper does not have: the classical method a roboticist would deploy instead, on the same maps."""
 
 
 def _cell(entry: dict[str, Any], key: str = "score_m2", digits: int = 1) -> str:
@@ -148,7 +150,7 @@ def ordering_markdown(payload: dict[str, Any]) -> str:
     table = payload["table1"]
     lines = ["| paper: lower < higher | rooms: higher − lower m² | holds? | corridors: higher − lower m² | holds? |",
              "|---|---|---|---|---|"]
-    for lower, higher in PAPER_ORDER:
+    for lower, higher in (*PAPER_ORDER, *CLASSICAL_ORDER):
         if lower not in table or higher not in table:
             continue
         cells = []
@@ -160,7 +162,8 @@ def ordering_markdown(payload: dict[str, Any]) -> str:
                                   np.asarray(low["building_seed"]))
             verdict = "yes" if difference.low > 0 else ("reversed" if difference.high < 0 else "tie")
             cells += [f"{difference.mean:.1f} [{difference.low:.1f}, {difference.high:.1f}]", verdict]
-        lines.append(f"| {lower} < {higher} | " + " | ".join(cells) + " |")
+        label = f"{lower} < {higher}" + (" (not in the paper)" if (lower, higher) in CLASSICAL_ORDER else "")
+        lines.append(f"| {label} | " + " | ".join(cells) + " |")
     if len(lines) == 2:
         return ""
     return "\n".join(lines) + (
