@@ -41,8 +41,8 @@ from semantic_exploration.hardware import capability
 from semantic_exploration.sim.env import ExplorationVectorEnv
 
 START_KINDS = ("room", "corridor")
-TABLE1_METHODS = ("ours", "random", "random-seg", "frontier", "frontier-gt", "rgb-lstm", "depth-lstm", "depth-lstm-8m",
-                  "projecting-features", "cnn-projection")
+TABLE1_METHODS = ("ours", "ours-gt", "random", "random-seg", "frontier", "frontier-gt", "rgb-lstm", "depth-lstm",
+                  "depth-lstm-8m", "projecting-features", "cnn-projection")
 NOISE_METHODS = ("ours", "frontier", "random")
 
 
