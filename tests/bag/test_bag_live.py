@@ -2,10 +2,7 @@
 
 from __future__ import annotations
 
-import os
 import signal
-import subprocess
-import sys
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -13,6 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
+from bag_cli import start_cli
 from rclpy.qos import DurabilityPolicy, QoSProfile
 from rclpy.serialization import deserialize_message, serialize_message
 from rosgraph_msgs.msg import Clock
@@ -21,7 +19,6 @@ from std_msgs.msg import String
 from bag_tools import BagReader, BagWriter, Player, Recorder
 
 pytestmark = pytest.mark.ros
-SRC = Path(__file__).resolve().parents[2] / "src" / "bag_tools"
 LATCHED_QOS = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 MESSAGES = 20
 
@@ -148,22 +145,12 @@ def test_replay_timing_and_clock(spinner, wait_for: Callable[..., bool], tmp_pat
     assert offset_player.play() == len(times_ns) - 10
 
 
-def _start_cli(args: list[str]) -> subprocess.Popen[str]:
-    return subprocess.Popen(
-        [sys.executable, "-m", "bag_tools.cli", *args],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.STDOUT,
-        text=True,
-        env={**os.environ, "PYTHONPATH": str(SRC)},
-    )
-
-
 @pytest.mark.parametrize("stop_signal", [signal.SIGINT, signal.SIGTERM, signal.SIGKILL])
 def test_cli_recorder_discovers_late_topics_and_survives_signals(
     spinner, wait_for: Callable[..., bool], tmp_path: Path, stop_signal: int
 ) -> None:
     bag = tmp_path / "cli"
-    process = _start_cli(["record", "-o", str(bag), "-a"])
+    process = start_cli(["record", "-o", str(bag), "-a"])
     try:
         talker = spinner.node("cli_talker")
         assert wait_for(lambda: "bag_recorder" in talker.get_node_names(), timeout_s=20.0)

@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
+from bag_cli import start_cli
 from mcap.reader import make_reader
 from rclpy.qos import DurabilityPolicy, QoSProfile
 from rclpy.serialization import deserialize_message
@@ -331,16 +332,6 @@ def test_info_suggests_reindex_for_damaged_bags_only(tmp_path: Path, capsys: pyt
     assert f"explore-bag reindex {damaged}" in capsys.readouterr().out
 
 
-def _start_cli(args: list[str]) -> subprocess.Popen[str]:
-    return subprocess.Popen(
-        [sys.executable, "-m", "bag_tools.cli", *args],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.STDOUT,
-        text=True,
-        env={**os.environ, "PYTHONPATH": str(SRC)},
-    )
-
-
 @pytest.mark.ros
 def test_killed_recorder_reindexes_into_a_bag_every_reader_opens(
     spinner, wait_for: Callable[..., bool], tmp_path: Path, capsys: pytest.CaptureFixture[str]
@@ -349,7 +340,7 @@ def test_killed_recorder_reindexes_into_a_bag_every_reader_opens(
     from rosbags.highlevel import AnyReader
 
     bag = tmp_path / "killed"
-    process = _start_cli(["record", "-o", str(bag), "-a", "--compression", "zstd", "--chunk-size", "4000"])
+    process = start_cli(["record", "-o", str(bag), "-a", "--compression", "zstd", "--chunk-size", "4000"])
     published = [f"frame {index} " + "x" * 200 for index in range(400)]
     try:
         talker = spinner.node("reindex_talker")
