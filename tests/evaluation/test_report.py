@@ -71,5 +71,9 @@ def test_a_merged_run_is_paired_with_the_base_runs_ours_and_random() -> None:
         merge_payloads(base, _run({"ours": 1.0}))
     other_weights = _run({"depth-lstm": 1.0})
     other_weights["provenance"]["checkpoint_weights_sha256"] = "v"
-    with pytest.raises(ValueError, match="different weights"):
-        merge_payloads(base, other_weights)
+    merged = merge_payloads(base, other_weights)  # depth-lstm has its own weights: ours' do not matter
+    assert merged["provenance"]["merged_runs"][0]["checkpoint_weights_sha256"] == "v"
+    frontier = _run({"frontier": 1.0})  # frontier maps with ours' segmenter: its weights must be the base run's
+    frontier["provenance"]["checkpoint_weights_sha256"] = "v"
+    with pytest.raises(ValueError, match="different weights of ours, which \\['frontier'\\] use"):
+        merge_payloads(base, frontier)

@@ -377,7 +377,8 @@ def merged_maps_name(methods: list[str]) -> str:
 def merge_payloads(base: dict[str, Any], extra: dict[str, Any]) -> dict[str, Any]:
     """``base`` (an earlier run's JSON with ours and random) with the Table 1 rows of ``extra`` added: each new row
     gets its paired difference and ratio to ours and to random from the base run's episodes, which started from
-    the same poses (same protocol and seed). ValueError where the runs cannot be merged."""
+    the same poses (same protocol and seed). ``extra`` may come from a run with other weights of ours if none of
+    its methods uses ours' checkpoint. ValueError where the runs cannot be merged."""
     for key in MERGE_PROTOCOL:
         if base["protocol"].get(key) != extra["protocol"].get(key):
             raise ValueError(f"cannot merge: protocol {key} is {base['protocol'].get(key)!r} in the base run and "
@@ -386,8 +387,10 @@ def merge_payloads(base: dict[str, Any], extra: dict[str, Any]) -> dict[str, Any
         raise ValueError("cannot merge: the runs used different presets")
     key = "checkpoint_weights_sha256"
     weights = (base["provenance"].get(key), extra["provenance"].get(key))
-    if None not in weights and weights[0] != weights[1]:
-        raise ValueError("cannot merge: the runs evaluated different weights of ours")
+    dependent = [m for m in extra["table1"] if m not in METHODS or METHODS[m].uses_checkpoint]
+    if None not in weights and weights[0] != weights[1] and dependent:
+        # Rows that do not use ours' checkpoint (ground-truth maps, learned baselines' own weights) stay valid.
+        raise ValueError(f"cannot merge: the runs evaluated different weights of ours, which {dependent} use")
     for needed in ("ours", "random"):
         if needed not in base["table1"]:
             raise ValueError(f"cannot merge: the base run has no {needed!r} rows to pair the new ones with")
