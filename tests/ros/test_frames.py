@@ -82,7 +82,8 @@ def test_odom_to_base_carries_the_planar_pose(pose: tuple[float, float, float]) 
 
 
 def test_sim_node_publishes_tf_each_frame_and_the_camera_mount_latched(ros: Harness) -> None:
-    args = [*TINY, "-p", "train.episode_steps:=3", "-p", "startup_delay_s:=0.0", "-r", f"__ns:={NS}"]
+    args = [*TINY, "-p", "train.episode_steps:=3", "-p", "startup_delay_s:=0.0", "-p", "wait_for_loop:=false",
+            "-r", f"__ns:={NS}"]  # fmt: skip
     sim = ros.add(SimNode(cli_args=["--ros-args", *args]))
     tf = ros.collect(TFMessage, topics.TF, qos.TF)
     images = ros.collect(Image, f"{NS}/camera/image_raw", qos.LOCKSTEP)

@@ -23,7 +23,8 @@ def twist(linear_x: float, linear_y: float, angular_z: float) -> Twist:
 
 
 def test_lockstep_episode(ros: Harness) -> None:
-    args = [*TINY, "-p", "train.episode_steps:=2", "-p", "startup_delay_s:=0.0", "-p", "seed:=4", "-r", f"__ns:={NS}"]
+    args = [*TINY, "-p", "train.episode_steps:=2", "-p", "startup_delay_s:=0.0", "-p", "wait_for_loop:=false",
+            "-p", "seed:=4", "-r", f"__ns:={NS}"]  # fmt: skip
     sim = ros.add(SimNode(cli_args=["--ros-args", *args]))
     images = ros.collect(Image, f"{NS}/camera/image_raw", qos.LOCKSTEP)
     depths = ros.collect(Image, f"{NS}/camera/depth", qos.LOCKSTEP)
@@ -85,3 +86,34 @@ def test_lockstep_episode(ros: Harness) -> None:
     assert feedback[3].episode_start and feedback[3].episode == 1 and feedback[3].step == 0
     assert ros.spin_until(lambda: len(statuses) == 2)
     assert statuses[-1].step == 2 and statuses[-1].episode == 0
+
+
+def test_first_frame_waits_for_the_whole_lockstep_loop(ros: Harness) -> None:
+    """A frame published before the nodes downstream have matched is lost (and the loop would stall until the
+    resend): with a command publisher and an image listener alone the sim still waits for the rest."""
+    from exploration_msgs.msg import MoveFeedback as Feedback
+
+    ns = "/loop_wait"
+    sim = ros.add(SimNode(cli_args=["--ros-args", *TINY, "-p", "startup_delay_s:=0.0", "-r", f"__ns:={ns}"]))
+    images = ros.collect(Image, f"{ns}/camera/image_raw", qos.LOCKSTEP)
+    ros.probe.create_publisher(Twist, f"{ns}/cmd_vel", qos.LOCKSTEP)
+    ros.collect(Odometry, f"{ns}/odom", qos.LOCKSTEP)
+    ros.collect(Feedback, f"{ns}/base/move_feedback", qos.LOCKSTEP)
+    ros.probe.create_publisher(Image, f"{ns}/floor_confidence", qos.LOCKSTEP)
+    ros.collect(Image, f"{ns}/floor_confidence", qos.LOCKSTEP)
+    ros.spin_for(1.0)
+    assert not images  # no crop topics yet: the mapper and policy are not there
+    for scale in (1, 3):
+        ros.probe.create_publisher(OccupancyGrid, f"{ns}/policy/crop_s{scale}", qos.LOCKSTEP)
+        ros.collect(OccupancyGrid, f"{ns}/policy/crop_s{scale}", qos.LOCKSTEP)
+    assert ros.spin_until(lambda: len(images) == 1), "the loop is complete but no first frame came"
+
+    # Until a /map answers it, the first frame is said again every startup_resend_s (2 s), with its stamp.
+    assert ros.spin_until(lambda: len(images) == 2, timeout_s=4.0), "the unanswered first frame was not re-sent"
+    assert images[1].header.stamp == images[0].header.stamp
+    map_pub = ros.probe.create_publisher(OccupancyGrid, f"{ns}/map", qos.LATCHED_MAP)
+    map_cfg = sim.preset.map
+    empty = np.zeros((map_cfg.size_cells, map_cfg.size_cells), bool)
+    map_pub.publish(convert.known_map_msg(empty, empty, map_cfg, images[1].header))
+    ros.spin_for(3.0)
+    assert len(images) == 2  # answered: from now on only resend_after_s (30 s) re-sends it

@@ -178,7 +178,7 @@ def test_an_entry_point_ignores_a_foreign_python_path_and_library_path(
     images = ros.collect(Image, "/foreign_shell/camera/image_raw", qos.LOCKSTEP)
     sim = subprocess.Popen(
         [str(entry_point(env, "sim_node", "sim_node", monkeypatch)), "--ros-args", "-r", "__ns:=/foreign_shell",
-         "-p", "startup_delay_s:=0.2"],
+         "-p", "startup_delay_s:=0.2", "-p", "wait_for_loop:=false"],
         env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
     )  # fmt: skip
     try:

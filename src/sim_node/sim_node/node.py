@@ -56,6 +56,19 @@ class SimNode(SimWorldNode):
         self.resend_after_s = declare_float(
             self, "resend_after_s", 30.0, "Publish the current frame again if nothing answers it this long."
         )
+        self.wait_for_loop = bool(declare(
+            self, "wait_for_loop", True,
+            "Before the first frame, also wait for the rest of the lock-step loop: a listener on odom and move "
+            "feedback, and both ends of floor_confidence and of every crop topic (false: a command publisher and "
+            "min_image_subscribers suffice, e.g. for a policy of your own).",
+        ))  # fmt: skip
+        self.startup_resend_s = declare_float(
+            self, "startup_resend_s", 2.0,
+            "With wait_for_loop: until the first /map comes back, publish the first frame again this often.",
+        )  # fmt: skip
+        self.map_heard = False  # a /map answered one of our frames: every link up to the mapper works
+        crop_topics = [topics.crop_topic(s) for s in self.preset.map.crop_scales]
+        self.loop_links = [self.resolve_topic_name(t) for t in (topics.FLOOR_CONFIDENCE, *crop_topics)]
         create_sensor_publishers(self)
         self.feedback_pub = self.create_publisher(MoveFeedback, topics.MOVE_FEEDBACK, qos.LOCKSTEP)
         self.cmd_sub = self.create_subscription(Twist, topics.CMD_VEL, self.on_cmd_vel, qos.LOCKSTEP)
@@ -88,11 +101,12 @@ class SimNode(SimWorldNode):
         """Publish the first frame once the graph is there (lock-step frames must not be lost)."""
         if self.started:
             return
-        if (
-            self.cmd_sub.get_publisher_count() == 0
-            or self.image_pub.get_subscription_count() < self.min_image_subscribers
-        ):
+        missing = self.missing_links()
+        if missing:
             self.ready_since_ns = None
+            self.get_logger().info(
+                f"waiting for {', '.join(missing)}", throttle_duration_sec=10.0, skip_first=True
+            )
             return
         now = self.get_clock().now().nanoseconds
         self.ready_since_ns = self.ready_since_ns or now
@@ -101,14 +115,44 @@ class SimNode(SimWorldNode):
             self.get_logger().info("graph is up; publishing the first frame")
             self.publish_episode_start()
 
+    def missing_links(self) -> list[str]:
+        """The links of the lock-step loop not there yet, as this node has discovered the graph. A first frame
+        published before the nodes downstream have matched each other is lost, and the loop would wait
+        ``resend_after_s`` for its resend: a node that starts late (the mapper loads no network and announces
+        nothing) is waited for."""
+        missing = []
+        if self.cmd_sub.get_publisher_count() == 0:
+            missing.append(f"a {topics.CMD_VEL} publisher")
+        if self.image_pub.get_subscription_count() < self.min_image_subscribers:
+            missing.append(f"{self.min_image_subscribers} {topics.IMAGE} subscriber(s)")
+        if not self.wait_for_loop:
+            return missing
+        for publisher in (self.odom_pub, self.feedback_pub):
+            if publisher.get_subscription_count() == 0:
+                missing.append(f"a {publisher.topic_name} subscriber")
+        for topic in self.loop_links:
+            if self.count_publishers(topic) == 0 or self.count_subscribers(topic) == 0:
+                missing.append(f"both ends of {topic}")
+        return missing
+
     def resend_if_stalled(self) -> None:
         """A frame lost while the graph was still connecting would stall lock-step forever: say it again.
-        Downstream nodes recognise the repeated stamp and answer it again without mapping it twice."""
-        if not self.started or self.finished or not self.last_frame or self.resend_after_s <= 0:
+        Downstream nodes recognise the repeated stamp and answer it again without mapping it twice.
+
+        A reader that matched its writer only after a message was written never gets it (volatile durability),
+        and at startup, with every process still loading, that happens even after the writers have seen their
+        readers. Until a /map has come back the first frame is re-sent every ``startup_resend_s``: that is safe,
+        because the mapper publishes /map before the crops the policy answers, so without a /map no command is
+        on its way that a re-sent frame would duplicate. After that, only a frame unanswered for
+        ``resend_after_s`` is re-sent."""
+        if not self.started or self.finished or not self.last_frame:
             return
-        if self.get_clock().now().nanoseconds - self.last_frame_ns < self.resend_after_s * 1e9:
+        limit_s = self.resend_after_s
+        if self.wait_for_loop and not self.map_heard and self.startup_resend_s > 0:
+            limit_s = min(limit_s, self.startup_resend_s) if limit_s > 0 else self.startup_resend_s
+        if limit_s <= 0 or self.get_clock().now().nanoseconds - self.last_frame_ns < limit_s * 1e9:
             return
-        self.get_logger().warning(f"no answer to the last frame for {self.resend_after_s:.1f} s; publishing it again")
+        self.get_logger().warning(f"no answer to the last frame for {limit_s:.1f} s; publishing it again")
         for publisher, msg in self.last_frame:
             publisher.publish(msg)
         self.last_frame_ns = self.get_clock().now().nanoseconds
@@ -211,6 +255,7 @@ class SimNode(SimWorldNode):
             self.get_logger().warning(f"/map: {error}; not scored")
             return  # the frame still waits for a good map
         del self.frames[stamp_ns]
+        self.map_heard = True
         free, _ = decode_bem(grid)
         score = frame.scorer.score(free, row0, col0)
         status = ExplorationStatus(header=msg.header, episode=frame.episode, step=frame.step)
