@@ -82,3 +82,17 @@ def test_maps_match_the_library_and_bad_input_is_dropped(ros: Harness) -> None:
     assert expected.bumped.any()  # the refused move was marked
     assert ros.spin_until(lambda: bool(paths) and len(paths[-1].poses) == len(frames))
     assert maps[-1].header.frame_id == "odom" and maps[-1].info.resolution == np.float32(0.05)
+
+
+def test_camera_info_is_checked_once_then_no_longer_taken(ros: Harness) -> None:
+    from sensor_msgs.msg import CameraInfo
+
+    mapper = ros.add(MapperNode(cli_args=["--ros-args", *TINY, "-r", "__ns:=/info_once"]))
+    info_pub = ros.probe.create_publisher(CameraInfo, "/info_once/camera/camera_info", qos.LOCKSTEP)
+    ros.wait_for_subscribers(info_pub)
+    wrong = convert.camera_info_msg(with_overrides(PRESET, {"camera.width": 64}).camera, convert.header(
+        convert.stamp_of_ns(1), "camera_optical_frame"))
+    info_pub.publish(wrong)  # a mismatch is reported (an error in the log), the configured camera stays in use
+    assert ros.spin_until(lambda: mapper.camera_checked)
+    assert ros.spin_until(lambda: info_pub.get_subscription_count() == 0), "camera_info still subscribed"
+    assert mapper.preset.camera.width == 32

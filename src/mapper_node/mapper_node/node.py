@@ -52,7 +52,9 @@ class MapperNode(Node):
         self.create_subscription(Image, topics.FLOOR_CONFIDENCE, self.on_confidence, qos.LOCKSTEP)
         self.create_subscription(Odometry, topics.ODOM, self.on_odom, qos.LOCKSTEP)
         self.create_subscription(MoveFeedback, topics.MOVE_FEEDBACK, self.on_feedback, qos.LOCKSTEP)
-        self.create_subscription(CameraInfo, topics.CAMERA_INFO, self.on_camera_info, qos.LOCKSTEP)
+        self.camera_info_sub = self.create_subscription(
+            CameraInfo, topics.CAMERA_INFO, self.on_camera_info, qos.LOCKSTEP
+        )
 
     # -- inputs: convert and validate, then hand to the synchroniser -------------------------------
     def on_confidence(self, msg: Image) -> None:
@@ -85,6 +87,8 @@ class MapperNode(Node):
         if self.camera_checked:
             return
         self.camera_checked = True
+        # Checked once: a driver publishes it with every frame, and taking it each time costs the lock-step loop.
+        self.destroy_subscription(self.camera_info_sub)
         expected = self.preset.camera.intrinsics().flatten()
         if (msg.width, msg.height) != (self.preset.camera.width, self.preset.camera.height) or not np.allclose(
             np.asarray(msg.k), expected, rtol=1e-4
