@@ -77,3 +77,11 @@ def test_a_merged_run_is_paired_with_the_base_runs_ours_and_random() -> None:
     frontier["provenance"]["checkpoint_weights_sha256"] = "v"
     with pytest.raises(ValueError, match="different weights of ours, which \\['frontier'\\] use"):
         merge_payloads(base, frontier)
+
+
+def test_the_budget_names_an_earlier_checkpoint_chosen_on_validation() -> None:
+    from semantic_exploration.evaluation.report import _budget
+
+    run = {"run_env_steps": 1117440, "run_wall_s": 1800.0}
+    assert _budget({**run, "env_steps": 1117440}) == "1117k steps, 30 min"
+    assert _budget({**run, "env_steps": 256000}) == "1117k steps, 30 min (256k chosen)"

@@ -116,8 +116,12 @@ def table1_compact_markdown(payload: dict[str, Any]) -> str:
 
 
 def _budget(record: dict[str, Any]) -> str:
-    """A training record as '640k steps, 16 min'."""
-    return f"{record['run_env_steps'] / 1000:.0f}k steps, {record['run_wall_s'] / 60:.0f} min"
+    """A training record as '640k steps, 16 min', with the checkpoint's own steps where validation chose an
+    earlier one than the run's last: '1117k steps, 30 min (256k chosen)'."""
+    budget = f"{record['run_env_steps'] / 1000:.0f}k steps, {record['run_wall_s'] / 60:.0f} min"
+    if record.get("env_steps", record["run_env_steps"]) < record["run_env_steps"]:
+        budget += f" ({record['env_steps'] / 1000:.0f}k chosen)"
+    return budget
 
 
 def ablation_markdown(payload: dict[str, Any]) -> str:
