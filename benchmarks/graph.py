@@ -452,6 +452,14 @@ def _median_run(runs: list[dict[str, float]]) -> dict[str, float]:
     return sorted(runs, key=lambda run: run["steps_per_s"])[len(runs) // 2]
 
 
+def cold_stage_bound(in_process_ms: float, stages: dict[str, dict[str, float]], ring_ms: float) -> float:
+    """The four-process ratio reachable if the graph added nothing but the empty ring's round trip and what each
+    stage loses by starting in a process that has just been idle (its in-process time after 5 ms of sleep,
+    against back-to-back): on this VM the same work runs markedly slower after a pause."""
+    cold = sum(stages["in_process_idle_5ms"].values()) - sum(stages["in_process_idle_0ms"].values())
+    return in_process_ms / (in_process_ms + max(cold, 0.0) + ring_ms)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--quick", action="store_true")
@@ -533,6 +541,7 @@ def main() -> None:
         "empty_ring": ring,
         # The graph's step is at least the in-process step plus the empty ring's round trip.
         "ratio_bound_from_empty_ring": in_process_ms / (in_process_ms + ring["ms_per_round_trip"]),
+        "ratio_bound_from_cold_stages": cold_stage_bound(in_process_ms, stages, ring["ms_per_round_trip"]),
     }
     RESULTS.parent.mkdir(parents=True, exist_ok=True)
     RESULTS.write_text(json.dumps(payload, indent=2) + "\n")

@@ -262,6 +262,11 @@ def _graph_figures(data: dict[str, Any]) -> list[str]:
         lines += ["", f"Four processes passing lite-sized messages round and doing nothing else: "
                       f"{ring['ms_per_round_trip']:.2f} ms per round trip, a bound of "
                       f"{data['ratio_bound_from_empty_ring']:.2f} on the four-process ratio."]  # fmt: skip
+    if "ratio_bound_from_cold_stages" in data:
+        cold, warm = (sum(data["stage_ms_median"][f"in_process_idle_{ms}ms"].values()) for ms in (5, 0))
+        lines += ["", f"Each in-process stage after 5 ms of idle (as every graph stage starts in a process that has "
+                      f"just waited): {cold:.1f} ms per step against {warm:.1f} back-to-back; with the ring, a bound "
+                      f"of {data['ratio_bound_from_cold_stages']:.2f} on the four-process ratio before any ROS work."]
     return lines
 
 
