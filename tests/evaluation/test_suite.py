@@ -163,3 +163,24 @@ def test_json_is_written_atomically(tmp_path: Path) -> None:
         evaluate.write_json_atomically({"a": Unserialisable()}, path)
     assert json.loads(path.read_text()) == {"a": 1}, "a failed write leaves the previous file"
     assert [p.name for p in tmp_path.iterdir()] == ["evaluation.json"]
+
+
+def test_the_shipped_model_scores_what_table_1_records(agent: torch.nn.Module) -> None:
+    """Round 0 of ours from rooms exactly as `explore-evaluate` runs it scores what the committed
+    benchmarks/results/evaluation.json records for those 25 starts: to the rounding of the JSON on a CPU with the
+    same vector unit as the one that made it, the mean within 15% on another (its float rounding can tip one
+    sampled action, and the episode goes elsewhere from there)."""
+    from semantic_exploration.hardware import capability
+
+    payload = json.loads((Path(__file__).parents[2] / "benchmarks/results/evaluation.json").read_text())
+    protocol, recorded = payload["protocol"], payload["table1"]["ours"]["room"]["per_episode"]
+    batch = protocol["batch"]
+    env = ExplorationVectorEnv(LITE, num_envs=batch, split=protocol["split"], start_kind="room",
+                               building_pool=protocol["buildings"])
+    episodes = run_method_episodes(agent, env, METHODS["ours"], protocol["seed"])
+    assert list(episodes.building_seed) == recorded["building_seed"][:batch]
+    scores, expected = episodes.score_m2[:, -1], np.asarray(recorded["score_m2"][:batch])
+    if capability()["aten_cpu_capability"] == payload["provenance"]["machine"]["aten_cpu_capability"]:
+        np.testing.assert_allclose(scores, expected, atol=0.01)
+    else:
+        assert abs(scores.mean() - expected.mean()) <= 0.15 * expected.mean()
