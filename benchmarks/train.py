@@ -38,10 +38,10 @@ from torch.profiler import ProfilerActivity, profile
 sys.path.insert(0, str(Path(__file__).parent))
 from machine import machine_info  # noqa: E402
 
+from semantic_exploration.cli import preset_with_overrides  # noqa: E402
 from semantic_exploration.hardware import capability, resolve_precision  # noqa: E402
 from semantic_exploration.training.a2c import Args, train  # noqa: E402
 from semantic_exploration.training.metrics import read_jsonl  # noqa: E402
-from semantic_exploration.training.pretrain_seg import preset_with_overrides  # noqa: E402
 
 RESULTS = Path(__file__).parent / "results" / "train.json"
 GOAL_STEPS_PER_S = 500.0

@@ -11,7 +11,7 @@ SRC = Path(__file__).resolve().parents[1] / "src"
 LIBRARY = SRC / "semantic_exploration" / "semantic_exploration"
 
 LAYERS = {
-    "config": 0, "hardware": 0, "actions": 0, "native": 0, "checkpoint": 0,
+    "config": 0, "cli": 0, "hardware": 0, "actions": 0, "native": 0, "checkpoint": 0,
     "networks": 1,
     "sim": 2, "mapping": 2, "perception": 2, "policy": 2,
     "base": 2,

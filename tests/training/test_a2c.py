@@ -9,9 +9,9 @@ import torch
 from semantic_exploration.agent import build_agent
 from semantic_exploration.baselines.learned import AGENT_BUILDERS, build_method_agent
 from semantic_exploration.checkpoint import CheckpointError, load_agent_part, load_checkpoint, save_checkpoint
+from semantic_exploration.cli import preset_with_overrides
 from semantic_exploration.training.a2c import Args, n_step_returns, train
 from semantic_exploration.training.metrics import read_jsonl
-from semantic_exploration.training.pretrain_seg import preset_with_overrides
 
 TINY = [
     "camera.width=32",

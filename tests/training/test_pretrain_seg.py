@@ -6,6 +6,7 @@ import torch
 
 from semantic_exploration.agent import ExplorationAgent
 from semantic_exploration.checkpoint import load_agent_part
+from semantic_exploration.cli import preset_with_overrides
 from semantic_exploration.perception import build_segmenter
 from semantic_exploration.sim.env import ExplorationVectorEnv
 from semantic_exploration.training.metrics import read_jsonl
@@ -13,7 +14,6 @@ from semantic_exploration.training.pretrain_seg import (
     PretrainArgs,
     RandomWalkFrames,
     median_frequency_weights,
-    preset_with_overrides,
     pretrain,
     segmentation_metrics,
     train_step,

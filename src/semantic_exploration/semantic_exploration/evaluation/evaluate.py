@@ -11,7 +11,6 @@ with odometry noise (no retraining). Writes one JSON (atomically), Markdown tabl
 from __future__ import annotations
 
 import argparse
-import contextlib
 import dataclasses
 import datetime
 import hashlib
@@ -33,6 +32,7 @@ import torch
 from semantic_exploration.agent import build_agent
 from semantic_exploration.baselines.learned import build_method_agent
 from semantic_exploration.checkpoint import CheckpointError, load_checkpoint, preset_fingerprint, resolve_checkpoint
+from semantic_exploration.cli import parse_override
 from semantic_exploration.config import Preset, get_preset, with_overrides
 from semantic_exploration.evaluation.methods import METHODS, get_method
 from semantic_exploration.evaluation.rollout import MethodEpisodes, run_method_episodes
@@ -539,13 +539,10 @@ def _json_default(value: Any) -> Any:
 
 
 def _parse_override(text: str) -> tuple[str, object]:
-    key, sep, value = text.partition("=")
-    if not sep or not key:
-        raise argparse.ArgumentTypeError(f"an override is section.field=value, not {text!r}")
-    parsed: object = value
-    with contextlib.suppress(json.JSONDecodeError):
-        parsed = json.loads(value)
-    return key, parsed
+    try:
+        return parse_override(text)
+    except ValueError as error:
+        raise argparse.ArgumentTypeError(str(error)) from None
 
 
 def _parse_baseline_checkpoint(text: str) -> tuple[str, str]:

@@ -67,6 +67,7 @@ from semantic_exploration.checkpoint import (
     preset_fingerprint,
     save_checkpoint,
 )
+from semantic_exploration.cli import parse_dataclass_args, preset_with_overrides
 from semantic_exploration.config import SECTIONS
 from semantic_exploration.evaluation.statistics import interval
 from semantic_exploration.hardware import resolve_precision
@@ -84,12 +85,7 @@ from semantic_exploration.training.distributed import (
     shutdown_distributed,
 )
 from semantic_exploration.training.metrics import JsonlLog, ProgressBar, SectionTimer, plot_curves, read_jsonl
-from semantic_exploration.training.pretrain_seg import (
-    PretrainArgs,
-    parse_dataclass_args,
-    preset_with_overrides,
-    pretrain,
-)
+from semantic_exploration.training.pretrain_seg import PretrainArgs, pretrain
 from semantic_exploration.training.rewards import RewardTerms, exploration_reward
 
 Obs = dict[str, torch.Tensor]

@@ -10,11 +10,9 @@ only the ``segmenter.*`` weights, for ``explore-train --init-from``.
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TypeVar
 
 import numpy as np
 import torch
@@ -23,40 +21,10 @@ from torch.nn.functional import cross_entropy
 
 from semantic_exploration.actions import NUM_ACTIONS
 from semantic_exploration.checkpoint import preset_fingerprint, save_checkpoint
-from semantic_exploration.config import Preset, field_docs, get_preset, with_overrides
+from semantic_exploration.cli import parse_dataclass_args, preset_with_overrides
 from semantic_exploration.perception import FLOOR_CLASS, build_segmenter, predicted_classes, rgb_to_input
 from semantic_exploration.sim.env import ExplorationVectorEnv
 from semantic_exploration.training.metrics import JsonlLog, ProgressBar
-
-ArgsT = TypeVar("ArgsT")
-
-
-def preset_with_overrides(name: str, overrides: list[str]) -> Preset:
-    """Preset ``name`` with ``section.field=value`` overrides (comma-separated values make a tuple)."""
-    parsed: dict[str, object] = {}
-    for item in overrides:
-        key, separator, value = item.partition("=")
-        if not separator:
-            raise ValueError(f"override {item!r} is not 'section.field=value'")
-        parsed[key.strip()] = value.split(",") if "," in value else value.strip()
-    return with_overrides(get_preset(name), parsed)
-
-
-def parse_dataclass_args(config: type[ArgsT], argv: list[str] | None, prog: str, description: str) -> ArgsT:
-    """An instance of the dataclass ``config`` from the command line: one option per field, its doc as help."""
-    docs = field_docs(config)
-    parser = argparse.ArgumentParser(prog=prog, description=description)
-    for spec in dataclasses.fields(config):  # type: ignore[arg-type]
-        option = "--" + spec.name.replace("_", "-")
-        default = spec.default_factory() if spec.default_factory is not dataclasses.MISSING else spec.default
-        if isinstance(default, bool):
-            parser.add_argument(option, action=argparse.BooleanOptionalAction, default=default, help=docs[spec.name])
-        elif isinstance(default, list):
-            parser.add_argument(option, nargs="*", default=default, help=docs[spec.name])
-        else:
-            parser.add_argument(option, type=type(default), default=default, help=docs[spec.name])
-    return config(**vars(parser.parse_args(argv)))
-
 
 KIND = "pretrain_seg"
 """``kind`` entry of the checkpoints written here."""
