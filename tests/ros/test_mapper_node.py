@@ -7,7 +7,7 @@ import torch
 from exploration_msgs.msg import MoveFeedback
 from nav_msgs.msg import OccupancyGrid, Odometry, Path
 from ros_harness import TINY, Harness
-from sensor_msgs.msg import Image
+from sensor_msgs.msg import CameraInfo, Image
 
 from mapper_node.node import MapperNode
 from semantic_exploration.actions import Action
@@ -85,8 +85,6 @@ def test_maps_match_the_library_and_bad_input_is_dropped(ros: Harness) -> None:
 
 
 def test_camera_info_is_checked_once_then_no_longer_taken(ros: Harness) -> None:
-    from sensor_msgs.msg import CameraInfo
-
     mapper = ros.add(MapperNode(cli_args=["--ros-args", *TINY, "-r", "__ns:=/info_once"]))
     info_pub = ros.probe.create_publisher(CameraInfo, "/info_once/camera/camera_info", qos.LOCKSTEP)
     ros.wait_for_subscribers(info_pub)

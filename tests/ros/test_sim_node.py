@@ -91,19 +91,17 @@ def test_lockstep_episode(ros: Harness) -> None:
 def test_first_frame_waits_for_the_whole_lockstep_loop(ros: Harness) -> None:
     """A frame published before the nodes downstream have matched is lost (and the loop would stall until the
     resend): with a command publisher and an image listener alone the sim still waits for the rest."""
-    from exploration_msgs.msg import MoveFeedback as Feedback
-
     ns = "/loop_wait"
     sim = ros.add(SimNode(cli_args=["--ros-args", *TINY, "-p", "startup_delay_s:=0.0", "-r", f"__ns:={ns}"]))
     images = ros.collect(Image, f"{ns}/camera/image_raw", qos.LOCKSTEP)
     ros.probe.create_publisher(Twist, f"{ns}/cmd_vel", qos.LOCKSTEP)
     ros.collect(Odometry, f"{ns}/odom", qos.LOCKSTEP)
-    ros.collect(Feedback, f"{ns}/base/move_feedback", qos.LOCKSTEP)
+    ros.collect(MoveFeedback, f"{ns}/base/move_feedback", qos.LOCKSTEP)
     ros.probe.create_publisher(Image, f"{ns}/floor_confidence", qos.LOCKSTEP)
     ros.collect(Image, f"{ns}/floor_confidence", qos.LOCKSTEP)
     ros.spin_for(1.0)
     assert not images  # no crop topics yet: the mapper and policy are not there
-    for scale in (1, 3):
+    for scale in sim.preset.map.crop_scales:
         ros.probe.create_publisher(OccupancyGrid, f"{ns}/policy/crop_s{scale}", qos.LOCKSTEP)
         ros.collect(OccupancyGrid, f"{ns}/policy/crop_s{scale}", qos.LOCKSTEP)
     assert ros.spin_until(lambda: len(images) == 1), "the loop is complete but no first frame came"

@@ -88,6 +88,7 @@ class MapperNode(Node):
             return
         self.camera_checked = True
         # Checked once: a driver publishes it with every frame, and taking it each time costs the lock-step loop.
+        # (camera_checked stays: in a composed graph the in-process delivery still calls this callback.)
         self.destroy_subscription(self.camera_info_sub)
         expected = self.preset.camera.intrinsics().flatten()
         if (msg.width, msg.height) != (self.preset.camera.width, self.preset.camera.height) or not np.allclose(
