@@ -1,4 +1,4 @@
-"""A2C: n-step returns, gradients into the segmenter, finite losses, exact resume, clear checkpoint errors."""
+"""A2C: n-step returns and GAE, gradients into the segmenter, finite losses, exact resume, clear checkpoint errors."""
 
 import math
 from pathlib import Path
@@ -10,7 +10,7 @@ from semantic_exploration.agent import build_agent
 from semantic_exploration.baselines.learned import AGENT_BUILDERS, build_method_agent
 from semantic_exploration.checkpoint import CheckpointError, load_agent_part, load_checkpoint, save_checkpoint
 from semantic_exploration.cli import preset_with_overrides
-from semantic_exploration.training.a2c import Args, n_step_returns, train
+from semantic_exploration.training.a2c import Args, gae_advantages, n_step_returns, train
 from semantic_exploration.training.metrics import read_jsonl
 
 TINY = [
@@ -51,6 +51,25 @@ def test_n_step_returns_by_hand() -> None:
     # Robot 0: R2 = 3 + 0.5 * 10 = 8; the episode ends after step 1, so R1 = 2; R0 = 1 + 0.5 * 2 = 2.
     # Robot 1: R2 = 1 + 0.5 * 4 = 3; R1 = 0 + 0.5 * 3 = 1.5; R0 = 0.75.
     assert torch.allclose(returns, torch.tensor([[2.0, 0.75], [2.0, 1.5], [8.0, 3.0]]))
+
+
+def test_gae_by_hand_and_lambda_one_is_the_n_step_advantage() -> None:
+    rewards = torch.tensor([[1.0, 0.0], [2.0, 0.0], [3.0, 1.0]])
+    values = torch.tensor([[0.5, 1.0], [1.0, 2.0], [4.0, 0.0]])
+    ended = torch.tensor([[False, False], [True, False], [False, False]])
+    bootstrap = torch.tensor([10.0, 4.0])
+    plain = n_step_returns(rewards, ended, bootstrap, gamma=0.5) - values
+    assert torch.equal(gae_advantages(rewards, values, ended, bootstrap, gamma=0.5, lam=1.0), plain)
+    # lam = 0: one-step TD errors. Robot 0, step 1 ends its episode: delta = 2 - 1 = 1.
+    td = gae_advantages(rewards, values, ended, bootstrap, gamma=0.5, lam=0.0)
+    assert torch.allclose(td, torch.tensor([[1.0 + 0.5 * 1.0 - 0.5, 0.5 * 2.0 - 1.0], [1.0, 0.0 - 2.0],
+                                            [3.0 + 5.0 - 4.0, 1.0 + 2.0]]))
+    # Any lam by hand, robot 1: A2 = 3, A1 = -2 + 0.5 * 0.5 * 3 = -1.25, A0 = 0 + 0.25 * -1.25 = -0.3125.
+    half = gae_advantages(rewards, values, ended, bootstrap, gamma=0.5, lam=0.5)
+    assert torch.allclose(half[:, 1], torch.tensor([-0.3125, -1.25, 3.0]))
+    # The general recursion at lam -> 1 agrees with the n-step advantage (not the exact branch).
+    assert torch.allclose(gae_advantages(rewards, values, ended, bootstrap, gamma=0.5, lam=0.999999), plain,
+                          atol=1e-4)
 
 
 def test_policy_loss_alone_trains_the_segmenter(tmp_path: Path) -> None:

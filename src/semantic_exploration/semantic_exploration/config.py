@@ -157,6 +157,8 @@ class TrainConfig:
     """Rollout length of the n-step return."""
     gamma: float = 0.99
     """Discount factor."""
+    gae_lambda: float = 1.0
+    """GAE's lambda for the advantages (1: the plain n-step advantage R_t - V(s_t) of A2C)."""
     learning_rate: float = 2e-5
     """Adam learning rate."""
     value_coef: float = 0.5
@@ -212,7 +214,7 @@ LITE = Preset(
     reward=RewardConfig(false_free_pixel=0.2),
     train=TrainConfig(
         num_envs=32, learning_rate=3e-4, entropy_coef=0.03, segmenter_policy_grad=0.1, precision="auto",
-        lr_final_fraction=0.1, entropy_final_fraction=0.33,
+        lr_final_fraction=0.1, entropy_final_fraction=0.33, gae_lambda=0.95,
     ),
 )
 

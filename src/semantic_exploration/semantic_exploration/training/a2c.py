@@ -15,7 +15,8 @@ One file, read top to bottom (in the spirit of cleanrl's ``ppo_atari.py``):
    frame as ``info['final_obs']``. That frame yields the reward of the last action; the episode is then
    treated as finished (**bootstrap value 0**: the horizon is fixed and part of the task), and the new
    episode's first frame is processed on empty maps to give the next action's crops.
-4. The update: n-step returns ``R_t = r_t + gamma R_{t+1}`` from ``V(s_n)``, advantage ``R_t - V(s_t)``,
+4. The update: n-step returns ``R_t = r_t + gamma R_{t+1}`` from ``V(s_n)``, advantage ``R_t - V(s_t)`` (or
+   its generalised form, GAE with ``train.gae_lambda`` < 1, the critic then fitting the lambda-return),
    ``loss = policy + value_coef * value - entropy_coef * entropy + seg_coef * cross-entropy`` (the
    segmentation loss on the simulator's super-class labels of every processed frame), gradients averaged
    over ranks, clipped to ``max_grad_norm``, one Adam step.
@@ -194,6 +195,27 @@ def n_step_returns(rewards: torch.Tensor, ended: torch.Tensor, bootstrap: torch.
         running = rewards[t] + gamma * running * (~ended[t]).to(rewards.dtype)
         returns[t] = running
     return returns
+
+
+def gae_advantages(
+    rewards: torch.Tensor, values: torch.Tensor, ended: torch.Tensor, bootstrap: torch.Tensor, gamma: float,
+    lam: float,
+) -> torch.Tensor:
+    """Generalised advantage estimates [T, N] (Schulman et al. 2016) from rewards and critic values [T, N], cut
+    where ``ended`` and bootstrapped from ``bootstrap`` [N]. ``lam = 1`` gives the n-step return minus V(s_t),
+    the plain A2C advantage; smaller ``lam`` trusts the critic more, trading bias for variance."""
+    if lam == 1.0:  # the exact n-step advantage, bit for bit as before GAE existed
+        return n_step_returns(rewards, ended, bootstrap, gamma) - values
+    advantages = torch.empty_like(rewards)
+    running = torch.zeros_like(bootstrap)
+    next_value = bootstrap
+    for t in reversed(range(rewards.shape[0])):
+        alive = (~ended[t]).to(rewards.dtype)
+        delta = rewards[t] + gamma * next_value * alive - values[t]
+        running = delta + gamma * lam * alive * running
+        advantages[t] = running
+        next_value = values[t]
+    return advantages
 
 
 ACTION_STREAM, RESET_STREAM = 0, 1
@@ -583,9 +605,10 @@ def _train(args: Args, context: DistContext, device: torch.device) -> dict[str, 
         with timer("loss"):
             with torch.no_grad():
                 bootstrap = agent.policy_step(crops, state, starts, stepper.bfloat16)[1]
-            returns = n_step_returns(torch.stack(rewards), torch.stack(ended), bootstrap, cfg.gamma)
             values_t = torch.stack(values)
-            advantages = returns - values_t.detach()
+            advantages = gae_advantages(torch.stack(rewards), values_t.detach(), torch.stack(ended), bootstrap,
+                                        cfg.gamma, cfg.gae_lambda)
+            returns = advantages + values_t.detach()  # the critic's target: the lambda-return
             policy_loss = -(advantages * torch.stack(log_probs)).mean()
             value_loss = mse_loss(values_t, returns)
             entropy = torch.stack(entropies).mean()
