@@ -68,8 +68,8 @@ def test_a_failed_write_keeps_the_old_file(tmp_path: Path) -> None:
 
 def test_a_field_added_after_the_checkpoint_passes_only_at_its_default(tmp_path: Path) -> None:
     stored = preset_fingerprint(LITE)
-    del stored["train"]["lr_final_fraction"]  # as written before the field existed
+    del stored["train"]["lr_final_fraction"]  # as written before the field existed: it behaved as 1.0
     loaded = {"preset": stored}
     check_preset(loaded, with_overrides(LITE, {"train.lr_final_fraction": 1.0}), "c.pt", ("train",))
-    with pytest.raises(CheckpointError, match=r"train.lr_final_fraction: checkpoint None, configured 0.5"):
+    with pytest.raises(CheckpointError, match=r"train.lr_final_fraction: checkpoint 1.0, configured 0.5"):
         check_preset(loaded, with_overrides(LITE, {"train.lr_final_fraction": 0.5}), "c.pt", ("train",))

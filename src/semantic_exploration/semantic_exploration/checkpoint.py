@@ -75,9 +75,8 @@ def check_preset(payload: dict[str, Any], preset: Preset, path: str | Path, sect
     for section in sections:
         stored_section = stored.get(section, {})
         for key, value in wanted[section].items():
-            if key not in stored_section and value == _field_default(section, key):
-                continue  # a field added after the checkpoint was written, at the value it behaved as
-            have = stored_section.get(key)
+            # A field added after the checkpoint was written: the checkpoint behaved as its default.
+            have = stored_section[key] if key in stored_section else _field_default(section, key)
             if isinstance(value, tuple):
                 have = tuple(have) if isinstance(have, (list, tuple)) else have
             if have != value:
