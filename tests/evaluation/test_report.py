@@ -79,6 +79,26 @@ def test_a_merged_run_is_paired_with_the_base_runs_ours_and_random() -> None:
         merge_payloads(base, frontier)
 
 
+def test_runs_whose_presets_differ_only_in_training_fields_merge() -> None:
+    import pytest
+
+    from semantic_exploration.config import LITE, with_overrides
+    from semantic_exploration.evaluation.evaluate import merge_payloads, preset_eval_digest
+
+    assert preset_eval_digest(with_overrides(LITE, {"train.gae_lambda": 1.0})) == preset_eval_digest(LITE)
+    assert preset_eval_digest(with_overrides(LITE, {"camera.width": 64})) != preset_eval_digest(LITE)
+    base, extra = _run({"ours": 30.0, "random": 10.0}), _run({"depth-lstm": 40.0})
+    extra["provenance"]["preset_sha256"] = "q"  # e.g. a learning-rate schedule changed since
+    with pytest.raises(ValueError, match="different presets"):  # without the evaluation digests: the whole preset
+        merge_payloads(base, extra)
+    for run in (base, extra):
+        run["provenance"]["preset_eval_sha256"] = "e"
+    assert "depth-lstm" in merge_payloads(base, extra)["table1"]
+    extra["provenance"]["preset_eval_sha256"] = "f"  # a camera, map or network field differs
+    with pytest.raises(ValueError, match="different presets"):
+        merge_payloads(base, extra)
+
+
 def test_the_budget_names_an_earlier_checkpoint_chosen_on_validation() -> None:
     from semantic_exploration.evaluation.report import _budget
 

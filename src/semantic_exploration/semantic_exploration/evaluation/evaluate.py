@@ -365,6 +365,12 @@ def summarise(
     }, _samples(results, args)
 
 
+def preset_eval_digest(preset: Preset) -> str:
+    """SHA-256 of the preset without its ``train`` section: what an evaluation's numbers depend on."""
+    sections = {key: value for key, value in preset_fingerprint(preset).items() if key != "train"}
+    return hashlib.sha256(json.dumps(sections, sort_keys=True, default=list).encode()).hexdigest()
+
+
 MERGE_PROTOCOL = ("split", "starts_per_kind", "buildings", "batch", "seed", "episode_steps")
 """Protocol fields two runs must share for their tables to be merged (then every method ran the same starts)."""
 
@@ -383,7 +389,9 @@ def merge_payloads(base: dict[str, Any], extra: dict[str, Any]) -> dict[str, Any
         if base["protocol"].get(key) != extra["protocol"].get(key):
             raise ValueError(f"cannot merge: protocol {key} is {base['protocol'].get(key)!r} in the base run and "
                              f"{extra['protocol'].get(key)!r} in this one")
-    if base["provenance"]["preset_sha256"] != extra["provenance"]["preset_sha256"]:
+    # Training hyper-parameters do not change an evaluation: where both runs hash the rest, that is compared.
+    key = "preset_eval_sha256" if all("preset_eval_sha256" in p["provenance"] for p in (base, extra)) else "preset_sha256"
+    if base["provenance"][key] != extra["provenance"][key]:
         raise ValueError("cannot merge: the runs used different presets")
     key = "checkpoint_weights_sha256"
     weights = (base["provenance"].get(key), extra["provenance"].get(key))
@@ -511,6 +519,7 @@ def provenance(
         },
         "preset": preset.name,
         "preset_sha256": hashlib.sha256(fingerprint.encode()).hexdigest(),
+        "preset_eval_sha256": preset_eval_digest(preset),
         "overrides": args.overrides,
         "command": " ".join([Path(sys.argv[0]).name, *sys.argv[1:]]),
         "machine": {**capability(), "hostname": platform.node()},
