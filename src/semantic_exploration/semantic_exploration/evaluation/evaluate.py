@@ -390,7 +390,8 @@ def merge_payloads(base: dict[str, Any], extra: dict[str, Any]) -> dict[str, Any
             raise ValueError(f"cannot merge: protocol {key} is {base['protocol'].get(key)!r} in the base run and "
                              f"{extra['protocol'].get(key)!r} in this one")
     # Training hyper-parameters do not change an evaluation: where both runs hash the rest, that is compared.
-    key = "preset_eval_sha256" if all("preset_eval_sha256" in p["provenance"] for p in (base, extra)) else "preset_sha256"
+    both_digest = all("preset_eval_sha256" in run["provenance"] for run in (base, extra))
+    key = "preset_eval_sha256" if both_digest else "preset_sha256"
     if base["provenance"][key] != extra["provenance"][key]:
         raise ValueError("cannot merge: the runs used different presets")
     key = "checkpoint_weights_sha256"
