@@ -226,9 +226,11 @@ def test_a_client_sees_the_launched_graphs_map_live(ros: Harness) -> None:
     with socket.socket() as probe_socket:  # a free port for this test's bridge
         probe_socket.bind(("127.0.0.1", 0))
         port = probe_socket.getsockname()[1]
+    # An episode of several seconds: the graph must still run when the client has found /map and subscribed (a
+    # 40-step episode sometimes ended first, and the launcher took the bridge down with the graph).
     launcher = subprocess.Popen(
         [str(Path(sys.executable).parent / "explore-launch"), "--foxglove", "--foxglove-port", str(port),
-         "--episodes", "1", "-p", "train.episode_steps:=40", "--timeout", "120"],
+         "--episodes", "1", "-p", "train.episode_steps:=300", "--timeout", "120"],
         stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
     )  # fmt: skip
     try:
