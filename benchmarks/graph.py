@@ -464,7 +464,8 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--quick", action="store_true")
     parser.add_argument(
-        "--conditions", default="", help="what else ran on the machine meanwhile (stored in the JSON as it is)"
+        "--conditions", default="not recorded",
+        help="what else ran on the machine meanwhile (stored in the JSON as it is)",
     )
     parser.add_argument(
         "--versions",
