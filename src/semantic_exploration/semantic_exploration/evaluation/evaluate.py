@@ -365,10 +365,15 @@ def summarise(
     }, _samples(results, args)
 
 
+def preset_digest(preset: Preset, without: tuple[str, ...] = ()) -> str:
+    """SHA-256 of the preset's fingerprint, leaving out the sections ``without``."""
+    sections = {key: value for key, value in preset_fingerprint(preset).items() if key not in without}
+    return hashlib.sha256(json.dumps(sections, sort_keys=True, default=list).encode()).hexdigest()
+
+
 def preset_eval_digest(preset: Preset) -> str:
     """SHA-256 of the preset without its ``train`` section: what an evaluation's numbers depend on."""
-    sections = {key: value for key, value in preset_fingerprint(preset).items() if key != "train"}
-    return hashlib.sha256(json.dumps(sections, sort_keys=True, default=list).encode()).hexdigest()
+    return preset_digest(preset, without=("train",))
 
 
 MERGE_PROTOCOL = ("split", "starts_per_kind", "buildings", "batch", "seed", "episode_steps")
@@ -503,7 +508,6 @@ def provenance(
 
     digest = hashlib.sha256(Path(checkpoint).read_bytes()).hexdigest() if checkpoint else None
     weights = weights_digest(checkpoint) if checkpoint else None
-    fingerprint = json.dumps(preset_fingerprint(preset), sort_keys=True, default=list)
     return {
         "git_commit": git("rev-parse", "HEAD"),
         "git_dirty": bool(git("status", "--porcelain", "--untracked-files=no")),
@@ -519,7 +523,7 @@ def provenance(
             for name, path in (baselines or {}).items()
         },
         "preset": preset.name,
-        "preset_sha256": hashlib.sha256(fingerprint.encode()).hexdigest(),
+        "preset_sha256": preset_digest(preset),
         "preset_eval_sha256": preset_eval_digest(preset),
         "overrides": args.overrides,
         "command": " ".join([Path(sys.argv[0]).name, *sys.argv[1:]]),
