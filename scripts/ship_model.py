@@ -60,8 +60,10 @@ def main(argv: list[str] | None = None) -> None:
                         help="validation metric to select by (auto: score_m2 where the run logged it)")
     parser.add_argument("--update", type=int, default=0,
                         help="ship this update's checkpoint (one chosen with explore-evaluate --split val) instead")
+    parser.add_argument("--checkpoint", type=Path, default=None,
+                        help="ship this file (e.g. an average of the run's checkpoints, average_checkpoints.py)")
     parser.add_argument("--selected-by", default="",
-                        help="with --update: how it was chosen, recorded in the model")
+                        help="with --update or --checkpoint: how it was chosen, recorded in the model")
     ns = parser.parse_args(argv)
     records = read_jsonl(ns.run_dir / "train.jsonl")
     validations = [r for r in records if r.get("kind") == "val"]
@@ -76,6 +78,8 @@ def main(argv: list[str] | None = None) -> None:
     if ns.update:
         best, selected_by = {"update": ns.update}, ns.selected_by or f"update {ns.update}, chosen by hand"
     checkpoint = ns.run_dir / f"checkpoint_{best['update']:07d}.pt"
+    if ns.checkpoint is not None:
+        checkpoint, selected_by = ns.checkpoint, ns.selected_by or f"{ns.checkpoint}, chosen by hand"
     try:
         payload = load_checkpoint(checkpoint)
     except CheckpointError as error:
@@ -94,6 +98,10 @@ def main(argv: list[str] | None = None) -> None:
         "selected_by": selected_by,
         "validation": {int(r["update"]): round(float(r[metric]), 2) for r in validations},
     }
+    if "averaged_from" in payload:
+        payload["training"]["averaged_updates"] = [int(entry["update"]) for entry in payload["averaged_from"]]
+    if "optimizer" not in payload:
+        payload["training"]["resumable"] = False
     out = MODELS / f"{ns.name}.pt"
     save_checkpoint(out, {k: v for k, v in payload.items() if k != "format"})
     if out.stat().st_size > MAX_BYTES:

@@ -8,6 +8,7 @@ from torch import nn
 
 from semantic_exploration.checkpoint import (
     CheckpointError,
+    average_checkpoints,
     check_preset,
     load_checkpoint,
     load_module_weights,
@@ -73,3 +74,36 @@ def test_a_field_added_after_the_checkpoint_passes_only_at_its_default(tmp_path:
     check_preset(loaded, with_overrides(LITE, {"train.lr_final_fraction": 1.0}), "c.pt", ("train",))
     with pytest.raises(CheckpointError, match=r"train.lr_final_fraction: checkpoint 1.0, configured 0.5"):
         check_preset(loaded, with_overrides(LITE, {"train.lr_final_fraction": 0.5}), "c.pt", ("train",))
+
+
+def test_average_of_checkpoints(tmp_path: Path) -> None:
+    modules = [nn.Sequential(nn.Linear(3, 2), nn.BatchNorm1d(2)) for _ in range(3)]
+    paths = []
+    for update, module in enumerate(modules, start=1):
+        module[1].num_batches_tracked.fill_(10 * update)
+        paths.append(tmp_path / f"c{update}.pt")
+        save_checkpoint(paths[-1], {**payload(module), "method": "ours", "update": update, "step": 100 * update,
+                                    "optimizer": {"state": {}}, "rng": {}})
+    averaged = average_checkpoints(paths)
+    weight = torch.stack([m[0].weight.detach() for m in modules]).mean(dim=0)
+    assert torch.allclose(averaged["model"]["policy.0.weight"], weight)
+    assert averaged["model"]["policy.1.num_batches_tracked"].item() == 30  # integers: the last checkpoint's
+    assert (averaged["update"], averaged["step"]) == (3, 300)
+    assert [entry["update"] for entry in averaged["averaged_from"]] == [1, 2, 3]
+    assert "optimizer" not in averaged and "rng" not in averaged  # not resumable, and says so on --resume
+    save_checkpoint(tmp_path / "avg.pt", averaged)
+    other = nn.Sequential(nn.Linear(3, 2), nn.BatchNorm1d(2))
+    load_module_weights(other, load_checkpoint(tmp_path / "avg.pt"), "policy", tmp_path / "avg.pt")
+    assert torch.allclose(other[0].weight, weight)
+
+
+def test_average_refuses_checkpoints_that_do_not_match(tmp_path: Path) -> None:
+    save_checkpoint(tmp_path / "a.pt", {**payload(nn.Linear(3, 2)), "method": "ours"})
+    save_checkpoint(tmp_path / "b.pt", {**payload(nn.Linear(4, 2)), "method": "ours"})
+    save_checkpoint(tmp_path / "c.pt", {**payload(nn.Linear(3, 2)), "method": "rgb-lstm"})
+    with pytest.raises(CheckpointError, match="other weights"):
+        average_checkpoints([tmp_path / "a.pt", tmp_path / "b.pt"])
+    with pytest.raises(CheckpointError, match="another method"):
+        average_checkpoints([tmp_path / "a.pt", tmp_path / "c.pt"])
+    with pytest.raises(CheckpointError, match="no checkpoints"):
+        average_checkpoints([])

@@ -101,6 +101,43 @@ def load_module_weights(module: nn.Module, payload: dict[str, Any], prefix: str,
         raise CheckpointError(f"checkpoint {path} does not match the {prefix} network: " + "; ".join(problems))
 
 
+def average_checkpoints(paths: list[str | Path]) -> dict[str, Any]:
+    """The uniform average of the model weights of several checkpoints of one run (Polyak / SWA-style
+    averaging: late checkpoints of an A2C run swing by several m^2 on validation, their mean swings less).
+
+    Floating-point tensors are averaged; integer ones (BatchNorm's ``num_batches_tracked``) come from the last
+    checkpoint, as do the preset, method, step and update. The optimizer and RNG states are dropped, so the
+    result evaluates and ships like any checkpoint but cannot be resumed (``--resume`` says so). CheckpointError
+    if the checkpoints differ in method, preset or weight names and shapes."""
+    if not paths:
+        raise CheckpointError("no checkpoints to average")
+    payloads = [load_checkpoint(path) for path in paths]
+    last, last_path = payloads[-1], paths[-1]
+    for path, payload in zip(paths, payloads, strict=True):
+        for key in ("method", "preset"):
+            if payload.get(key) != last.get(key):
+                raise CheckpointError(f"checkpoint {path} has another {key} than {last_path}: cannot average them")
+        model = payload.get("model")
+        if not isinstance(model, dict) or {k: tuple(v.shape) for k, v in model.items()} != {
+            k: tuple(v.shape) for k, v in last["model"].items()
+        }:
+            raise CheckpointError(f"checkpoint {path} has other weights than {last_path}: cannot average them")
+    averaged = {}
+    for key, value in last["model"].items():
+        if value.is_floating_point():
+            stacked = torch.stack([payload["model"][key].double() for payload in payloads])
+            averaged[key] = stacked.mean(dim=0).to(value.dtype)
+        else:
+            averaged[key] = value.clone()
+    result = {k: v for k, v in last.items() if k not in ("format", "optimizer", "rng", "model")}
+    result["model"] = averaged
+    result["averaged_from"] = [
+        {"path": str(path), "update": int(payload.get("update", -1)), "step": int(payload.get("step", -1))}
+        for path, payload in zip(paths, payloads, strict=True)
+    ]
+    return result
+
+
 NETWORK_SECTIONS = ("camera", "map", "network")
 """Preset sections a network's weights depend on; checked on every load."""
 
