@@ -113,14 +113,17 @@ def average_checkpoints(paths: list[str | Path]) -> dict[str, Any]:
         raise CheckpointError("no checkpoints to average")
     payloads = [load_checkpoint(path) for path in paths]
     last, last_path = payloads[-1], paths[-1]
+
+    def shapes(payload: dict[str, Any]) -> dict[str, tuple[int, ...]] | None:
+        model = payload.get("model")
+        return {k: tuple(v.shape) for k, v in model.items()} if isinstance(model, dict) else None
+
+    last_shapes = shapes(last)
     for path, payload in zip(paths, payloads, strict=True):
         for key in ("method", "preset"):
             if payload.get(key) != last.get(key):
                 raise CheckpointError(f"checkpoint {path} has another {key} than {last_path}: cannot average them")
-        model = payload.get("model")
-        if not isinstance(model, dict) or {k: tuple(v.shape) for k, v in model.items()} != {
-            k: tuple(v.shape) for k, v in last["model"].items()
-        }:
+        if last_shapes is None or shapes(payload) != last_shapes:
             raise CheckpointError(f"checkpoint {path} has other weights than {last_path}: cannot average them")
     averaged = {}
     for key, value in last["model"].items():
