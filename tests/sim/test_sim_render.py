@@ -9,7 +9,7 @@ import torch
 from semantic_exploration.config import CameraConfig
 from semantic_exploration.sim.building import generate_building, rectangular_room, split_seed
 from semantic_exploration.sim.classes import FineClass
-from semantic_exploration.sim.render import Renderer
+from semantic_exploration.sim.render import Renderer, _combinations
 
 CAMERA = CameraConfig(width=65, height=65, pixel_noise_std=0.0)
 
@@ -128,3 +128,17 @@ def test_pitched_camera_renders_per_pixel():
     out, per_pixel = renderer.render(index, poses), renderer.render_per_pixel(index, poses)
     assert torch.equal(out.labels, per_pixel.labels) and torch.equal(out.depth, per_pixel.depth)
     assert (out.labels[0, -1] == FineClass.FLOOR).all()
+
+
+@pytest.mark.parametrize("chunk", [1, 7, 1 << 22])
+def test_chunked_combinations_equal_numpy_unique(chunk):
+    rng = np.random.default_rng(3)
+    parts = tuple((rng.integers(0, 4, 1000).astype(np.uint8), shift) for shift in (40, 32, 16, 8, 0))
+    code = np.zeros(1000, np.int64)
+    for part, shift in parts:
+        code |= part.astype(np.int64) << shift
+    expected_combos, expected_inverse = np.unique(code, return_inverse=True)
+    combos, inverse = _combinations(parts, chunk=chunk)
+    assert inverse.dtype == np.int32
+    np.testing.assert_array_equal(combos, expected_combos)
+    np.testing.assert_array_equal(inverse, expected_inverse)

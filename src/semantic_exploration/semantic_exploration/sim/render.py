@@ -232,6 +232,25 @@ def _crossings_until(family: torch.Tensor, begin: torch.Tensor, end: float) -> t
     return stop, offsets
 
 
+def _combinations(parts: tuple[tuple[np.ndarray, int], ...], chunk: int = 1 << 22) -> tuple[np.ndarray, np.ndarray]:
+    """``np.unique(code, return_inverse=True)`` of ``code = OR of part << shift`` over equal-length uint8
+    ``parts``, with an int32 inverse, computed in chunks: whole int64 codes of a large pool take gigabytes."""
+    size = len(parts[0][0])
+
+    def code_of(lo: int) -> np.ndarray:
+        code = np.zeros(min(chunk, size - lo), np.int64)
+        for part, shift in parts:
+            code |= part[lo : lo + chunk].astype(np.int64) << shift
+        return code
+
+    starts = range(0, size, chunk)
+    combos = np.unique(np.concatenate([np.unique(code_of(lo)) for lo in starts]))
+    inverse = np.empty(size, np.int32)
+    for lo in starts:
+        inverse[lo : lo + chunk] = np.searchsorted(combos, code_of(lo))
+    return combos, inverse
+
+
 class Renderer:
     """Renders RGB, fine labels and depth of robots in any of ``buildings``, batched."""
 
@@ -374,11 +393,12 @@ class Renderer:
         followed by two virtual cells per building (ceiling, far floor), and the per-pixel lookup tables."""
         count = len(buildings)
         hc = self.camera.mount_height_m
+        # Per-cell codes stay uint8 until they are combined: with int64 stacks a pool of 64 buildings took 4.8 GB.
         height = np.full((count, self.rows, self.cols), _PADDING_HEIGHT_M, np.float32)
-        fine = np.full((count, self.rows, self.cols), FineClass.WALL, np.int64)
-        material = np.zeros((count, self.rows, self.cols), np.int64)
-        inset_class = np.zeros((count, self.rows, self.cols), np.int64)
-        inset_material = np.zeros((count, self.rows, self.cols), np.int64)
+        fine = np.full((count, self.rows, self.cols), FineClass.WALL, np.uint8)
+        material = np.zeros((count, self.rows, self.cols), np.uint8)
+        inset_class = np.zeros((count, self.rows, self.cols), np.uint8)
+        inset_material = np.zeros((count, self.rows, self.cols), np.uint8)
         for i, b in enumerate(buildings):
             r, c = b.shape
             height[i, :r, :c] = b.height_m
@@ -412,15 +432,16 @@ class Renderer:
         material = with_virtual(material, ceiling_material, floor_material)
         inset_class = with_virtual(inset_class, 0, 0)
         inset_material = with_virtual(inset_material, 0, 0)
-        is_ceiling = with_virtual(np.zeros_like(fine[: -2 * count]), 1, 0)
+        is_ceiling = with_virtual(np.zeros(count * self.rows * self.cols, np.uint8), 1, 0)
         top = height.reshape(-1)
         plane = np.where(top < hc, hc - top, 0.0).astype(np.float32)
         plane = with_virtual(plane, hc - ceiling, hc)
         light = with_virtual(light, gains, gains)
         # Appearance combinations of cells; a pixel's state is (combination, x-face, face, in inset band).
-        code = (is_ceiling << 40) | (fine << 32) | (inset_material << 16) | (inset_class << 8) | material
-        combos, combo = np.unique(code, return_inverse=True)
-        hid_combo = combo.reshape(-1, 1) * 2 + np.arange(2)
+        parts = ((is_ceiling, 40), (fine, 32), (inset_material, 16), (inset_class, 8), (material, 0))
+        combos, combo = _combinations(parts)
+        hid_combo = combo.reshape(-1, 1) * 2 + np.arange(2, dtype=np.int32)
+        del combo
         c_material, c_inset_class = combos & 0xFF, (combos >> 8) & 0xFF
         c_inset_material, c_fine, c_ceiling = (combos >> 16) & 0xFF, (combos >> 32) & 0xFF, combos >> 40
         state = np.arange(len(combos) * 8)
@@ -438,7 +459,7 @@ class Renderer:
         self.ceiling = torch.from_numpy(ceiling).to(dev)
         self.plane = torch.from_numpy(plane).to(dev)
         self.light = torch.from_numpy(light.astype(np.float32)).to(dev)
-        self.hid_state = torch.from_numpy((hid_combo.reshape(-1) * 4).astype(np.int32)).to(dev)
+        self.hid_state = torch.from_numpy(hid_combo.reshape(-1) * 4).to(dev)
         self.band_lo = torch.from_numpy(band_lo[c_inset_class[s_combo]]).to(dev)
         self.band_hi = torch.from_numpy(band_hi[c_inset_class[s_combo]]).to(dev)
         self.state_label = torch.from_numpy(np.where(band, c_inset_class[s_combo], c_fine[s_combo]).astype(np.uint8))
