@@ -139,7 +139,11 @@ def test_ros2_run_entry_points_run_the_graph_from_a_shell_with_only_the_file_sou
 ) -> None:
     env = sourced(clean_environment())
     statuses = ros.collect(ExplorationStatus, "/exploration/status", qos.LOCKSTEP)
-    args = ["--ros-args", "-p", "train.episode_steps:=3", "-p", "episodes:=1", "-p", "startup_delay_s:=0.5"]
+    # The sim starts only once this test listens to its camera too, so the 3-step episode is not over before this
+    # process has matched the graph's publishers (with a fixed delay alone it was, about once in three runs).
+    ros.collect(Image, "/camera/image_raw", qos.LOCKSTEP)
+    args = ["--ros-args", "-p", "train.episode_steps:=3", "-p", "episodes:=1", "-p", "startup_delay_s:=1.0",
+            "-p", "min_image_subscribers:=2"]
     processes = {
         node: subprocess.Popen(
             [str(entry_point(env, node, node, monkeypatch)), *args],
