@@ -232,6 +232,10 @@ def _crossings_until(family: torch.Tensor, begin: torch.Tensor, end: float) -> t
     return stop, offsets
 
 
+_CELL_CODE_SHIFTS = {"is_ceiling": 40, "fine": 32, "inset_material": 16, "inset_class": 8, "material": 0}
+"""Bit offset of each uint8 per-cell field in a cell's appearance code (packed and unpacked with this one table)."""
+
+
 def _combinations(parts: tuple[tuple[np.ndarray, int], ...], chunk: int = 1 << 22) -> tuple[np.ndarray, np.ndarray]:
     """``np.unique(code, return_inverse=True)`` of ``code = OR of part << shift`` over equal-length uint8
     ``parts``, with an int32 inverse, computed in chunks: whole int64 codes of a large pool take gigabytes."""
@@ -438,12 +442,14 @@ class Renderer:
         plane = with_virtual(plane, hc - ceiling, hc)
         light = with_virtual(light, gains, gains)
         # Appearance combinations of cells; a pixel's state is (combination, x-face, face, in inset band).
-        parts = ((is_ceiling, 40), (fine, 32), (inset_material, 16), (inset_class, 8), (material, 0))
-        combos, combo = _combinations(parts)
+        fields = {"is_ceiling": is_ceiling, "fine": fine, "inset_material": inset_material,
+                  "inset_class": inset_class, "material": material}  # fmt: skip
+        combos, combo = _combinations(tuple((fields[name], shift) for name, shift in _CELL_CODE_SHIFTS.items()))
         hid_combo = combo.reshape(-1, 1) * 2 + np.arange(2, dtype=np.int32)
         del combo
-        c_material, c_inset_class = combos & 0xFF, (combos >> 8) & 0xFF
-        c_inset_material, c_fine, c_ceiling = (combos >> 16) & 0xFF, (combos >> 32) & 0xFF, combos >> 40
+        unpacked = {name: (combos >> shift) & 0xFF for name, shift in _CELL_CODE_SHIFTS.items()}
+        c_material, c_inset_class = unpacked["material"], unpacked["inset_class"]
+        c_inset_material, c_fine, c_ceiling = unpacked["inset_material"], unpacked["fine"], unpacked["is_ceiling"]
         state = np.arange(len(combos) * 8)
         s_combo, s_x, s_face, s_band = state >> 3, (state >> 2) & 1, (state >> 1) & 1, state & 1
         band = s_band.astype(bool)
