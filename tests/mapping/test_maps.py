@@ -97,6 +97,28 @@ def test_evidence_accumulates_and_bem_thresholds_strictly() -> None:
     assert torch.equal(newly_free, (final.bem & ~again.bem).sum(dim=(1, 2)))
 
 
+def test_non_floor_evidence_sets_seen_non_floor_apart_from_unseen_cells() -> None:
+    projector = FloorProjector(CAMERA, MAP)
+    pose = torch.tensor([[0.0, 0.0, 0.0]])
+    confidence = torch.zeros((1, CAMERA.height, CAMERA.width))
+    confidence[:, :, : CAMERA.width // 2] = 1.0  # floor on the image's left half, a wall on its right
+    frame = projector.project(confidence, pose)
+    signed_map = dataclasses.replace(MAP, non_floor_evidence=0.5)
+    paper, _ = step(init_maps(1, MAP), frame, pose)
+    signed, _ = step(init_maps(1, signed_map), frame, pose, map_cfg=signed_map)
+    window = frame.confidence.shape[-1]
+    r0, c0 = int(frame.row0[0]), int(frame.col0[0])
+    cells = signed.aem[0, r0 : r0 + window, c0 : c0 + window]
+    seen_floor = frame.observed[0] & (frame.confidence[0] == 1.0)
+    seen_wall = frame.observed[0] & (frame.confidence[0] == 0.0)
+    assert seen_floor.any() and seen_wall.any()
+    assert torch.equal(cells[seen_floor], torch.ones(int(seen_floor.sum())))
+    assert torch.equal(cells[seen_wall], torch.full((int(seen_wall.sum()),), -0.5))
+    assert float(signed.aem[0].abs().sum() - cells.abs().sum()) == 0.0  # unseen cells stay 0
+    assert bool((paper.aem[0, r0 : r0 + window, c0 : c0 + window][seen_wall] == 0).all())
+    assert torch.equal(signed.bem, paper.bem)  # the BEM thresholds the confidence either way
+
+
 def test_visit_bonus_lands_under_the_footprint_when_moved() -> None:
     pose = torch.tensor([[0.4, 0.0, 0.0], [0.4, -0.8, 1.0], [0.11, 0.07, 0.0]])
     state, _ = step(init_maps(3, MAP), unobserved_frame(3), pose, moved=flags(True, False, True))
@@ -191,8 +213,9 @@ def test_mapped_crops_follow_lattice_turns_exactly() -> None:
     assert float(before[0, 0, 16, 16]) >= MAP.visit_bonus  # the robot's own cell carries its visit bonus
 
 
+@pytest.mark.parametrize("non_floor_evidence", [0.0, 0.3])  # 0.3: not exact in float32
 @pytest.mark.parametrize("use_kernel", [True, False])
-def test_in_place_update_gives_the_out_of_place_maps(use_kernel: bool, monkeypatch) -> None:
+def test_in_place_update_gives_the_out_of_place_maps(use_kernel: bool, non_floor_evidence: float, monkeypatch) -> None:
     if use_kernel and native.load() is None:
         pytest.skip("no C compiler: the kernels cannot be built")
     calls = []
@@ -201,6 +224,7 @@ def test_in_place_update_gives_the_out_of_place_maps(use_kernel: bool, monkeypat
     projector = FloorProjector(CAMERA, MAP)
     generator = torch.Generator().manual_seed(11)
     batch = 5
+    map_cfg = dataclasses.replace(MAP, non_floor_evidence=non_floor_evidence)
     copy, shared = init_maps(batch, MAP), init_maps(batch, MAP)
     for t in range(6):
         # Robots wander, one towards the map's edge so its window reaches past it.
@@ -210,7 +234,7 @@ def test_in_place_update_gives_the_out_of_place_maps(use_kernel: bool, monkeypat
         moved = torch.rand(batch, generator=generator) < 0.5
         collided = ~moved & (torch.rand(batch, generator=generator) < 0.7)
         attempted = pose + torch.tensor([0.4, 0.0, 0.0])
-        args = (frame, pose, moved, collided, attempted, ROBOT, MAP)
+        args = (frame, pose, moved, collided, attempted, ROBOT, map_cfg)
         copy, newly_copy = update_maps(copy, *args)
         shared, newly_shared = update_maps(shared, *args, in_place=True, use_kernel=use_kernel)
         assert torch.equal(newly_copy, newly_shared)

@@ -96,6 +96,10 @@ class MapConfig:
     """Map cells per crop cell, one crop per scale (odd, so each crop cell is centred on a map cell)."""
     free_threshold: float = 0.8
     """BEM marks a cell free when the projected floor confidence exceeds this."""
+    non_floor_evidence: float = 0.0
+    """Subtracted from an observed cell's AEM evidence per unit of non-floor confidence: M = c - w (1 - c).
+    0 is the paper's AEM, where cells seen as not floor stay 0 like unseen ones; w > 0 makes them negative, so
+    the policy can tell a wall (looked at, not floor) from a frontier (never looked at)."""
     visit_bonus: float = 20.0
     """Added to the AEM cells under the robot at each new position."""
     bump_penalty: float = 20.0

@@ -5,7 +5,8 @@ frame. Here the maps are stored allocentric in the odom frame (layout in :mod:`.
 plain sum ``A_t = A_{t-1} + M_t`` and T_t is applied when cropping (:mod:`.crops`), which is exact for
 grid-aligned motion and never resamples the stored evidence.
 
-Per step, with M_t the projected floor confidence on the observed cells (0 elsewhere):
+Per step, with M_t the projected floor confidence c on the observed cells (0 elsewhere), or c - w (1 - c) where
+``map_cfg.non_floor_evidence`` w > 0 (cells seen as not floor then go negative, unseen ones stay 0):
 
 * ``A_t = A_{t-1} + M_t``, plus ``visit_bonus`` on the cells under the robot's footprint disk at each new
   position and minus ``bump_penalty`` on the cells of a refused move's target footprint that the robot did
@@ -45,6 +46,8 @@ class _MapUpdate(ctypes.Structure):
         ("size", ctypes.c_int64),
         ("window", ctypes.c_int64),
         ("free_threshold", ctypes.c_float),
+        ("evidence_gain", ctypes.c_float),
+        ("evidence_offset", ctypes.c_float),
         ("aem", ctypes.POINTER(ctypes.c_float)),
         ("bem", ctypes.POINTER(ctypes.c_uint8)),
         ("confidence", ctypes.POINTER(ctypes.c_float)),
@@ -148,6 +151,16 @@ def _footprint_cells(xy: torch.Tensor, radius_m: float, map_cfg: MapConfig) -> t
     return cells, _within(cells, xy, radius_m, map_cfg)
 
 
+def floor_evidence(confidence: torch.Tensor, map_cfg: MapConfig) -> torch.Tensor:
+    """M_t of an observed cell of floor confidence c: c * (1 + w) - w with w = ``map_cfg.non_floor_evidence``
+    (c itself, the paper's, where w = 0), in float32 as the C kernel computes it."""
+    w = map_cfg.non_floor_evidence
+    if w == 0.0:
+        return confidence
+    gain, offset = float(np.float32(1.0 + w)), float(np.float32(w))  # the kernel's float32 constants
+    return confidence * gain - offset
+
+
 def update_maps(
     state: MapState,
     frame: ProjectedFrame,
@@ -189,7 +202,7 @@ def update_maps(
     seen = _window_cells(frame.row0.to(device), frame.col0.to(device), window, window, size)
     confidence = frame.confidence.reshape(batch, -1)
     valid = seen.in_map & frame.observed.reshape(batch, -1)
-    evidence = confidence * valid
+    evidence = floor_evidence(confidence, map_cfg) * valid
     # Out of place for the frame (autograd may hold the old map); the footprint stencils then go into the
     # fresh copy in place, which saves concatenating them with the big window.
     flat_aem = state.aem.reshape(-1)
@@ -252,6 +265,8 @@ def _update_window_native(
         size=map_cfg.size_cells,
         window=confidence.shape[-1],
         free_threshold=np.float32(map_cfg.free_threshold),
+        evidence_gain=np.float32(1.0 + map_cfg.non_floor_evidence),
+        evidence_offset=np.float32(map_cfg.non_floor_evidence),
         aem=native.pointer(state.aem, ctypes.c_float),
         bem=native.pointer(state.bem, u8),
         confidence=native.pointer(confidence, ctypes.c_float),
@@ -281,8 +296,9 @@ def _update_window_by_slices(state: MapState, frame: ProjectedFrame, map_cfg: Ma
     size = map_cfg.size_cells
     window = frame.confidence.shape[-1]
     valid = frame.inside(size)
-    evidence = frame.confidence.detach() * valid
-    free_now = valid & (evidence > map_cfg.free_threshold)
+    confidence = frame.confidence.detach()
+    evidence = floor_evidence(confidence, map_cfg) * valid
+    free_now = valid & (confidence > map_cfg.free_threshold)
     newly_free = torch.zeros(len(evidence), dtype=torch.int64, device=evidence.device)
     for robot, (row0, col0) in enumerate(zip(frame.row0.tolist(), frame.col0.tolist(), strict=True)):
         rows = slice(max(row0, 0), min(row0 + window, size))

@@ -2,8 +2,8 @@
  * the projected window's confidence is added to the AEM on the observed cells inside the map, those above the
  * free threshold turn free in the BEM, and the cells that turned free are counted.
  *
- * Same bits as the torch path: it adds confidence * 1 where the torch path adds confidence * valid, and skips
- * the +0 it adds elsewhere (the AEM never holds -0). Built with the other kernels by native.py.
+ * Same bits as the torch path: it adds (confidence * gain - offset) * 1 where the torch path multiplies that
+ * by valid, and skips the +0 it adds elsewhere (the AEM never holds -0; no FMA contraction, -ffp-contract=off). Built with the other kernels by native.py.
  */
 #include <stdint.h>
 
@@ -12,6 +12,7 @@
 typedef struct {
     int64_t size, window;       /* maps [B, S, S], window [B, K, K] */
     float free_threshold;
+    float evidence_gain, evidence_offset; /* AEM evidence of confidence c: c * gain - offset */
     float *aem;                 /* [B, S, S] in/out */
     uint8_t *bem;               /* [B, S, S] in/out (bool) */
     const float *confidence;    /* [B, K, K] */
@@ -26,6 +27,8 @@ const KernelField *kernel_layout_MapUpdate(void) {
         KERNEL_FIELD(MapUpdate, size),
         KERNEL_FIELD(MapUpdate, window),
         KERNEL_FIELD(MapUpdate, free_threshold),
+        KERNEL_FIELD(MapUpdate, evidence_gain),
+        KERNEL_FIELD(MapUpdate, evidence_offset),
         KERNEL_FIELD(MapUpdate, aem),
         KERNEL_FIELD(MapUpdate, bem),
         KERNEL_FIELD(MapUpdate, confidence),
@@ -53,7 +56,7 @@ void update_window(const MapUpdate *u, int64_t begin, int64_t end) {
             uint8_t *bem = u->bem + (b * s + row0 + i) * s + col0;
             for (int64_t j = j_lo; j < j_hi; ++j) {
                 if (!observed[j]) continue;
-                aem[j] += confidence[j];
+                aem[j] += confidence[j] * u->evidence_gain - u->evidence_offset;
                 const int turns_free = confidence[j] > u->free_threshold && !bem[j];
                 newly += turns_free;
                 bem[j] |= (uint8_t)turns_free;
