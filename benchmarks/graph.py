@@ -44,6 +44,10 @@ RING_BYTES = (_PIXELS * 3, _PIXELS * 4, len(LITE.map.crop_scales) * _CROP_CELLS,
 """Payload of each hop of the empty ring, as lite's graph sends them: image, confidence, crops, command."""
 
 
+CPU_SAMPLE_PERIOD_S = 0.25
+"""How often the benchmark reads the launched processes' CPU time from /proc while they step."""
+
+
 STAGE_TOPICS = ("/cmd_vel", "/camera/image_raw", "/floor_confidence", f"/policy/crop_s{LITE.map.crop_scales[-1]}")
 """Where each stage of a lock-step step ends, as an observer hears it: sim (command -> image), sem_seg
 (image -> confidence), mapper (confidence -> lite's last-published crop), policy
@@ -81,13 +85,15 @@ def graph_run(
     env: dict[str, str] | None = None,
     params: tuple[str, ...] = (),
     thread_breakdown: bool = False,
+    cpus: set[int] | None = None,
 ) -> dict[str, Any]:
     """Launch the graph for one episode of ``steps`` steps; time its status messages. ``observe_stages``
     also listens to the stage topics (more subscribers, so only for the breakdown, not the ratio);
     ``executor`` is the nodes' executor (ros.node_main.make_executor); ``compose`` runs the four nodes in one
     process (explore-launch --compose); ``env`` adds environment variables, ``params`` -p assignments.
     The CPU time of the launched processes (user + system, all of them) is reported per step; with
-    ``thread_breakdown`` also the CPU seconds of each of their threads by name (main thread, DDS, OpenMP...)."""
+    ``thread_breakdown`` also the CPU seconds of each of their threads by name (main thread, DDS, OpenMP...).
+    ``cpus``: the CPUs the launched processes may run on (all of them by default)."""
     import rclpy
     from exploration_msgs.msg import ExplorationStatus
     from geometry_msgs.msg import Twist
@@ -126,13 +132,17 @@ def graph_run(
          *(["--compose"] if compose else [])],
         stdout=subprocess.DEVNULL,
         env={**os.environ, "SEMEXP_EXECUTOR": executor, **(env or {})},
+        preexec_fn=None if cpus is None else lambda: os.sched_setaffinity(0, cpus),
     )  # fmt: skip
     cpu_samples: list[tuple[int, float]] = []  # (statuses heard, CPU seconds of the launched processes so far)
     ticks: dict[int, int] = {}  # the latest CPU ticks of every process seen (one that exited keeps its last)
     threads: dict[str, float] = {}
+    next_sample = 0.0
     while launcher.poll() is None:
         spinner.spin_once(timeout_sec=0.05)
-        if statuses and statuses[-1][0] < steps:
+        # Reading /proc costs the 2 cores that the graph runs on: sample a few times a second, not per status.
+        if statuses and statuses[-1][0] < steps and time.monotonic() >= next_sample:
+            next_sample = time.monotonic() + CPU_SAMPLE_PERIOD_S
             ticks.update(_descendants(launcher.pid))
             cpu_samples.append((len(statuses), sum(ticks.values()) / os.sysconf("SC_CLK_TCK")))
             if thread_breakdown:
@@ -144,8 +154,9 @@ def graph_run(
     node.destroy_node()
     rclpy.try_shutdown()
     label = f"graph ({'composed, ' if compose else ''}{executor} executor{', observed' if observe_stages else ''})"
-    if env or params:
-        label += f" {' '.join([*(f'{k}={v}' for k, v in (env or {}).items()), *params])}"
+    if env or params or cpus is not None:
+        pinned = [] if cpus is None else [f"cpus={sorted(cpus)}"]
+        label += f" {' '.join([*(f'{k}={v}' for k, v in (env or {}).items()), *params, *pinned])}"
     # The sim does not wait for this observer, so the first statuses may pass before it is discovered:
     # the rate is taken over the steps heard.
     if launcher.returncode != 0 or len(statuses) < steps // 2:
@@ -494,10 +505,12 @@ def main() -> None:
     # This VM's speed drifts by tens of percent within minutes: alternate the loops and compare medians.
     graphs, composed_runs, in_processes = [], [], []
     for _ in range(repeats):
-        graphs.append(graph_steps_per_s(steps, seed, thread_breakdown=True))
+        graphs.append(graph_steps_per_s(steps, seed))
         composed_runs.append(graph_steps_per_s(steps, seed, compose=True))
         in_processes.append(in_process_steps_per_s(steps, seed))
     graph, composed, in_process = _median_run(graphs), _median_run(composed_runs), _median_run(in_processes)
+    # The breakdown reads every thread's /proc entry while the graph runs, which slows it: a run of its own.
+    breakdown = graph_steps_per_s(steps, seed, thread_breakdown=True)
     single = graph_steps_per_s(steps, seed, executor="single")
     # Thread settings of the node processes (the suspects for a slower four-process graph), next to a default run.
     threads_study = {
@@ -525,6 +538,7 @@ def main() -> None:
         "graph_steps_per_s_each": [run["steps_per_s"] for run in graphs],
         "composed_steps_per_s_each": [run["steps_per_s"] for run in composed_runs],
         "in_process_steps_per_s_each": [run["steps_per_s"] for run in in_processes],
+        "graph_thread_breakdown": breakdown,
         "graph_single_threaded_executor": single,
         "ratio": graph["steps_per_s"] / in_process["steps_per_s"],
         "ratio_goal": 0.7,

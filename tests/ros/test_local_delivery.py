@@ -53,10 +53,18 @@ def test_local_subscribers_get_each_message_once_and_outsiders_get_them_through_
     assert ros.spin_until(lambda: talker.volatile.get_subscription_count() == 2)
     talker.volatile.publish(String(data="v5"))
     assert ros.spin_until(lambda: delivery.deliver() or [m.data for m in outside] == ["v5"])
+    # Nobody outside listened to the latched topic, so its latest message was held back: the spin loop's
+    # delivery hands it to the middleware once the late subscriber has matched.
+    assert list(delivery.held) == [talker.latched]
     late = ros.collect(String, "/local/latched", qos.LATCHED_MAP)
-    assert ros.spin_until(lambda: [m.data for m in late] == ["l4"])
+    assert ros.spin_until(lambda: delivery.deliver() or [m.data for m in late] == ["l4"])
+    assert not delivery.held
+    talker.latched.publish(String(data="l5"))  # now someone outside listens: straight through
+    assert not delivery.held
+    assert ros.spin_until(lambda: delivery.deliver() or [m.data for m in late] == ["l4", "l5"])
     spin_with(ros, delivery, 0.3)
     assert listener.heard["volatile"] == [f"v{i}" for i in range(6)]
+    assert listener.heard["latched"] == [f"l{i}" for i in range(6)]  # the middleware's copies were dropped
 
 
 def test_a_publisher_in_another_node_still_reaches_a_local_subscriber(ros: Harness) -> None:

@@ -5,10 +5,12 @@ A message published on a topic that a node of the same process subscribes to (sa
 that subscription's callback as it is, from a queue that the process's spin loop drains, so the middleware
 neither serialises it nor wakes a reader for it. Everything else stays as it was: every publisher and
 subscription still exists in the middleware (``ros2 topic info``, counts and QoS matching are unchanged), a
-message also goes through the middleware whenever a subscriber outside the process listens, and always on
-transient-local topics, so a late subscriber still gets the latched message. The middleware's copy of such a
-message reaches the local subscriptions too and is dropped there (they had it already); messages from
-publishers in other processes are delivered as usual.
+message also goes through the middleware whenever a subscriber outside the process listens. On a
+transient-local (latched, depth 1) topic that nobody outside listens to, the latest message is held back and
+handed to the middleware at the first turn of the spin loop after an outside subscriber matched, so a late
+subscriber still gets the latched message without every message being serialised for nobody. The middleware's
+copy of a message reaches the local subscriptions too and is dropped there (they had it already); messages
+from publishers in other processes are delivered as usual.
 
 Messages are shared, not copied (as rclcpp passes a shared pointer to const): subscribers treat them as
 read-only, and a publisher does not change a message after publishing it.
@@ -40,6 +42,7 @@ class LocalDelivery:
     def __init__(self, nodes: Sequence[Node]) -> None:
         self.queue: deque[tuple[Callable[[Any], None], Any]] = deque()
         self.local_topics: list[str] = []
+        self.held: dict[Publisher, Callable[[], bool]] = {}  # latched publisher -> hands its held message on
         subscriptions: dict[tuple[str, object], list[Subscription]] = {}  # by (topic, message class)
         for node in nodes:
             for subscription in node.subscriptions:
@@ -61,17 +64,30 @@ class LocalDelivery:
             echoes.append(pending)
             subscription.callback = self._from_middleware(callback, pending)
         latched = publisher.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL
-        queue = self.queue
+        queue, held = self.queue, self.held
+
+        def to_middleware(msg: Any) -> None:
+            for pending in echoes:
+                pending.append(msg)
+                if len(pending) > ECHOES_KEPT:
+                    pending.popleft()
+            middleware_publish(msg)
 
         def publish(msg: Any) -> None:
             for callback in callbacks:
                 queue.append((callback, msg))
-            if latched or publisher.get_subscription_count() > len(local):
-                for pending in echoes:
-                    pending.append(msg)
-                    if len(pending) > ECHOES_KEPT:
-                        pending.popleft()
-                middleware_publish(msg)
+            if publisher.get_subscription_count() > len(local):
+                held.pop(publisher, None)
+                to_middleware(msg)
+            elif latched:
+                held[publisher] = lambda: release(msg)
+
+        def release(msg: Any) -> bool:
+            """Hand the held message to the middleware once someone outside listens; whether it went."""
+            if publisher.get_subscription_count() <= len(local):
+                return False
+            to_middleware(msg)
+            return True
 
         publisher.publish = publish  # type: ignore[method-assign]
 
@@ -92,7 +108,11 @@ class LocalDelivery:
         return receive
 
     def deliver(self) -> bool:
-        """Run up to BATCH queued callbacks in publish order; whether more are waiting."""
+        """Run up to BATCH queued callbacks in publish order; whether more are waiting. Also hands held
+        latched messages to the middleware once an outside subscriber has matched."""
+        for publisher, release in list(self.held.items()):
+            if release():
+                del self.held[publisher]
         for _ in range(BATCH):
             if not self.queue:
                 break
