@@ -267,6 +267,12 @@ def _graph_figures(data: dict[str, Any]) -> list[str]:
         lines += ["", f"Each in-process stage after 5 ms of idle (as every graph stage starts in a process that has "
                       f"just waited): {cold:.1f} ms per step against {warm:.1f} back-to-back; with the ring, a bound "
                       f"of {data['ratio_bound_from_cold_stages']:.2f} on the four-process ratio before any ROS work."]
+    if (breakdown := data.get("graph_thread_breakdown")) and (study := data.get("threads_study")):
+        variants = "; ".join(f"{name}: {run['steps_per_s']:.1f}" for name, run in study.items())
+        single = data["graph_single_threaded_executor"]["steps_per_s"]
+        lines += ["", f"What slows the four-process graph, one run each (steps/s): {variants}; SingleThreadedExecutor: "
+                      f"{single:.1f}; the benchmark reading every thread's CPU time from /proc while it runs: "
+                      f"{breakdown['steps_per_s']:.1f}."]  # fmt: skip
     return lines
 
 

@@ -220,9 +220,11 @@ class SimNode(SimWorldNode):
             (self.image_pub, convert.image_msg(obs["rgb"][0].cpu().numpy(), "rgb8", camera_header)),
             (self.odom_pub, convert.odometry_msg(obs["odom"][0].cpu().numpy(), odom_header)),
             (self.feedback_pub, feedback),
-            (self.info_pub, convert.camera_info_msg(self.preset.camera, camera_header)),
         ]
-        # Depth and labels are for baselines and recordings: built only when someone listens.
+        # camera_info, depth and labels are volatile, for checks, baselines and recordings: built only when
+        # someone listens (the mapper checks camera_info once, then unsubscribes).
+        if self.info_pub.get_subscription_count():
+            outputs.append((self.info_pub, convert.camera_info_msg(self.preset.camera, camera_header)))
         if self.publish_extras and self.depth_pub.get_subscription_count():
             outputs.append((self.depth_pub, convert.image_msg(obs["depth"][0].cpu().numpy(), "32FC1", camera_header)))
         if self.publish_extras and self.semantic_pub.get_subscription_count():
