@@ -115,10 +115,10 @@ def test_every_ctypes_mirror_matches_its_kernel_struct(name):
 @pytest.mark.parametrize(
     ("corrupt", "message"),
     [
-        (_without_free_threshold, r"MapUpdate: field 2 is 'aem' at offset 16, in C 'free_threshold' at offset 16"),
-        (_row0_col0_swapped, r"MapUpdate: field 7 is 'col0' at offset 56, in C 'row0' at offset 56"),
+        (_without_free_threshold, r"MapUpdate: field 2 is 'evidence_gain' at offset 16, in C 'free_threshold' at offset 16"),
+        (_row0_col0_swapped, r"MapUpdate: field 9 is 'col0' at offset 64, in C 'row0' at offset 64"),
         (_window_as_int32, r"MapUpdate: field 2 is 'free_threshold' at offset 12, in C 'free_threshold' at offset 16"),
-        (_extra_trailing_field, r"MapUpdate: has field 'batch' \(field 10\), which C lacks"),
+        (_extra_trailing_field, r"MapUpdate: has field 'batch' \(field 12\), which C lacks"),
     ],
     ids=["missing", "reordered", "wrong-type", "extra"],
 )
@@ -132,7 +132,7 @@ def test_a_wrong_mirror_is_named_with_the_field_that_differs(corrupt, message):
 def test_a_mirror_lacking_the_last_fields_is_caught():
     fields = _map_update_fields()[:-2]
     wrong = type("ShortMapUpdate", (ctypes.Structure,), {"_fields_": fields})
-    with pytest.raises(native.LayoutMismatch, match=r"MapUpdate: lacks field 'col0' \(offset 64\), field 8 in C"):
+    with pytest.raises(native.LayoutMismatch, match=r"MapUpdate: lacks field 'col0' \(offset 72\), field 10 in C"):
         native.check_layout(native.load(), wrong, "MapUpdate")
 
 
