@@ -115,7 +115,10 @@ def test_every_ctypes_mirror_matches_its_kernel_struct(name):
 @pytest.mark.parametrize(
     ("corrupt", "message"),
     [
-        (_without_free_threshold, r"MapUpdate: field 2 is 'evidence_gain' at offset 16, in C 'free_threshold' at offset 16"),
+        (
+            _without_free_threshold,
+            r"MapUpdate: field 2 is 'evidence_gain' at offset 16, in C 'free_threshold' at offset 16",
+        ),
         (_row0_col0_swapped, r"MapUpdate: field 9 is 'col0' at offset 64, in C 'row0' at offset 64"),
         (_window_as_int32, r"MapUpdate: field 2 is 'free_threshold' at offset 12, in C 'free_threshold' at offset 16"),
         (_extra_trailing_field, r"MapUpdate: has field 'batch' \(field 12\), which C lacks"),
