@@ -4,10 +4,10 @@
    default test building with the shipped model; steps/s comes from the arrival times of
    /exploration/status. The same four nodes composed in one process (explore-launch --compose) run it too,
    and the in-process loop (evaluation.rollout, batch 1, same preset, building, seed and checkpoint).
-   The three alternate three times (once with --quick); the medians are compared, with the CPU time the
+   The three alternate five times (once with --quick); the medians are compared, with the CPU time the
    processes spent per step. One more graph run with the nodes on rclpy's SingleThreadedExecutor, runs
-   with other thread settings of the node processes (threads:=2, OMP_WAIT_POLICY=PASSIVE), a breakdown of
-   the processes' CPU time by thread, and one with an observer on the stage topics, whose
+   with other thread settings of the node processes (threads:=2, OMP_WAIT_POLICY=PASSIVE, all on one CPU), a
+   breakdown of the processes' CPU time by thread, and one with an observer on the stage topics, whose
    arrival times split the step into sim, sem_seg, mapper and policy; the in-process stages are timed
    with and without 5 ms of idle before each, as every graph stage starts in a process just woken up.
 2. A 257x257 rgb8 Image goes from one process to another N times; latency = receive time - send stamp.
@@ -498,7 +498,7 @@ def main() -> None:
     if args.ring_peer >= 0:
         ring_peer(args.ring_peer)
         return
-    steps, seed, repeats = (50 if args.quick else 200), 0, (1 if args.quick else 3)
+    steps, seed, repeats = (50 if args.quick else 200), 0, (1 if args.quick else 5)
     if args.versions:
         compare_versions(dict(v.split("=", 1) for v in args.versions), steps, seed, repeats=2)
         return
@@ -517,6 +517,7 @@ def main() -> None:
         "default (threads 1)": graph_steps_per_s(steps, seed),
         "threads:=2 in every node": graph_steps_per_s(steps, seed, params=("threads:=2",)),
         "OMP_WAIT_POLICY=PASSIVE": graph_steps_per_s(steps, seed, env={"OMP_WAIT_POLICY": "PASSIVE"}),
+        "every process on CPU 0": graph_steps_per_s(steps, seed, cpus={0}),
         "in-process (reference)": in_process_steps_per_s(steps, seed),
     }
     observed = graph_steps_per_s(steps, seed, observe_stages=True)
