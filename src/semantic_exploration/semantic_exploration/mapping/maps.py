@@ -151,14 +151,19 @@ def _footprint_cells(xy: torch.Tensor, radius_m: float, map_cfg: MapConfig) -> t
     return cells, _within(cells, xy, radius_m, map_cfg)
 
 
+def _evidence_constants(map_cfg: MapConfig) -> tuple[np.float32, np.float32]:
+    """(gain, offset) of M_t = c * gain - offset, w = ``map_cfg.non_floor_evidence``: float32, as the C kernel
+    takes them, so the torch path multiplies by the same rounded values."""
+    return np.float32(1.0 + map_cfg.non_floor_evidence), np.float32(map_cfg.non_floor_evidence)
+
+
 def floor_evidence(confidence: torch.Tensor, map_cfg: MapConfig) -> torch.Tensor:
     """M_t of an observed cell of floor confidence c: c * (1 + w) - w with w = ``map_cfg.non_floor_evidence``
     (c itself, the paper's, where w = 0), in float32 as the C kernel computes it."""
-    w = map_cfg.non_floor_evidence
-    if w == 0.0:
+    if map_cfg.non_floor_evidence == 0.0:
         return confidence
-    gain, offset = float(np.float32(1.0 + w)), float(np.float32(w))  # the kernel's float32 constants
-    return confidence * gain - offset
+    gain, offset = _evidence_constants(map_cfg)
+    return confidence * float(gain) - float(offset)
 
 
 def update_maps(
@@ -260,13 +265,14 @@ def _update_window_native(
     newly_free = torch.empty(batch, dtype=torch.int64)
     row0, col0 = (v.to(torch.int64).contiguous() for v in (frame.row0, frame.col0))
     confidence = frame.confidence.detach()
+    gain, offset = _evidence_constants(map_cfg)
     u8, i64 = ctypes.c_uint8, ctypes.c_int64
     call = _MapUpdate(
         size=map_cfg.size_cells,
         window=confidence.shape[-1],
         free_threshold=np.float32(map_cfg.free_threshold),
-        evidence_gain=np.float32(1.0 + map_cfg.non_floor_evidence),
-        evidence_offset=np.float32(map_cfg.non_floor_evidence),
+        evidence_gain=gain,
+        evidence_offset=offset,
         aem=native.pointer(state.aem, ctypes.c_float),
         bem=native.pointer(state.bem, u8),
         confidence=native.pointer(confidence, ctypes.c_float),
