@@ -17,6 +17,7 @@ from semantic_exploration.baselines.learned import (
 from semantic_exploration.config import LITE
 from semantic_exploration.mapping.mapper import move_report
 from semantic_exploration.mapping.projection import FloorProjector
+from semantic_exploration.perception import FLOOR_CLASS
 from semantic_exploration.sim.classes import SuperClass
 from semantic_exploration.sim.env import ExplorationVectorEnv
 
@@ -86,6 +87,16 @@ def test_projecting_features_floor_channel_is_ours_and_the_rest_are_mapped(
     assert torch.equal(observed.policy_input[:, :scales], crops)
     assert torch.equal(observed.maps.bem, expected.bem)
     assert observed.maps.features is not None and bool((observed.maps.features.sum(dim=(2, 3)) > 0).all())
+    # Each feature map is its class's probability projected on its own (the AEM without the visit bonus).
+    probabilities = torch.softmax(ours.perceive(first_frames["rgb"])[0], dim=1)
+    others = [k for k in range(probabilities.shape[1]) if k != FLOOR_CLASS]
+    with torch.no_grad():
+        bonus_only = ours.map_step(ours.init_maps(3), torch.zeros_like(confidence), first_frames["odom"],
+                                   _start(first_frames))[0].aem
+        for channel, k in enumerate(others):
+            alone = ours.map_step(ours.init_maps(3), probabilities[:, k], first_frames["odom"], _start(first_frames))[0]
+            torch.testing.assert_close(observed.maps.features[:, channel], alone.aem - bonus_only, rtol=0, atol=1e-5)
+        assert bool((observed.maps.features[:, channel] > 0).any())
     # A new episode empties the feature maps with the AEM.
     again = features.observe(first_frames, _start(first_frames), observed.maps)
     assert torch.allclose(again.maps.features, observed.maps.features)

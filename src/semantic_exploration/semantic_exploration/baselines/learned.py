@@ -146,22 +146,25 @@ class ProjectingFeaturesAgent(ExplorationAgent):
         odom = obs["odom"].to(device).to(torch.float32)
         maps, newly_free, floor_input = self.mapper.step(maps, probabilities[:, FLOOR_CLASS], odom, move)
         assert maps.features is not None, "maps from init_maps() of this agent carry the feature maps"
-        map_cfg = self.preset.map
-        inputs = [floor_input]
-        others = [k for k in range(probabilities.shape[1]) if k != FLOOR_CLASS]
-        for channel, k in enumerate(others):
-            frame = self.projector.project(probabilities[:, k], odom)
-            feature_map = maps.features[:, channel]
-            with torch.no_grad():
-                _add_window(feature_map, frame.evidence(map_cfg.size_cells).detach(), frame.row0, frame.col0)
-                crops = egocentric_crops(feature_map, odom, map_cfg)
-            if frame.confidence.requires_grad:
-                evidence = frame.evidence(map_cfg.size_cells)
-                gradient = window_crop_gradient(evidence, odom, map_cfg, origin=(frame.row0, frame.col0))
-                crops = crops + self.preset.train.segmenter_policy_grad * gradient
-            inputs.append(policy_input(crops, map_cfg.aem_saturation))
+        map_cfg, size = self.preset.map, self.preset.map.size_cells
+        batch, classes = probabilities.shape[:2]
+        others = [k for k in range(classes) if k != FLOOR_CLASS]
+        # The non-floor classes of every robot as one batch of B * (C - 1) maps, robot-major as the feature
+        # maps [B, C - 1, S, S] lie in memory: one projection, one map update and one crop for all of them.
+        poses = odom.repeat_interleave(len(others), dim=0)
+        frame = self.projector.project(probabilities[:, others].flatten(0, 1), poses)
+        feature_maps = maps.features.view(batch * len(others), size, size)  # a view: updated in place
+        with torch.no_grad():
+            _add_window(feature_maps, frame.evidence(size).detach(), frame.row0, frame.col0)
+            crops = egocentric_crops(feature_maps, poses, map_cfg)
+        if frame.confidence.requires_grad:
+            gradient = window_crop_gradient(frame.evidence(size), poses, map_cfg, origin=(frame.row0, frame.col0))
+            crops = crops + self.preset.train.segmenter_policy_grad * gradient
+        # [B * (C - 1), scales, c, c] -> [B, (C - 1) * scales, c, c]: class-major channels after the floor's.
+        feature_input = policy_input(crops, map_cfg.aem_saturation).reshape(batch, -1, *crops.shape[-2:])
         aux = per_frame_cross_entropy(seg_logits, labels) if labels is not None else None
-        return Observed(maps, newly_free, torch.cat(inputs, dim=1), seg_logits, aux, predicted_floor(seg_logits))
+        policy_inputs = torch.cat((floor_input, feature_input), dim=1)
+        return Observed(maps, newly_free, policy_inputs, seg_logits, aux, predicted_floor(seg_logits))
 
 
 def _add_window(maps: torch.Tensor, window: torch.Tensor, row0: torch.Tensor, col0: torch.Tensor) -> None:
