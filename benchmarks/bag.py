@@ -6,11 +6,10 @@ Writes ``benchmarks/results/bag.json``. ``--quick`` shortens every part (for CI 
 from __future__ import annotations
 
 import argparse
-import contextlib
 import json
 import os
-import platform
 import shutil
+import sys
 import tempfile
 import threading
 import time
@@ -37,32 +36,12 @@ from bag_tools import BagReader, BagWriter, Player, Recorder  # noqa: E402
 from bag_tools.schema import message_definition, type_description_hash  # noqa: E402
 from bag_tools.writer import DEFAULT_CHUNK_SIZE  # noqa: E402
 
+sys.path.insert(0, str(Path(__file__).parent))
+from machine import machine_info  # noqa: E402
+
 IMAGE_SIZE = 257
 IMAGE_TYPE = "sensor_msgs/msg/Image"
 RESULTS = Path(__file__).resolve().parent / "results" / "bag.json"
-
-
-def machine() -> dict[str, Any]:
-    """What the numbers were measured on."""
-    cpu_model = ""
-    with contextlib.suppress(OSError):
-        cpu_model = next(
-            (
-                line.split(":", 1)[1].strip()
-                for line in Path("/proc/cpuinfo").read_text().splitlines()
-                if line.startswith("model name")
-            ),
-            "",
-        )
-    return {
-        "platform": platform.platform(),
-        "python": platform.python_version(),
-        "cpu": cpu_model,
-        "cpu_count": os.cpu_count(),
-        "rmw": os.environ.get("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp (default)"),
-        # The machine is shared: the load at the start explains tails that a quiet machine would not show.
-        "load_average_1min": os.getloadavg()[0],
-    }
 
 
 def image(index: int, rng: np.random.Generator) -> Image:
@@ -250,7 +229,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--quick", action="store_true", help="short runs")
     args = parser.parse_args()
-    results: dict[str, Any] = {"machine": machine(), "quick": args.quick}
+    results: dict[str, Any] = {"quick": args.quick}
     results["write_throughput"] = write_throughput(count=150 if args.quick else 900, repeats=2 if args.quick else 3)
     directory = Path(tempfile.mkdtemp(prefix="bag_bench_"))
     try:
@@ -258,6 +237,8 @@ def main() -> None:
         results["replay_timing"] = replay_timing(directory / "recorded")
     finally:
         shutil.rmtree(directory)
+    rmw = os.environ.get("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp (default)")
+    results = {"machine": machine_info(rmw=rmw), **results}  # at the end: the steal covers the whole run
     RESULTS.parent.mkdir(parents=True, exist_ok=True)
     RESULTS.write_text(json.dumps(results, indent=2) + "\n")
     print(json.dumps(results, indent=2))

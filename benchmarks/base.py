@@ -26,8 +26,10 @@ import time
 from pathlib import Path
 from typing import Any
 
-from semantic_exploration.hardware import capability
 from semantic_exploration.ros.launch import executable
+
+sys.path.insert(0, str(Path(__file__).parent))
+from machine import machine_info  # noqa: E402
 
 RESULTS = Path(__file__).parent / "results" / "base.json"
 DOMAIN = 101
@@ -126,7 +128,7 @@ def main() -> None:
             "m^2) of explore-launch --base continuous (base_node closed-loop on sim_node motion:=continuous) "
             "against the discrete graph from the same start and seed"
         ),
-        "machine": capability(),
+        "machine": machine_info(),
         "starts": len(seeds),
         "starts_note": (
             "20 starts as the issue asks"

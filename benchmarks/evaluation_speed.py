@@ -24,8 +24,10 @@ from semantic_exploration.checkpoint import shipped_checkpoint
 from semantic_exploration.config import get_preset
 from semantic_exploration.evaluation.methods import METHODS
 from semantic_exploration.evaluation.rollout import run_method_episodes
-from semantic_exploration.hardware import capability
 from semantic_exploration.sim.env import ExplorationVectorEnv
+
+sys.path.insert(0, str(Path(__file__).parent))
+from machine import machine_info  # noqa: E402
 
 RESULTS = Path(__file__).resolve().parent / "results" / "evaluation_speed.json"
 GOALS = {"frontier_planning_ms_per_robot_step": 2.0, "suite_minutes": 30.0}
@@ -70,7 +72,7 @@ def main() -> None:
                 for method in ("frontier-gt", "frontier") for kind in ("room", "corridor")}
     worst_cpu = max(v["cpu_ms"] for v in planning.values())
     report: dict[str, object] = {
-        "machine": capability(),
+        "machine": machine_info(),
         "goals": GOALS,
         "frontier_planning": planning,
         "frontier_planning_cpu_ms_per_robot_step_max": worst_cpu,

@@ -35,7 +35,9 @@ from typing import Any
 import numpy as np
 
 from semantic_exploration.config import LITE
-from semantic_exploration.hardware import capability
+
+sys.path.insert(0, str(Path(__file__).parent))
+from machine import machine_info  # noqa: E402
 
 RESULTS = Path(__file__).parent / "results" / "graph.json"
 HOP_TOPIC = "/bench/image"
@@ -448,7 +450,7 @@ def compare_versions(trees: dict[str, str], steps: int, seed: int, repeats: int)
             env = None if name == "this tree" else {"PYTHONPATH": ":".join(f"{trees[name]}/src/{p}" for p in packages)}
             result = graph_steps_per_s(steps, seed, env=env)
             runs[name].append({key: result.get(key) for key in ("steps_per_s", "cpu_ms_per_step")})
-    payload = json.loads(RESULTS.read_text()) if RESULTS.exists() else {"machine": capability()}
+    payload = json.loads(RESULTS.read_text()) if RESULTS.exists() else {"machine": machine_info()}
     payload["code_versions"] = {
         "what": "the four-process graph of older source trees and of this one, alternated on this machine at the "
         "same time (each tree's own lite preset and default checkpoint)",
@@ -528,7 +530,7 @@ def main() -> None:
     ring = empty_ring(100 if args.quick else 500)
     in_process_ms = 1e3 / in_process["steps_per_s"]
     payload = {
-        "machine": capability(),
+        "machine": machine_info(),
         "conditions": args.conditions,
         "preset": "lite",
         "checkpoint": "shipped (models/lite.pt), in the graph and in-process alike",

@@ -3,29 +3,25 @@
 from __future__ import annotations
 
 import os
-import platform
+from typing import Any
 
-import torch
+from semantic_exploration.hardware import capability, cpu_time_split, steal_fraction
+
+STARTED = cpu_time_split()
+"""CPU time split when the benchmark began (its script imports this module first)."""
 
 
-def machine_info() -> dict[str, object]:
-    """CPU model, cores, memory, torch version and threads."""
-    model = platform.processor() or "unknown"
-    try:
-        with open("/proc/cpuinfo") as cpuinfo:
-            model = next(line.split(":", 1)[1].strip() for line in cpuinfo if line.startswith("model name"))
-    except (OSError, StopIteration):
-        pass
+def machine_info(**details: Any) -> dict[str, Any]:
+    """The CPU, its vector/matrix capability, cores, memory and torch (:func:`capability`), the share of CPU time
+    the hypervisor took from this VM since the benchmark began, the load at the end, and ``details``."""
     try:
         memory_gib = round(os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES") / 2**30, 1)
     except (ValueError, OSError):
         memory_gib = None
     return {
-        "cpu": model,
-        "cores": os.cpu_count(),
+        **capability(),
         "memory_gib": memory_gib,
-        "torch": torch.__version__,
-        "torch_threads": torch.get_num_threads(),
-        "cuda": torch.cuda.get_device_name(0) if torch.cuda.is_available() else None,
-        "python": platform.python_version(),
+        "cpu_steal_fraction": steal_fraction(STARTED),
+        "load_average_at_end": os.getloadavg()[0],
+        **details,
     }

@@ -17,10 +17,9 @@ from __future__ import annotations
 import argparse
 import itertools
 import json
-import os
-import platform
 import resource
 import statistics
+import sys
 import time
 from pathlib import Path
 
@@ -31,18 +30,10 @@ from semantic_exploration.config import CameraConfig
 from semantic_exploration.sim.building import generate_building, split_seed
 from semantic_exploration.sim.render import BACKENDS, Renderer
 
+sys.path.insert(0, str(Path(__file__).parent))
+from machine import machine_info  # noqa: E402
+
 RESULTS = Path(__file__).resolve().parent / "results" / "render.json"
-
-
-def cpu_model() -> str:
-    """The CPU model name from /proc/cpuinfo (or the platform's processor string)."""
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown"
 
 
 def start_poses(buildings: list, count: int, rng: np.random.Generator) -> tuple[torch.Tensor, torch.Tensor]:
@@ -131,15 +122,7 @@ def main() -> None:
                 )
     report = {
         "benchmark": "sim.render: RGB + labels + depth, level camera, hfov 90, max depth 20 m",
-        "machine": {
-            "cpu": cpu_model(),
-            "cores": os.cpu_count(),
-            "torch": torch.__version__,
-            "threads": args.threads,
-            "device": str(device),
-            "compiled": args.compile,
-            "load_average_at_end": os.getloadavg(),
-        },
+        "machine": machine_info(threads=args.threads, device=str(device), compiled=args.compile),
         "memory_note": "max_rss_growth_mib: growth of getrusage ru_maxrss (process high-water mark) during a config",
         "quick": args.quick,
         "results": configs,

@@ -39,7 +39,7 @@ sys.path.insert(0, str(Path(__file__).parent))
 from machine import machine_info  # noqa: E402
 
 from semantic_exploration.cli import preset_with_overrides  # noqa: E402
-from semantic_exploration.hardware import capability, resolve_precision  # noqa: E402
+from semantic_exploration.hardware import resolve_precision  # noqa: E402
 from semantic_exploration.training.a2c import Args, train  # noqa: E402
 from semantic_exploration.training.metrics import read_jsonl  # noqa: E402
 
@@ -188,7 +188,7 @@ def main() -> None:
         runs.append(measure("lite, 2 DDP processes x 1 thread", [], updates, 1, args.num_envs, processes=2))
     result: dict[str, object] = {
         "benchmark": "train",
-        "machine": {**machine_info(), **capability()},
+        "machine": machine_info(),
         "goal_steps_per_s": GOAL_STEPS_PER_S,
         "quick": args.quick,
         # Other processes share these cores; a high load average explains slow multi-threaded runs.

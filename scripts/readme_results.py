@@ -43,7 +43,13 @@ def _machine(data: dict[str, Any]) -> str:
     machine = data.get("machine", {})
     flags = [name for name in ("avx2", "avx512", "amx") if machine.get(name)]
     cpu = machine.get("cpu", "?")
-    return f"{cpu}" + (f" ({', '.join(f.upper() for f in flags)})" if flags else "")
+    steal = machine.get("cpu_steal_fraction")
+    contended = f", {steal:.0%} CPU steal" if steal is not None and steal >= STEAL_WORTH_SAYING else ""
+    return f"{cpu}" + (f" ({', '.join(f.upper() for f in flags)})" if flags else "") + contended
+
+
+STEAL_WORTH_SAYING = 0.05
+"""Share of CPU time taken by the hypervisor from which a figure's machine column says so."""
 
 
 RENDER_GOALS = {128: 3000, 257: 500}

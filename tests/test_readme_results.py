@@ -88,3 +88,19 @@ def test_every_section_but_the_evaluation_names_its_benchmark_script():
         assert (ROOT / "benchmarks" / f"{name}.py").is_file()
         command = f'make bench ARGS="--only {name}"' if name in readme_results.MAKE_BENCH else f"benchmarks/{name}.py"
         assert f"`{command}" in text or command in text
+
+
+@pytest.mark.parametrize(
+    ("machine", "expected"),
+    [
+        ({"cpu": "AMD EPYC", "avx2": True}, "AMD EPYC (AVX2)"),
+        ({"cpu": "AMD EPYC", "avx2": True, "cpu_steal_fraction": 0.01}, "AMD EPYC (AVX2)"),
+        (
+            {"cpu": "AMD EPYC", "avx2": True, "avx512": True, "cpu_steal_fraction": 0.42},
+            "AMD EPYC (AVX2, AVX512), 42% CPU steal",
+        ),
+        ({"cpu": "Xeon", "amx": True, "cpu_steal_fraction": None}, "Xeon (AMX)"),
+    ],
+)
+def test_machine_column_says_when_the_vm_was_contended(machine: dict[str, Any], expected: str) -> None:
+    assert readme_results._machine({"machine": machine}) == expected

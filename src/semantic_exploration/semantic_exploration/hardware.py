@@ -61,6 +61,29 @@ def resolve_precision(precision: str, device: torch.device | str = "cpu") -> str
     return "bfloat16" if native_bfloat16_cpu() else "float32"
 
 
+def cpu_time_split(stat_path: str = "/proc/stat") -> tuple[int, int] | None:
+    """(steal, total) CPU time in clock ticks over all CPUs since boot; None where it cannot be read."""
+    try:
+        with open(stat_path) as stat:
+            fields = stat.readline().split()
+    except OSError:
+        return None
+    if len(fields) < 9 or fields[0] != "cpu":
+        return None
+    # user nice system idle iowait irq softirq steal (guest time is counted in user and nice already)
+    ticks = [int(value) for value in fields[1:9]]
+    return ticks[7], sum(ticks)
+
+
+def steal_fraction(since: tuple[int, int] | None) -> float | None:
+    """Share of the CPU time since the :func:`cpu_time_split` reading ``since`` that the hypervisor gave to other
+    guests (steal). A figure measured while it is high says as much about the neighbours as about the code."""
+    now = cpu_time_split()
+    if since is None or now is None or now[1] <= since[1]:
+        return None
+    return round((now[0] - since[0]) / (now[1] - since[1]), 3)
+
+
 def capability() -> dict[str, object]:
     """The machine facts every benchmark and evaluation JSON records."""
     flags = cpu_flags()

@@ -37,7 +37,7 @@ from semantic_exploration.config import Preset, get_preset, with_overrides
 from semantic_exploration.evaluation.methods import METHODS, get_method
 from semantic_exploration.evaluation.rollout import MethodEpisodes, run_method_episodes
 from semantic_exploration.evaluation.statistics import curve_band, interval, ratio_interval
-from semantic_exploration.hardware import capability
+from semantic_exploration.hardware import capability, cpu_time_split, steal_fraction
 from semantic_exploration.sim.env import ExplorationVectorEnv
 
 START_KINDS = ("room", "corridor")
@@ -227,7 +227,7 @@ def run_suite(args: SuiteArgs) -> tuple[dict[str, Any], dict[str, Any]]:
     jobs = sorted(plan_jobs(args), key=lambda j: (str(j.overrides), j.kind, j.method, j.round_index))
     initargs = (preset, checkpoint, args.split, args.buildings, args.batch, args.threads, args.seed, baselines)
     bar = _progress_bar(len(jobs) * args.batch * preset.train.episode_steps, args.progress)
-    started = time.perf_counter()
+    started, cpu_split = time.perf_counter(), cpu_time_split()
     results: list[dict[str, Any]] = []
     if args.workers <= 1:
         _worker_init(*initargs)
@@ -245,6 +245,7 @@ def run_suite(args: SuiteArgs) -> tuple[dict[str, Any], dict[str, Any]]:
                 bar.update(args.batch * preset.train.episode_steps)
     bar.close()
     wall = time.perf_counter() - started
+    origin["machine"]["cpu_steal_fraction"] = steal_fraction(cpu_split)  # how contended the VM was meanwhile
     return summarise(args, preset, checkpoint, results, wall, origin)
 
 
