@@ -23,6 +23,7 @@ from semantic_exploration.mapping.occupancy import (
     policy_input_codes,
 )
 from semantic_exploration.ros import convert, qos, topics
+from semantic_exploration.ros.lockstep import MatchedPublisher
 from semantic_exploration.ros.node_main import run_node
 from semantic_exploration.ros.parameters import declare_device, declare_preset
 from semantic_exploration.ros.sync import ExactStampSync
@@ -38,7 +39,7 @@ class MapperNode(Node):
         self.mapper = Mapper(self.preset)  # the mapping stage only: no network lives in this node
         self.maps = self.mapper.init_maps(1, self.device)
         self.trajectory = Path(header=convert.header(convert.stamp_of_ns(0), topics.ODOM_FRAME))
-        self.last_outputs: list[tuple[Publisher, OccupancyGrid]] = []
+        self.last_outputs: list[tuple[Publisher | MatchedPublisher, OccupancyGrid]] = []
         self.sync = ExactStampSync((topics.FLOOR_CONFIDENCE, topics.ODOM, topics.MOVE_FEEDBACK))
         self.camera_checked = False
 
@@ -48,6 +49,8 @@ class MapperNode(Node):
             scale: self.create_publisher(OccupancyGrid, topics.crop_topic(scale), qos.LOCKSTEP)
             for scale in self.preset.map.crop_scales
         }
+        # The first frame's crops must reach the policy: held until each crop writer has matched its reader.
+        self.crop_outs = {scale: MatchedPublisher(self, pub) for scale, pub in self.crop_pubs.items()}
         self.path_pub = self.create_publisher(Path, topics.TRAJECTORY, qos.LATCHED_MAP)
         self.create_subscription(Image, topics.FLOOR_CONFIDENCE, self.on_confidence, qos.LOCKSTEP)
         self.create_subscription(Odometry, topics.ODOM, self.on_odom, qos.LOCKSTEP)
@@ -143,7 +146,7 @@ class MapperNode(Node):
         # under load with crops first). The AEM is only for viewers: after the crops, and only if subscribed.
         # Only the known part of the map: a few percent of the whole grid's cells to encode, send and score.
         free, bumped = self.maps.bem[0].cpu().numpy(), self.maps.bumped[0].cpu().numpy()
-        sent: list[tuple[Publisher, OccupancyGrid]] = [
+        sent: list[tuple[Publisher | MatchedPublisher, OccupancyGrid]] = [
             (self.map_pub, convert.known_map_msg(free, bumped, map_cfg, odom_header))
         ]
         if not final:
@@ -154,7 +157,7 @@ class MapperNode(Node):
                 grid = convert.occupancy_grid_msg(
                     crop_to_grid_rows(code), map_cfg.cell_m * scale, geometry, odom_header
                 )
-                sent.append((self.crop_pubs[scale], grid))
+                sent.append((self.crop_outs[scale], grid))
         for publisher, msg in sent:
             publisher.publish(msg)
         if self.aem_pub.get_subscription_count():  # encoding the AEM costs as much as the BEM: only for listeners

@@ -1,0 +1,45 @@
+"""Lock-step outputs that are not lost to a subscriber still being matched.
+
+A reliable, volatile writer delivers a message only to the readers it has matched when it writes it. At startup
+the sim sees every node of the loop in the graph before each writer has matched its reader, so the first frame's
+floor confidence, crops or command could go to nobody, and the loop then waits for the sim's re-send
+(``resend_after_s``, 30 s). A node publishes its lock-step answer through :class:`MatchedPublisher` instead: it
+goes out at once when the writer has a matched subscriber, else it is held (the latest one) and sent from a short
+timer as soon as one matches.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from rclpy.node import Node
+from rclpy.publisher import Publisher
+
+HOLD_CHECK_S = 0.005
+"""How often a held message's publisher is checked for a matched subscriber."""
+
+
+class MatchedPublisher:
+    """``publisher``'s ``publish``, holding a message until the publisher has matched a subscriber."""
+
+    def __init__(self, node: Node, publisher: Publisher) -> None:
+        self.publisher = publisher
+        self.held: Any = None
+        self.timer = node.create_timer(HOLD_CHECK_S, self._release)
+        self.timer.cancel()  # runs only while a message is held
+
+    def publish(self, msg: Any) -> None:
+        """Publish ``msg`` now if a subscriber is matched, else hold it (replacing an older held one)."""
+        if self.publisher.get_subscription_count() > 0:
+            self.held = None
+            self.publisher.publish(msg)
+            return
+        self.held = msg
+        self.timer.reset()
+
+    def _release(self) -> None:
+        if self.held is None or self.publisher.get_subscription_count() == 0:
+            return
+        msg, self.held = self.held, None
+        self.timer.cancel()
+        self.publisher.publish(msg)
