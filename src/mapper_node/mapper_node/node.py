@@ -23,7 +23,7 @@ from semantic_exploration.mapping.occupancy import (
     policy_input_codes,
 )
 from semantic_exploration.ros import convert, qos, topics
-from semantic_exploration.ros.lockstep import MatchedPublisher
+from semantic_exploration.ros.lockstep import MatchedPublisher, create_lockstep_publisher
 from semantic_exploration.ros.node_main import run_node
 from semantic_exploration.ros.parameters import declare_device, declare_preset
 from semantic_exploration.ros.sync import ExactStampSync
@@ -45,12 +45,11 @@ class MapperNode(Node):
 
         self.map_pub = self.create_publisher(OccupancyGrid, topics.MAP, qos.LATCHED_MAP)
         self.aem_pub = self.create_publisher(OccupancyGrid, topics.AEM, qos.LATCHED_MAP)
+        # Held until matched: the first frame's crops must reach the policy.
         self.crop_pubs = {
-            scale: self.create_publisher(OccupancyGrid, topics.crop_topic(scale), qos.LOCKSTEP)
+            scale: create_lockstep_publisher(self, OccupancyGrid, topics.crop_topic(scale))
             for scale in self.preset.map.crop_scales
         }
-        # The first frame's crops must reach the policy: held until each crop writer has matched its reader.
-        self.crop_outs = {scale: MatchedPublisher(self, pub) for scale, pub in self.crop_pubs.items()}
         self.path_pub = self.create_publisher(Path, topics.TRAJECTORY, qos.LATCHED_MAP)
         self.create_subscription(Image, topics.FLOOR_CONFIDENCE, self.on_confidence, qos.LOCKSTEP)
         self.create_subscription(Odometry, topics.ODOM, self.on_odom, qos.LOCKSTEP)
@@ -157,7 +156,7 @@ class MapperNode(Node):
                 grid = convert.occupancy_grid_msg(
                     crop_to_grid_rows(code), map_cfg.cell_m * scale, geometry, odom_header
                 )
-                sent.append((self.crop_outs[scale], grid))
+                sent.append((self.crop_pubs[scale], grid))
         for publisher, msg in sent:
             publisher.publish(msg)
         if self.aem_pub.get_subscription_count():  # encoding the AEM costs as much as the BEM: only for listeners

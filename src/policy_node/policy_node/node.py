@@ -14,7 +14,7 @@ from semantic_exploration.actions import twist_of_action
 from semantic_exploration.agent import select_actions
 from semantic_exploration.mapping.occupancy import crop_to_grid_rows, decode_aem_code
 from semantic_exploration.ros import convert, qos, topics
-from semantic_exploration.ros.lockstep import MatchedPublisher
+from semantic_exploration.ros.lockstep import create_lockstep_publisher
 from semantic_exploration.ros.node_main import run_node
 from semantic_exploration.ros.parameters import declare, declare_agent
 from semantic_exploration.ros.sync import ExactStampSync
@@ -31,8 +31,7 @@ class PolicyNode(Node):
         self.generator = torch.Generator().manual_seed(built.seed)
         scales = self.preset.map.crop_scales
         self.sync = ExactStampSync(tuple(topics.crop_topic(s) for s in scales))
-        self.cmd_pub = self.create_publisher(Twist, topics.CMD_VEL, qos.LOCKSTEP)
-        self.cmd_out = MatchedPublisher(self, self.cmd_pub)  # the first command must reach the sim
+        self.cmd_pub = create_lockstep_publisher(self, Twist, topics.CMD_VEL)  # held until the sim has matched
         self.last_twist: Twist | None = None
         for scale in scales:
             topic = topics.crop_topic(scale)
@@ -49,7 +48,7 @@ class PolicyNode(Node):
         if self.sync.is_repeat(stamp) and self.last_twist is not None:
             # The sim re-sent a frame it got no answer to: our command was lost, so send it again.
             if topic == self.sync.topics[0]:
-                self.cmd_out.publish(self.last_twist)
+                self.cmd_pub.publish(self.last_twist)
             return
         frame, warning = self.sync.add(topic, stamp, crop_to_grid_rows(grid))
         if warning:
@@ -63,7 +62,7 @@ class PolicyNode(Node):
         linear_x, linear_y, angular_z = twist_of_action(action)
         twist = Twist()
         twist.linear.x, twist.linear.y, twist.angular.z = linear_x, linear_y, angular_z
-        self.cmd_out.publish(twist)
+        self.cmd_pub.publish(twist)
         self.last_twist = twist
 
 

@@ -10,7 +10,7 @@ from sensor_msgs.msg import Image
 
 from semantic_exploration.perception import predicted_classes
 from semantic_exploration.ros import convert, qos, topics
-from semantic_exploration.ros.lockstep import MatchedPublisher
+from semantic_exploration.ros.lockstep import create_lockstep_publisher
 from semantic_exploration.ros.node_main import run_node
 from semantic_exploration.ros.parameters import declare, declare_agent
 
@@ -23,8 +23,8 @@ class SemSegNode(Node):
         built = declare_agent(self, ("camera", "map", "network"), "segmentation network")
         self.preset, self.device, self.agent = built.preset, built.device, built.agent
         self.publish_labels = bool(declare(self, "publish_labels", False, "Also publish argmax class ids (mono8)."))
-        self.confidence_pub = self.create_publisher(Image, topics.FLOOR_CONFIDENCE, qos.LOCKSTEP)
-        self.confidence_out = MatchedPublisher(self, self.confidence_pub)  # the first frame must reach the mapper
+        # Held until matched: the first frame's confidence must reach the mapper.
+        self.confidence_pub = create_lockstep_publisher(self, Image, topics.FLOOR_CONFIDENCE)
         self.labels_pub = self.create_publisher(Image, topics.SEMANTIC_LABELS, qos.LOCKSTEP)
         self.create_subscription(Image, topics.IMAGE, self.on_image, qos.LOCKSTEP)
 
@@ -37,7 +37,7 @@ class SemSegNode(Node):
             return
         with torch.no_grad():
             logits, confidence = self.agent.perceive(torch.from_numpy(rgb.copy()).unsqueeze(0).to(self.device))
-        self.confidence_out.publish(convert.image_msg(confidence[0].cpu().numpy(), "32FC1", msg.header))
+        self.confidence_pub.publish(convert.image_msg(confidence[0].cpu().numpy(), "32FC1", msg.header))
         if self.publish_labels:
             labels = predicted_classes(logits)[0].to(torch.uint8).cpu().numpy()
             self.labels_pub.publish(convert.image_msg(labels, "mono8", msg.header))

@@ -15,6 +15,8 @@ from typing import Any
 from rclpy.node import Node
 from rclpy.publisher import Publisher
 
+from semantic_exploration.ros import qos
+
 HOLD_CHECK_S = 0.005
 """How often a held message's publisher is checked for a matched subscriber."""
 
@@ -43,3 +45,8 @@ class MatchedPublisher:
         msg, self.held = self.held, None
         self.timer.cancel()
         self.publisher.publish(msg)
+
+
+def create_lockstep_publisher(node: Node, msg_type: type, topic: str) -> MatchedPublisher:
+    """The publisher of a lock-step answer on ``topic`` (``qos.LOCKSTEP``), holding it until matched."""
+    return MatchedPublisher(node, node.create_publisher(msg_type, topic, qos.LOCKSTEP))
