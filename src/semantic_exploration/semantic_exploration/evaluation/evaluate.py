@@ -386,11 +386,13 @@ def merged_maps_name(methods: list[str]) -> str:
     return f"maps_{methods[0]}.png"
 
 
-def merge_payloads(base: dict[str, Any], extra: dict[str, Any]) -> dict[str, Any]:
+def merge_payloads(base: dict[str, Any], extra: dict[str, Any], replace: bool = False) -> dict[str, Any]:
     """``base`` (an earlier run's JSON with ours and random) with the Table 1 rows of ``extra`` added: each new row
     gets its paired difference and ratio to ours and to random from the base run's episodes, which started from
     the same poses (same protocol and seed). ``extra`` may come from a run with other weights of ours if none of
-    its methods uses ours' checkpoint. ValueError where the runs cannot be merged."""
+    its methods uses ours' checkpoint. With ``replace``, rows of a method already merged into ``base`` (a
+    retrained model) are replaced, a whole earlier merged run at a time, so that each map figure keeps its
+    methods. ValueError where the runs cannot be merged."""
     for key in MERGE_PROTOCOL:
         if base["protocol"].get(key) != extra["protocol"].get(key):
             raise ValueError(f"cannot merge: protocol {key} is {base['protocol'].get(key)!r} in the base run and "
@@ -410,8 +412,10 @@ def merge_payloads(base: dict[str, Any], extra: dict[str, Any]) -> dict[str, Any
         if needed not in base["table1"]:
             raise ValueError(f"cannot merge: the base run has no {needed!r} rows to pair the new ones with")
     merged = json.loads(json.dumps(base))
+    if replace:
+        _drop_merged_runs(merged, set(extra["table1"]))
     for method, by_kind in extra["table1"].items():
-        if method in base["table1"]:
+        if method in merged["table1"]:
             raise ValueError(f"cannot merge: {method!r} is in both runs")
         for kind, entry in by_kind.items():
             clusters = np.asarray(entry["per_episode"]["building_seed"])
@@ -431,6 +435,24 @@ def merge_payloads(base: dict[str, Any], extra: dict[str, Any]) -> dict[str, Any
     merged["provenance"].setdefault("merged_runs", []).append(
         {**extra["provenance"], "methods": list(extra["table1"]), "wall_s": extra["timing"]["wall_s"]})
     return merged
+
+
+def _drop_merged_runs(payload: dict[str, Any], methods: set[str]) -> None:
+    """Remove from ``payload`` the earlier merged runs that evaluated ``methods``, with their rows."""
+    kept = []
+    for run in payload["provenance"].get("merged_runs", []):
+        replaced = methods.intersection(run["methods"])
+        if not replaced:
+            kept.append(run)
+            continue
+        if replaced != set(run["methods"]):
+            rest = sorted(set(run["methods"]) - replaced)
+            raise ValueError(f"cannot replace {sorted(replaced)} alone: they were merged with {rest}; "
+                             f"evaluate those again in the same run")
+        for method in run["methods"]:
+            del payload["table1"][method], payload["methods"][method]
+            payload["timing"]["cpu_ms_per_robot_step"].pop(method, None)
+    payload["provenance"]["merged_runs"] = kept
 
 
 def _samples(results: list[dict[str, Any]], args: SuiteArgs) -> dict[str, Any]:
@@ -620,6 +642,12 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="EVALUATION_JSON",
         help="add this run's methods to an earlier run's JSON of the same protocol (paired with its ours and random)",
     )
+    parser.add_argument(
+        "--replace",
+        action="store_true",
+        help="with --merge: this run's rows replace those the earlier JSON merged for the same methods (a "
+             "retrained model); all methods of an earlier merged run must be evaluated again together",
+    )
     return parser
 
 
@@ -647,6 +675,8 @@ def main(argv: list[str] | None = None) -> None:
         threads=ns.threads,
         progress=not ns.no_progress,
     )
+    if ns.replace and ns.merge is None:
+        parser.error("--replace needs --merge")
     try:
         base = json.loads(ns.merge.read_text()) if ns.merge else None
     except (OSError, json.JSONDecodeError) as error:
@@ -657,7 +687,7 @@ def main(argv: list[str] | None = None) -> None:
         payload, samples = run_suite(args)
         run_payload = payload
         if base is not None:
-            payload = merge_payloads(base, payload)
+            payload = merge_payloads(base, payload, replace=ns.replace)
     except (CheckpointError, ValueError, TypeError) as error:
         print(f"explore-evaluate: error: {error}", file=sys.stderr)
         sys.exit(2)
