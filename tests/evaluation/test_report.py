@@ -1,5 +1,8 @@
 """The report's comparison with the paper: ordering verdicts from paired differences, and the ablation table."""
 
+import hashlib
+import json
+
 import numpy as np
 
 from semantic_exploration.evaluation.report import ablation_markdown, ordering_markdown, table1_markdown
@@ -101,11 +104,18 @@ def test_a_retrained_models_rows_replace_its_earlier_merged_run_whole() -> None:
 def test_runs_whose_presets_differ_only_in_training_fields_merge() -> None:
     import pytest
 
+    from semantic_exploration.checkpoint import preset_fingerprint
     from semantic_exploration.config import LITE, with_overrides
     from semantic_exploration.evaluation.evaluate import merge_payloads, preset_eval_digest
 
     assert preset_eval_digest(with_overrides(LITE, {"train.gae_lambda": 1.0})) == preset_eval_digest(LITE)
     assert preset_eval_digest(with_overrides(LITE, {"camera.width": 64})) != preset_eval_digest(LITE)
+    # A field added since, at the value that behaves as before it existed, keeps the digests recorded before it.
+    fingerprint = {key: value for key, value in preset_fingerprint(LITE).items() if key != "train"}
+    del fingerprint["map"]["non_floor_evidence"]
+    before = hashlib.sha256(json.dumps(fingerprint, sort_keys=True, default=list).encode()).hexdigest()
+    assert preset_eval_digest(LITE) == before
+    assert preset_eval_digest(with_overrides(LITE, {"map.non_floor_evidence": 0.5})) != preset_eval_digest(LITE)
     base, extra = _run({"ours": 30.0, "random": 10.0}), _run({"depth-lstm": 40.0})
     extra["provenance"]["preset_sha256"] = "q"  # e.g. a learning-rate schedule changed since
     with pytest.raises(ValueError, match="different presets"):  # without the evaluation digests: the whole preset

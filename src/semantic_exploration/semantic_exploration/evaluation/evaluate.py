@@ -366,9 +366,17 @@ def summarise(
     }, _samples(results, args)
 
 
+FIELDS_ADDED_SINCE_DIGESTS: dict[tuple[str, str], object] = {("map", "non_floor_evidence"): 0.0}
+"""Preset fields added after evaluation JSONs recorded digests, with the value that behaves as before the field
+existed: left out of the digest at that value, so runs from before and after still merge."""
+
+
 def preset_digest(preset: Preset, without: tuple[str, ...] = ()) -> str:
     """SHA-256 of the preset's fingerprint, leaving out the sections ``without``."""
     sections = {key: value for key, value in preset_fingerprint(preset).items() if key not in without}
+    for (section, key), unchanged in FIELDS_ADDED_SINCE_DIGESTS.items():
+        if section in sections and sections[section].get(key) == unchanged:
+            del sections[section][key]
     return hashlib.sha256(json.dumps(sections, sort_keys=True, default=list).encode()).hexdigest()
 
 
