@@ -140,6 +140,7 @@ def test_cli_writes_json_tables_and_figures(tmp_path: Path) -> None:
     (["--override", "camera.nofield=3"], "unknown preset field"),
     (["--override", "camera.width=abc"], "invalid literal"),
     (["--starts", "0"], "at least 1"),
+    (["--replace"], "--replace needs --merge"),
 ])
 def test_bad_input_is_one_line_and_exit_2(argv: list[str], message: str, tmp_path: Path,
                                           capsys: pytest.CaptureFixture[str]) -> None:
@@ -149,6 +150,19 @@ def test_bad_input_is_one_line_and_exit_2(argv: list[str], message: str, tmp_pat
     err = capsys.readouterr().err
     assert message in err
     assert "Traceback" not in err
+    assert not (tmp_path / "evaluation.json").exists()
+
+
+def test_a_merge_that_cannot_be_made_is_refused_before_the_run(tmp_path: Path, capsys: pytest.CaptureFixture[str],
+                                                                 monkeypatch: pytest.MonkeyPatch) -> None:
+    base = Path(__file__).parents[2] / "benchmarks/results/evaluation.json"
+    monkeypatch.setattr(evaluate, "_worker_init", lambda *args: pytest.fail("a job ran"))
+    for argv, message in ((["--starts", "2"], "protocol starts_per_kind"), ([], "'depth-lstm' is in both runs")):
+        with pytest.raises(SystemExit) as exit_info:
+            evaluate.main(["--methods", "depth-lstm", *argv, "--workers", "1", "--no-progress", "--merge", str(base),
+                           "--out", str(tmp_path)])
+        assert exit_info.value.code == 2
+        assert message in capsys.readouterr().err
     assert not (tmp_path / "evaluation.json").exists()
 
 

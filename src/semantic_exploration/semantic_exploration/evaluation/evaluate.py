@@ -20,6 +20,7 @@ import platform
 import subprocess
 import sys
 import time
+from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -214,8 +215,12 @@ def plan_jobs(args: SuiteArgs) -> list[Job]:
     return jobs
 
 
-def run_suite(args: SuiteArgs) -> tuple[dict[str, Any], dict[str, Any]]:
-    """Run every job (over ``args.workers`` processes) and summarise: (JSON payload, sample maps)."""
+def run_suite(
+    args: SuiteArgs, check: Callable[[dict[str, Any]], object] | None = None
+) -> tuple[dict[str, Any], dict[str, Any]]:
+    """Run every job (over ``args.workers`` processes) and summarise: (JSON payload, sample maps). ``check`` is
+    called before any job runs with the payload's head (provenance, protocol, the methods' rows empty), e.g. to
+    refuse a merge that would fail after the whole run."""
     preset = with_overrides(get_preset(args.preset), args.overrides)
     path = resolve_checkpoint(args.checkpoint, args.preset)
     checkpoint = str(path) if path is not None else None
@@ -224,6 +229,14 @@ def run_suite(args: SuiteArgs) -> tuple[dict[str, Any], dict[str, Any]]:
     for name, baseline_checkpoint in baselines.items():
         build_method_agent(name, preset, args.seed, baseline_checkpoint)
     origin = provenance(args, preset, checkpoint, baselines)  # the commit the run starts from, not the one it ends at
+    if check is not None:
+        check({
+            "provenance": origin,
+            "protocol": suite_protocol(args, preset),
+            "methods": {m: METHODS[m].description for m in args.methods},
+            "table1": {m: {} for m in args.methods},
+            "timing": {"wall_s": 0.0, "cpu_ms_per_robot_step": dict.fromkeys(args.methods, 0.0)},
+        })
     jobs = sorted(plan_jobs(args), key=lambda j: (str(j.overrides), j.kind, j.method, j.round_index))
     initargs = (preset, checkpoint, args.split, args.buildings, args.batch, args.threads, args.seed, baselines)
     bar = _progress_bar(len(jobs) * args.batch * preset.train.episode_steps, args.progress)
@@ -308,6 +321,21 @@ def _summary(
     return summary
 
 
+def suite_protocol(args: SuiteArgs, preset: Preset) -> dict[str, Any]:
+    """What a run's episodes and intervals are: two runs with the same protocol ran the same starts."""
+    return {
+        "split": args.split,
+        "starts_per_kind": args.starts,
+        "buildings": args.buildings,
+        "noise_starts_per_kind": args.noise_starts,
+        "batch": args.batch,
+        "seed": args.seed,
+        "episode_steps": preset.train.episode_steps,
+        "interval": "95% cluster bootstrap over buildings",
+        "noise": "translation error along each executed move; orientation error on every step",
+    }
+
+
 def summarise(
     args: SuiteArgs, preset: Preset, checkpoint: str | None, results: list[dict[str, Any]], wall_s: float,
     origin: dict[str, Any] | None = None,
@@ -343,17 +371,7 @@ def summarise(
     steps = {m: sum(r["score"].size - len(r["score"]) for r in results if r["job"].method == m) for m in args.methods}
     return {
         "provenance": origin or provenance(args, preset, checkpoint),
-        "protocol": {
-            "split": args.split,
-            "starts_per_kind": args.starts,
-            "buildings": args.buildings,
-            "noise_starts_per_kind": args.noise_starts,
-            "batch": args.batch,
-            "seed": args.seed,
-            "episode_steps": preset.train.episode_steps,
-            "interval": "95% cluster bootstrap over buildings",
-            "noise": "translation error along each executed move; orientation error on every step",
-        },
+        "protocol": suite_protocol(args, preset),
         "methods": {m: METHODS[m].description for m in args.methods},
         "table1": table,
         "noise": noise,
@@ -692,7 +710,8 @@ def main(argv: list[str] | None = None) -> None:
         sys.exit(2)
     try:
         with_overrides(get_preset(args.preset), args.overrides)
-        payload, samples = run_suite(args)
+        check = None if base is None else lambda head: merge_payloads(base, head, replace=ns.replace)
+        payload, samples = run_suite(args, check)  # a merge that cannot be made is refused before the run
         run_payload = payload
         if base is not None:
             payload = merge_payloads(base, payload, replace=ns.replace)
