@@ -61,7 +61,7 @@ def load_checkpoint(path: str | Path, map_location: str | torch.device = "cpu") 
     return payload
 
 
-def _field_default(section: str, key: str) -> object:
+def preset_field_default(section: str, key: str) -> object:
     """The default of field ``key`` of the preset section ``section`` (a MISSING sentinel where it has none)."""
     fields = {f.name: f for f in dataclasses.fields(type(getattr(Preset(name=""), section)))}
     return fields[key].default if key in fields else dataclasses.MISSING
@@ -76,7 +76,7 @@ def check_preset(payload: dict[str, Any], preset: Preset, path: str | Path, sect
         stored_section = stored.get(section, {})
         for key, value in wanted[section].items():
             # A field added after the checkpoint was written: the checkpoint behaved as its default.
-            have = stored_section[key] if key in stored_section else _field_default(section, key)
+            have = stored_section[key] if key in stored_section else preset_field_default(section, key)
             if isinstance(value, tuple):
                 have = tuple(have) if isinstance(have, (list, tuple)) else have
             if have != value:

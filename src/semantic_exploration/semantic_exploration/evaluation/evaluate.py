@@ -32,7 +32,13 @@ import torch
 
 from semantic_exploration.agent import build_agent
 from semantic_exploration.baselines.learned import build_method_agent
-from semantic_exploration.checkpoint import CheckpointError, load_checkpoint, preset_fingerprint, resolve_checkpoint
+from semantic_exploration.checkpoint import (
+    CheckpointError,
+    load_checkpoint,
+    preset_field_default,
+    preset_fingerprint,
+    resolve_checkpoint,
+)
 from semantic_exploration.cli import parse_override
 from semantic_exploration.config import Preset, get_preset, with_overrides
 from semantic_exploration.evaluation.methods import METHODS, get_method
@@ -219,8 +225,8 @@ def run_suite(
     args: SuiteArgs, check: Callable[[dict[str, Any]], object] | None = None
 ) -> tuple[dict[str, Any], dict[str, Any]]:
     """Run every job (over ``args.workers`` processes) and summarise: (JSON payload, sample maps). ``check`` is
-    called before any job runs with the payload's head (provenance, protocol, the methods' rows empty), e.g. to
-    refuse a merge that would fail after the whole run."""
+    called with the payload's head (:func:`payload_head`) before any job runs, e.g. to refuse a merge that would
+    fail after the whole run."""
     preset = with_overrides(get_preset(args.preset), args.overrides)
     path = resolve_checkpoint(args.checkpoint, args.preset)
     checkpoint = str(path) if path is not None else None
@@ -230,13 +236,7 @@ def run_suite(
         build_method_agent(name, preset, args.seed, baseline_checkpoint)
     origin = provenance(args, preset, checkpoint, baselines)  # the commit the run starts from, not the one it ends at
     if check is not None:
-        check({
-            "provenance": origin,
-            "protocol": suite_protocol(args, preset),
-            "methods": {m: METHODS[m].description for m in args.methods},
-            "table1": {m: {} for m in args.methods},
-            "timing": {"wall_s": 0.0, "cpu_ms_per_robot_step": dict.fromkeys(args.methods, 0.0)},
-        })
+        check(payload_head(args, preset, origin))
     jobs = sorted(plan_jobs(args), key=lambda j: (str(j.overrides), j.kind, j.method, j.round_index))
     initargs = (preset, checkpoint, args.split, args.buildings, args.batch, args.threads, args.seed, baselines)
     bar = _progress_bar(len(jobs) * args.batch * preset.train.episode_steps, args.progress)
@@ -321,18 +321,23 @@ def _summary(
     return summary
 
 
-def suite_protocol(args: SuiteArgs, preset: Preset) -> dict[str, Any]:
-    """What a run's episodes and intervals are: two runs with the same protocol ran the same starts."""
+def payload_head(args: SuiteArgs, preset: Preset, origin: dict[str, Any]) -> dict[str, Any]:
+    """What a run's JSON says before its results: provenance, protocol (two runs with the same protocol ran the
+    same starts) and methods."""
     return {
-        "split": args.split,
-        "starts_per_kind": args.starts,
-        "buildings": args.buildings,
-        "noise_starts_per_kind": args.noise_starts,
-        "batch": args.batch,
-        "seed": args.seed,
-        "episode_steps": preset.train.episode_steps,
-        "interval": "95% cluster bootstrap over buildings",
-        "noise": "translation error along each executed move; orientation error on every step",
+        "provenance": origin,
+        "protocol": {
+            "split": args.split,
+            "starts_per_kind": args.starts,
+            "buildings": args.buildings,
+            "noise_starts_per_kind": args.noise_starts,
+            "batch": args.batch,
+            "seed": args.seed,
+            "episode_steps": preset.train.episode_steps,
+            "interval": "95% cluster bootstrap over buildings",
+            "noise": "translation error along each executed move; orientation error on every step",
+        },
+        "methods": {m: METHODS[m].description for m in args.methods},
     }
 
 
@@ -370,9 +375,7 @@ def summarise(
     cpu = {m: sum(r["cpu_s"] for r in results if r["job"].method == m) for m in args.methods}
     steps = {m: sum(r["score"].size - len(r["score"]) for r in results if r["job"].method == m) for m in args.methods}
     return {
-        "provenance": origin or provenance(args, preset, checkpoint),
-        "protocol": suite_protocol(args, preset),
-        "methods": {m: METHODS[m].description for m in args.methods},
+        **payload_head(args, preset, origin or provenance(args, preset, checkpoint)),
         "table1": table,
         "noise": noise,
         "timing": {
@@ -384,16 +387,16 @@ def summarise(
     }, _samples(results, args)
 
 
-FIELDS_ADDED_SINCE_DIGESTS: dict[tuple[str, str], object] = {("map", "non_floor_evidence"): 0.0}
-"""Preset fields added after evaluation JSONs recorded digests, with the value that behaves as before the field
-existed: left out of the digest at that value, so runs from before and after still merge."""
+FIELDS_ADDED_SINCE_DIGESTS: tuple[tuple[str, str], ...] = (("map", "non_floor_evidence"),)
+"""Preset fields added after evaluation JSONs recorded digests: left out of the digest while at their default
+(which behaves as before the field existed), so runs from before and after still merge."""
 
 
 def preset_digest(preset: Preset, without: tuple[str, ...] = ()) -> str:
     """SHA-256 of the preset's fingerprint, leaving out the sections ``without``."""
     sections = {key: value for key, value in preset_fingerprint(preset).items() if key not in without}
-    for (section, key), unchanged in FIELDS_ADDED_SINCE_DIGESTS.items():
-        if section in sections and sections[section].get(key) == unchanged:
+    for section, key in FIELDS_ADDED_SINCE_DIGESTS:
+        if section in sections and sections[section].get(key) == preset_field_default(section, key):
             del sections[section][key]
     return hashlib.sha256(json.dumps(sections, sort_keys=True, default=list).encode()).hexdigest()
 
@@ -415,34 +418,9 @@ def merged_maps_name(methods: list[str]) -> str:
 def merge_payloads(base: dict[str, Any], extra: dict[str, Any], replace: bool = False) -> dict[str, Any]:
     """``base`` (an earlier run's JSON with ours and random) with the Table 1 rows of ``extra`` added: each new row
     gets its paired difference and ratio to ours and to random from the base run's episodes, which started from
-    the same poses (same protocol and seed). ``extra`` may come from a run with other weights of ours if none of
-    its methods uses ours' checkpoint. With ``replace``, rows of a method already merged into ``base`` (a
-    retrained model) are replaced, a whole earlier merged run at a time, so that each map figure keeps its
-    methods. ValueError where the runs cannot be merged."""
-    for key in MERGE_PROTOCOL:
-        if base["protocol"].get(key) != extra["protocol"].get(key):
-            raise ValueError(f"cannot merge: protocol {key} is {base['protocol'].get(key)!r} in the base run and "
-                             f"{extra['protocol'].get(key)!r} in this one")
-    # Training hyper-parameters do not change an evaluation: where both runs hash the rest, that is compared.
-    both_digest = all("preset_eval_sha256" in run["provenance"] for run in (base, extra))
-    key = "preset_eval_sha256" if both_digest else "preset_sha256"
-    if base["provenance"][key] != extra["provenance"][key]:
-        raise ValueError("cannot merge: the runs used different presets")
-    key = "checkpoint_weights_sha256"
-    weights = (base["provenance"].get(key), extra["provenance"].get(key))
-    dependent = [m for m in extra["table1"] if m not in METHODS or METHODS[m].uses_checkpoint]
-    if None not in weights and weights[0] != weights[1] and dependent:
-        # Rows that do not use ours' checkpoint (ground-truth maps, learned baselines' own weights) stay valid.
-        raise ValueError(f"cannot merge: the runs evaluated different weights of ours, which {dependent} use")
-    for needed in ("ours", "random"):
-        if needed not in base["table1"]:
-            raise ValueError(f"cannot merge: the base run has no {needed!r} rows to pair the new ones with")
-    merged = json.loads(json.dumps(base))
-    if replace:
-        _drop_merged_runs(merged, set(extra["table1"]))
+    the same poses (same protocol and seed). ValueError where the runs cannot be merged (:func:`merge_base`)."""
+    merged = merge_base(base, extra, replace)
     for method, by_kind in extra["table1"].items():
-        if method in merged["table1"]:
-            raise ValueError(f"cannot merge: {method!r} is in both runs")
         for kind, entry in by_kind.items():
             clusters = np.asarray(entry["per_episode"]["building_seed"])
             final = np.asarray(entry["per_episode"]["score_m2"])
@@ -460,6 +438,39 @@ def merge_payloads(base: dict[str, Any], extra: dict[str, Any], replace: bool = 
     merged["provenance"].setdefault("baseline_checkpoints", {}).update(extra["provenance"]["baseline_checkpoints"])
     merged["provenance"].setdefault("merged_runs", []).append(
         {**extra["provenance"], "methods": list(extra["table1"]), "wall_s": extra["timing"]["wall_s"]})
+    return merged
+
+
+def merge_base(base: dict[str, Any], head: dict[str, Any], replace: bool = False) -> dict[str, Any]:
+    """A copy of ``base`` ready for the rows of the run whose :func:`payload_head` is ``head``, or ValueError where
+    the two cannot be merged: another protocol or preset, a method in both, or other weights of ours where one
+    of the run's methods uses them. With ``replace``, rows of a method already merged into ``base`` (a retrained
+    model) are dropped, a whole earlier merged run at a time, so that each map figure keeps its methods."""
+    methods = list(head["methods"])
+    for key in MERGE_PROTOCOL:
+        if base["protocol"].get(key) != head["protocol"].get(key):
+            raise ValueError(f"cannot merge: protocol {key} is {base['protocol'].get(key)!r} in the base run and "
+                             f"{head['protocol'].get(key)!r} in this one")
+    # Training hyper-parameters do not change an evaluation: where both runs hash the rest, that is compared.
+    both_digest = all("preset_eval_sha256" in run["provenance"] for run in (base, head))
+    key = "preset_eval_sha256" if both_digest else "preset_sha256"
+    if base["provenance"][key] != head["provenance"][key]:
+        raise ValueError("cannot merge: the runs used different presets")
+    key = "checkpoint_weights_sha256"
+    weights = (base["provenance"].get(key), head["provenance"].get(key))
+    dependent = [m for m in methods if m not in METHODS or METHODS[m].uses_checkpoint]
+    if None not in weights and weights[0] != weights[1] and dependent:
+        # Rows that do not use ours' checkpoint (ground-truth maps, learned baselines' own weights) stay valid.
+        raise ValueError(f"cannot merge: the runs evaluated different weights of ours, which {dependent} use")
+    for needed in ("ours", "random"):
+        if needed not in base["table1"]:
+            raise ValueError(f"cannot merge: the base run has no {needed!r} rows to pair the new ones with")
+    merged = json.loads(json.dumps(base))
+    if replace:
+        _drop_merged_runs(merged, set(methods))
+    for method in methods:
+        if method in merged["table1"]:
+            raise ValueError(f"cannot merge: {method!r} is in both runs")
     return merged
 
 
@@ -710,7 +721,7 @@ def main(argv: list[str] | None = None) -> None:
         sys.exit(2)
     try:
         with_overrides(get_preset(args.preset), args.overrides)
-        check = None if base is None else lambda head: merge_payloads(base, head, replace=ns.replace)
+        check = None if base is None else lambda head: merge_base(base, head, replace=ns.replace)
         payload, samples = run_suite(args, check)  # a merge that cannot be made is refused before the run
         run_payload = payload
         if base is not None:
