@@ -5,7 +5,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from semantic_exploration.evaluation.statistics import cluster_means, curve_band, interval, ratio_interval
+from semantic_exploration.evaluation.statistics import (
+    cluster_means,
+    curve_band,
+    interval,
+    ratio_interval,
+    runs_difference_interval,
+)
 
 
 def test_interval_of_a_constant_sample_is_a_point() -> None:
@@ -41,3 +47,24 @@ def test_curve_band_and_ratio() -> None:
     assert band["mean"] == band["low"] == band["high"] == [0.0, 1.0, 2.0, 3.0, 4.0]
     ratio = ratio_interval(np.full(10, 6.0), np.full(10, 3.0), np.arange(10))
     assert (ratio.mean, ratio.low, ratio.high) == (2.0, 2.0, 2.0)
+
+
+def test_runs_difference_of_one_run_each_is_the_paired_interval() -> None:
+    rng = np.random.default_rng(3)
+    clusters = np.repeat(np.arange(10), 8)
+    first, second = rng.normal(50, 10, (1, 80)), rng.normal(45, 10, (1, 80))
+    pooled = runs_difference_interval(first, second, clusters, resamples=1000, seed=4)
+    paired = interval(first[0] - second[0], clusters, resamples=1000, seed=4)
+    assert pooled.as_dict() == pytest.approx(paired.as_dict())
+
+
+def test_runs_difference_holds_the_spread_between_runs() -> None:
+    # Every building alike, so only the choice of runs moves the mean: runs scoring 0 and 10 everywhere against
+    # one run at 0 give 0, 5 or 10, and the interval spans the two runs, not the single point 5.
+    clusters = np.repeat(np.arange(5), 4)
+    first = np.stack([np.zeros(20), np.full(20, 10.0)])
+    result = runs_difference_interval(first, np.zeros((1, 20)), clusters, resamples=2000, seed=0)
+    assert result.mean == 5.0
+    assert (result.low, result.high) == (0.0, 10.0)
+    with pytest.raises(ValueError, match="same starts"):
+        runs_difference_interval(first, np.zeros((1, 19)), clusters)

@@ -81,3 +81,35 @@ def ratio_interval(
     low, high = np.nanpercentile(ratios, [tail, 100 - tail])
     mean_den = float(np.mean(denominator))
     return Interval(float(np.mean(numerator)) / mean_den if mean_den else float("nan"), float(low), float(high))
+
+
+def runs_difference_interval(
+    first: np.ndarray, second: np.ndarray, clusters: np.ndarray, resamples: int = RESAMPLES, seed: int = 0
+) -> Interval:
+    """Difference of two recipes, each trained more than once: ``first`` [Ra, N] and ``second`` [Rb, N] are the
+    scores of each recipe's runs (one row per trained model) on the same N starts. The mean is the difference of
+    the run-averaged scores; the interval is a two-level bootstrap that resamples buildings (paired, as
+    :func:`interval` does) and, independently, each recipe's runs with replacement, so that it also holds the
+    spread between training runs (with two or three runs a crude estimate of it, wider than none)."""
+    first, second = np.atleast_2d(np.asarray(first, np.float64)), np.atleast_2d(np.asarray(second, np.float64))
+    if first.shape[1] != second.shape[1] or first.shape[1] != len(clusters):
+        raise ValueError("both recipes' runs must score the same starts")
+    inverse, draws = _resampled_clusters(np.asarray(clusters), resamples, seed)
+    count = draws.shape[1]
+    picks = np.zeros((resamples, count))  # how often each building is drawn, per resample
+    np.add.at(picks, (np.arange(resamples)[:, None], draws), 1.0)
+    sizes = np.bincount(inverse, minlength=count).astype(np.float64)
+    rng = np.random.default_rng(seed + 1)
+
+    def resampled_sums(runs: np.ndarray) -> np.ndarray:
+        per_building = np.zeros((len(runs), count))
+        np.add.at(per_building, (slice(None), inverse), runs)
+        weights = np.zeros((resamples, len(runs)))  # run draws with replacement, averaged
+        np.add.at(weights, (np.arange(resamples)[:, None], rng.integers(0, len(runs), (resamples, len(runs)))), 1.0)
+        weights /= len(runs)
+        return np.einsum("rk,kc,rc->r", weights, per_building, picks)
+
+    means = (resampled_sums(first) - resampled_sums(second)) / (picks @ sizes)
+    tail = 100 * (1 - LEVEL) / 2
+    low, high = np.percentile(means, [tail, 100 - tail])
+    return Interval(float(first.mean() - second.mean()), float(low), float(high))

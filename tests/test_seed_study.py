@@ -1,0 +1,75 @@
+"""scripts/seed_study.py: runs of two recipes gathered from evaluation JSONs and compared start by start."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+from pathlib import Path
+from types import ModuleType
+from typing import Any
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _script() -> ModuleType:
+    spec = importlib.util.spec_from_file_location("seed_study", ROOT / "scripts" / "seed_study.py")
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+seed_study = _script()
+
+
+def _payload(method: str, room: list[float], corridor: list[float], buildings: list[int]) -> dict[str, Any]:
+    def row(scores: list[float]) -> dict[str, Any]:
+        return {"score_m2": {"mean": sum(scores) / len(scores), "low": min(scores), "high": max(scores)},
+                "per_episode": {"building_seed": buildings, "score_m2": scores}}  # fmt: skip
+
+    return {
+        "protocol": {"split": "test", "starts_per_kind": len(buildings), "buildings": 2, "batch": 25, "seed": 0,
+                     "episode_steps": 200},
+        "provenance": {"command": "explore-evaluate ...", "checkpoint": "missing.pt", "checkpoint_weights_sha256": "ab",
+                       "baseline_checkpoints": {}},
+        "table1": {method: {"room": row(room), "corridor": row(corridor)}},
+    }  # fmt: skip
+
+
+def _write(tmp_path: Path, name: str, payload: dict[str, Any]) -> Path:
+    path = tmp_path / f"{name}.json"
+    path.write_text(json.dumps(payload))
+    return path
+
+
+def test_gather_pairs_runs_and_averages_each_recipe(tmp_path: Path) -> None:
+    buildings = [1, 1, 2, 2]
+    runs = [
+        ("ours", _write(tmp_path, "a", _payload("ours", [10, 12, 14, 16], [20, 20, 20, 20], buildings)), "ours"),
+        ("ours", _write(tmp_path, "b", _payload("ours", [6, 8, 10, 12], [30, 30, 30, 30], buildings)), "ours"),
+        ("depth", _write(tmp_path, "c", _payload("depth", [9, 9, 9, 9], [25, 25, 25, 25], buildings)), "depth"),
+    ]
+    study = seed_study.gather(runs, [("ours", "depth")])
+    comparison = study["comparisons"][0]
+    assert comparison["room"]["difference_m2"]["mean"] == pytest.approx(11.0 - 9.0)
+    assert comparison["room"]["single_pairs_m2"] == {"min": pytest.approx(0.0), "max": pytest.approx(4.0)}
+    assert comparison["corridor"]["difference_m2"]["mean"] == pytest.approx(0.0)
+    assert comparison["corridor"]["single_pairs_m2"] == {"min": pytest.approx(-5.0), "max": pytest.approx(5.0)}
+    assert comparison["room"]["runs"] == [2, 1]
+    markdown = seed_study.table(study)
+    assert "| ours − depth | 2 vs 1 | 2.0 [" in markdown
+    assert markdown.count("| ours |") == 2
+
+
+def test_gather_refuses_runs_from_other_starts(tmp_path: Path) -> None:
+    first = _write(tmp_path, "a", _payload("ours", [1, 2, 3, 4], [1, 2, 3, 4], [1, 1, 2, 2]))
+    other_buildings = _write(tmp_path, "b", _payload("ours", [1, 2, 3, 4], [1, 2, 3, 4], [1, 2, 2, 2]))
+    with pytest.raises(ValueError, match="same room starts"):
+        seed_study.gather([("ours", first, "ours"), ("ours", other_buildings, "ours")], [])
+    other_protocol = _payload("ours", [1, 2, 3, 4], [1, 2, 3, 4], [1, 1, 2, 2])
+    other_protocol["protocol"]["seed"] = 1
+    with pytest.raises(ValueError, match="protocol seed"):
+        seed_study.gather([("ours", first, "ours"), ("ours", _write(tmp_path, "c", other_protocol), "ours")], [])
+    assert seed_study.main(["gather", "--run", f"ours={first}:depth", "--out", str(tmp_path / "x.json")]) == 2
