@@ -8,8 +8,9 @@ precision), each evaluated on the same test starts, gathered into one JSON and c
     .venv/bin/python scripts/seed_study.py table benchmarks/results/seeds.json    # markdown for models/README.md
 
 ``--run GROUP=JSON`` takes the Table 1 rows of method GROUP from an ``explore-evaluate`` JSON (``GROUP=JSON:METHOD``
-for another row name). Every run must share the protocol and the starts (checked), so runs pair episode by
-episode. A comparison's interval resamples buildings and each recipe's runs (``runs_difference_interval``).
+for another row name; ``...|NOTE`` describes the run in the table, e.g. its seed and precision). Every run must
+share the protocol and the starts (checked), so runs pair episode by episode. A comparison's interval resamples
+buildings and each recipe's runs (``runs_difference_interval``).
 """
 
 from __future__ import annotations
@@ -59,12 +60,12 @@ def _training_of(payload: dict[str, Any], method: str, checkpoint: str) -> dict[
     return {"seed": record.get("seed"), "command": record.get("command"), "env_steps": record.get("env_steps")}
 
 
-def gather(runs: list[tuple[str, Path, str]], comparisons: list[tuple[str, str]]) -> dict[str, Any]:
+def gather(runs: list[tuple[str, Path, str, str]], comparisons: list[tuple[str, str]]) -> dict[str, Any]:
     """The study's JSON: every run's rows and per-episode scores, and each comparison of two recipes."""
-    payloads = [json.loads(path.read_text()) for _, path, _ in runs]
+    payloads = [json.loads(path.read_text()) for _, path, _, _ in runs]
     protocol = {key: payloads[0]["protocol"].get(key) for key in MERGE_PROTOCOL}
     study: dict[str, Any] = {"protocol": payloads[0]["protocol"], "runs": [], "comparisons": []}
-    for (group, path, method), payload in zip(runs, payloads, strict=True):
+    for (group, path, method, note), payload in zip(runs, payloads, strict=True):
         for key, value in protocol.items():
             if payload["protocol"].get(key) != value:
                 raise ValueError(f"{path}: protocol {key} is {payload['protocol'].get(key)!r}, not {value!r}")
@@ -78,7 +79,7 @@ def gather(runs: list[tuple[str, Path, str]], comparisons: list[tuple[str, str]]
         training = _training_of(payload, method, checkpoint)
         study["runs"].append({
             "group": group, "method": method, "source": str(path), "evaluated_by": payload["provenance"]["command"],
-            "checkpoint": checkpoint, "checkpoint_sha256": sha256, "training": training, "rows": rows,
+            "checkpoint": checkpoint, "checkpoint_sha256": sha256, "training": training, "note": note, "rows": rows,
         })  # fmt: skip
     for kind in START_KINDS:
         starts = [np.asarray(run["rows"][kind]["per_episode"]["building_seed"]) for run in study["runs"]]
@@ -114,24 +115,20 @@ def compare(study: dict[str, Any], first: str, second: str) -> dict[str, Any]:
 def table(study: dict[str, Any]) -> str:
     """Markdown: one row per run, then one per comparison."""
     lines = [
-        "| recipe | model | seed, precision | env steps | test rooms (m²) | test corridors (m²) |",
+        "| recipe | model | training | env steps | test rooms (m²) | test corridors (m²) |",
         "|---|---|---|---|---|---|",
     ]
     for run in study["runs"]:
         training = run["training"]
-        precision = next(
-            (o.split("=", 1)[1] for o in training.get("overrides", []) if o.startswith("train.precision=")), "auto"
-        )
         steps = training.get("env_steps")
         where = training.get("run_dir") or Path(run["checkpoint"]).name
         update = f", update {training['update']}" if "update" in training else ""
         score = {k: run["rows"][k]["score_m2"] for k in START_KINDS}
         cells = [f"{score[k]['mean']:.1f} [{score[k]['low']:.1f}, {score[k]['high']:.1f}]" for k in START_KINDS]
         steps_text = f"{steps / 1000:.0f}k" if steps else "—"
-        lines.append(
-            f"| {run['group']} | `{where}`{update} | {training.get('seed')}, {precision} | {steps_text} | "
-            f"{cells[0]} | {cells[1]} |"
-        )
+        seed = training.get("seed")
+        described = run.get("note") or (f"seed {seed}" if seed is not None else "—")
+        lines.append(f"| {run['group']} | `{where}`{update} | {described} | {steps_text} | {cells[0]} | {cells[1]} |")
     lines += [
         "",
         "| comparison | runs | rooms: run-averaged difference (m²) | rooms: single pairs | "
@@ -148,12 +145,13 @@ def table(study: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
-def _run_spec(text: str) -> tuple[str, Path, str]:
-    group, _, rest = text.partition("=")
+def _run_spec(text: str) -> tuple[str, Path, str, str]:
+    spec, _, note = text.partition("|")
+    group, _, rest = spec.partition("=")
     path, _, method = rest.partition(":")
     if not group or not path:
-        raise argparse.ArgumentTypeError(f"--run takes GROUP=JSON[:METHOD], not {text!r}")
-    return group, Path(path), method or group
+        raise argparse.ArgumentTypeError(f"--run takes GROUP=JSON[:METHOD][|NOTE], not {text!r}")
+    return group, Path(path), method or group, note
 
 
 def _comparison(text: str) -> tuple[str, str]:
@@ -167,7 +165,7 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     commands = parser.add_subparsers(dest="command", required=True)
     gathering = commands.add_parser("gather", help="collect runs' rows into one JSON")
-    gathering.add_argument("--run", type=_run_spec, action="append", required=True, help="GROUP=JSON[:METHOD]")
+    gathering.add_argument("--run", type=_run_spec, action="append", required=True, help="GROUP=JSON[:METHOD][|NOTE]")
     gathering.add_argument("--compare", type=_comparison, action="append", default=[], help="FIRST:SECOND")
     gathering.add_argument("--out", type=Path, required=True)
     tabling = commands.add_parser("table", help="markdown tables of a gathered JSON")

@@ -47,9 +47,14 @@ def _write(tmp_path: Path, name: str, payload: dict[str, Any]) -> Path:
 def test_gather_pairs_runs_and_averages_each_recipe(tmp_path: Path) -> None:
     buildings = [1, 1, 2, 2]
     runs = [
-        ("ours", _write(tmp_path, "a", _payload("ours", [10, 12, 14, 16], [20, 20, 20, 20], buildings)), "ours"),
-        ("ours", _write(tmp_path, "b", _payload("ours", [6, 8, 10, 12], [30, 30, 30, 30], buildings)), "ours"),
-        ("depth", _write(tmp_path, "c", _payload("depth", [9, 9, 9, 9], [25, 25, 25, 25], buildings)), "depth"),
+        (
+            "ours",
+            _write(tmp_path, "a", _payload("ours", [10, 12, 14, 16], [20, 20, 20, 20], buildings)),
+            "ours",
+            "seed 0",
+        ),
+        ("ours", _write(tmp_path, "b", _payload("ours", [6, 8, 10, 12], [30, 30, 30, 30], buildings)), "ours", ""),
+        ("depth", _write(tmp_path, "c", _payload("depth", [9, 9, 9, 9], [25, 25, 25, 25], buildings)), "depth", ""),
     ]
     study = seed_study.gather(runs, [("ours", "depth")])
     comparison = study["comparisons"][0]
@@ -61,15 +66,19 @@ def test_gather_pairs_runs_and_averages_each_recipe(tmp_path: Path) -> None:
     markdown = seed_study.table(study)
     assert "| ours − depth | 2 vs 1 | 2.0 [" in markdown
     assert markdown.count("| ours |") == 2
+    assert markdown.count("| seed 0 | — |") == 1  # the run's note; training and env steps unknown for the others
+    assert markdown.count("| — | — |") == 2
 
 
 def test_gather_refuses_runs_from_other_starts(tmp_path: Path) -> None:
     first = _write(tmp_path, "a", _payload("ours", [1, 2, 3, 4], [1, 2, 3, 4], [1, 1, 2, 2]))
     other_buildings = _write(tmp_path, "b", _payload("ours", [1, 2, 3, 4], [1, 2, 3, 4], [1, 2, 2, 2]))
     with pytest.raises(ValueError, match="same room starts"):
-        seed_study.gather([("ours", first, "ours"), ("ours", other_buildings, "ours")], [])
+        seed_study.gather([("ours", first, "ours", ""), ("ours", other_buildings, "ours", "")], [])
     other_protocol = _payload("ours", [1, 2, 3, 4], [1, 2, 3, 4], [1, 1, 2, 2])
     other_protocol["protocol"]["seed"] = 1
     with pytest.raises(ValueError, match="protocol seed"):
-        seed_study.gather([("ours", first, "ours"), ("ours", _write(tmp_path, "c", other_protocol), "ours")], [])
+        seed_study.gather(
+            [("ours", first, "ours", ""), ("ours", _write(tmp_path, "c", other_protocol), "ours", "")], []
+        )
     assert seed_study.main(["gather", "--run", f"ours={first}:depth", "--out", str(tmp_path / "x.json")]) == 2
