@@ -4,11 +4,12 @@ precision), each evaluated on the same test starts, gathered into one JSON and c
     .venv/bin/python scripts/seed_study.py gather --run ours=benchmarks/results/evaluation.json \
         --run ours=out/seed-ours1/evaluation.json --run depth-lstm-8m=benchmarks/results/evaluation.json \
         --run depth-lstm-8m=out/seed-depth1/evaluation.json --compare ours:depth-lstm-8m \
-        --out benchmarks/results/seeds.json
-    .venv/bin/python scripts/seed_study.py table benchmarks/results/seeds.json    # markdown for models/README.md
+        --out benchmarks/results/evaluation/seeds.json
+    .venv/bin/python scripts/seed_study.py table benchmarks/results/evaluation/seeds.json --readme MODELS_README
 
 ``--run GROUP=JSON`` takes the Table 1 rows of method GROUP from an ``explore-evaluate`` JSON (``GROUP=JSON:METHOD``
-for another row name; ``...|NOTE`` describes the run in the table, e.g. its seed and precision). Every run must
+for another row name; ``...@VAL_JSON`` adds the same model's validation rows, on which it was selected;
+``...|NOTE`` describes the run in the table, e.g. its seed and precision). Every run must
 share the protocol and the starts (checked), so runs pair episode by episode. A comparison's interval resamples
 buildings and each recipe's runs (``runs_difference_interval``).
 """
@@ -18,6 +19,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -60,27 +62,49 @@ def _training_of(payload: dict[str, Any], method: str, checkpoint: str) -> dict[
     return {"seed": record.get("seed"), "command": record.get("command"), "env_steps": record.get("env_steps")}
 
 
-def gather(runs: list[tuple[str, Path, str, str]], comparisons: list[tuple[str, str]]) -> dict[str, Any]:
+@dataclass(frozen=True)
+class RunSpec:
+    """One trained model of a recipe: where its test rows are, and optionally its validation rows."""
+
+    group: str
+    test: Path
+    method: str
+    val: Path | None = None
+    note: str = ""
+
+
+def _same_protocol(payloads: list[tuple[Path, dict[str, Any]]]) -> None:
+    first = payloads[0][1]["protocol"]
+    for path, payload in payloads[1:]:
+        for key in MERGE_PROTOCOL:
+            if payload["protocol"].get(key) != first.get(key):
+                raise ValueError(f"{path}: protocol {key} is {payload['protocol'].get(key)!r}, not {first.get(key)!r}")
+
+
+def gather(runs: list[RunSpec], comparisons: list[tuple[str, str]]) -> dict[str, Any]:
     """The study's JSON: every run's rows and per-episode scores, and each comparison of two recipes."""
-    payloads = [json.loads(path.read_text()) for _, path, _, _ in runs]
-    protocol = {key: payloads[0]["protocol"].get(key) for key in MERGE_PROTOCOL}
-    study: dict[str, Any] = {"protocol": payloads[0]["protocol"], "runs": [], "comparisons": []}
-    for (group, path, method, note), payload in zip(runs, payloads, strict=True):
-        for key, value in protocol.items():
-            if payload["protocol"].get(key) != value:
-                raise ValueError(f"{path}: protocol {key} is {payload['protocol'].get(key)!r}, not {value!r}")
-        if method not in payload["table1"]:
-            raise ValueError(f"{path} has no {method!r} rows")
-        checkpoint, sha256 = _checkpoint_of(payload, method)
+    tests = [(run.test, json.loads(run.test.read_text())) for run in runs]
+    vals = [(run.val, json.loads(run.val.read_text())) for run in runs if run.val is not None]
+    _same_protocol(tests)
+    if vals:
+        _same_protocol(vals)  # type: ignore[arg-type]
+    study: dict[str, Any] = {"protocol": tests[0][1]["protocol"], "runs": [], "comparisons": []}
+    for run, (path, payload) in zip(runs, tests, strict=True):
+        if run.method not in payload["table1"]:
+            raise ValueError(f"{path} has no {run.method!r} rows")
+        checkpoint, sha256 = _checkpoint_of(payload, run.method)
         rows = {}
         for kind in START_KINDS:
-            entry = payload["table1"][method][kind]
+            entry = payload["table1"][run.method][kind]
             rows[kind] = {"score_m2": entry["score_m2"], "per_episode": entry["per_episode"]}
-        training = _training_of(payload, method, checkpoint)
-        study["runs"].append({
-            "group": group, "method": method, "source": str(path), "evaluated_by": payload["provenance"]["command"],
-            "checkpoint": checkpoint, "checkpoint_sha256": sha256, "training": training, "note": note, "rows": rows,
-        })  # fmt: skip
+        record = {
+            "group": run.group, "method": run.method, "note": run.note, "source": str(path),
+            "evaluated_by": payload["provenance"]["command"], "checkpoint": checkpoint, "checkpoint_sha256": sha256,
+            "training": _training_of(payload, run.method, checkpoint), "rows": rows,
+        }  # fmt: skip
+        if run.val is not None:
+            record["val"] = _val_rows(run, sha256)
+        study["runs"].append(record)
     for kind in START_KINDS:
         starts = [np.asarray(run["rows"][kind]["per_episode"]["building_seed"]) for run in study["runs"]]
         if any(not np.array_equal(s, starts[0]) for s in starts):
@@ -88,6 +112,17 @@ def gather(runs: list[tuple[str, Path, str, str]], comparisons: list[tuple[str, 
     for first, second in comparisons:
         study["comparisons"].append(compare(study, first, second))
     return study
+
+
+def _val_rows(run: RunSpec, test_sha256: str) -> dict[str, Any]:
+    """The validation scores of the model whose test rows ``run`` names (the same weights: checked)."""
+    assert run.val is not None
+    payload = json.loads(run.val.read_text())
+    if payload["protocol"].get("split") != "val" or run.method not in payload["table1"]:
+        raise ValueError(f"{run.val} has no validation-split {run.method!r} rows")
+    if _checkpoint_of(payload, run.method)[1] != test_sha256:
+        raise ValueError(f"{run.val} evaluated other weights than {run.test}")
+    return {kind: payload["table1"][run.method][kind]["score_m2"] for kind in START_KINDS}
 
 
 def _scores(study: dict[str, Any], group: str, kind: str) -> np.ndarray:
@@ -112,23 +147,36 @@ def compare(study: dict[str, Any], first: str, second: str) -> dict[str, Any]:
     return result
 
 
+def _model_of(run: dict[str, Any]) -> tuple[str, str]:
+    """(run directory or file, ", update N" where known) of the model a run's rows came from."""
+    training, checkpoint = run["training"], Path(run["checkpoint"])
+    if "update" in training:
+        return training.get("run_dir") or checkpoint.name, f", update {training['update']}"
+    if checkpoint.stem.startswith("checkpoint_") and checkpoint.stem[11:].isdigit():  # a run's own checkpoint file
+        return str(checkpoint.parent), f", update {int(checkpoint.stem[11:])}"
+    return checkpoint.name, ""
+
+
 def table(study: dict[str, Any]) -> str:
     """Markdown: one row per run, then one per comparison."""
     lines = [
-        "| recipe | model | training | env steps | test rooms (m²) | test corridors (m²) |",
-        "|---|---|---|---|---|---|",
+        "| recipe | model | training | env steps (chosen) | val rooms / corridors (m²) | test rooms (m²) "
+        "| test corridors (m²) |",
+        "|---|---|---|---|---|---|---|",
     ]
     for run in study["runs"]:
         training = run["training"]
         steps = training.get("env_steps")
-        where = training.get("run_dir") or Path(run["checkpoint"]).name
-        update = f", update {training['update']}" if "update" in training else ""
+        where, update = _model_of(run)
         score = {k: run["rows"][k]["score_m2"] for k in START_KINDS}
         cells = [f"{score[k]['mean']:.1f} [{score[k]['low']:.1f}, {score[k]['high']:.1f}]" for k in START_KINDS]
         steps_text = f"{steps / 1000:.0f}k" if steps else "—"
         seed = training.get("seed")
         described = run.get("note") or (f"seed {seed}" if seed is not None else "—")
-        lines.append(f"| {run['group']} | `{where}`{update} | {described} | {steps_text} | {cells[0]} | {cells[1]} |")
+        val = " / ".join(f"{run['val'][k]['mean']:.1f}" for k in START_KINDS) if "val" in run else "—"
+        lines.append(
+            f"| {run['group']} | `{where}`{update} | {described} | {steps_text} | {val} | {cells[0]} | {cells[1]} |"
+        )
     lines += [
         "",
         "| comparison | runs | rooms: run-averaged difference (m²) | rooms: single pairs | "
@@ -145,13 +193,27 @@ def table(study: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
-def _run_spec(text: str) -> tuple[str, Path, str, str]:
+BEGIN, END = "<!-- seeds:begin -->", "<!-- seeds:end -->"
+"""Markers of the generated block in a markdown file."""
+
+
+def with_block(text: str, markdown: str) -> str:
+    """``text`` with the block between the markers replaced by ``markdown``."""
+    head, begin, rest = text.partition(BEGIN)
+    _, end, tail = rest.partition(END)
+    if not begin or not end:
+        raise ValueError(f"no {BEGIN} ... {END} block")
+    return f"{head}{BEGIN}\n{markdown}\n{END}{tail}"
+
+
+def _run_spec(text: str) -> RunSpec:
     spec, _, note = text.partition("|")
+    spec, _, val = spec.partition("@")
     group, _, rest = spec.partition("=")
     path, _, method = rest.partition(":")
     if not group or not path:
-        raise argparse.ArgumentTypeError(f"--run takes GROUP=JSON[:METHOD][|NOTE], not {text!r}")
-    return group, Path(path), method or group, note
+        raise argparse.ArgumentTypeError(f"--run takes GROUP=TEST_JSON[:METHOD][@VAL_JSON][|NOTE], not {text!r}")
+    return RunSpec(group, Path(path), method or group, Path(val) if val else None, note)
 
 
 def _comparison(text: str) -> tuple[str, str]:
@@ -165,19 +227,34 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     commands = parser.add_subparsers(dest="command", required=True)
     gathering = commands.add_parser("gather", help="collect runs' rows into one JSON")
-    gathering.add_argument("--run", type=_run_spec, action="append", required=True, help="GROUP=JSON[:METHOD][|NOTE]")
+    gathering.add_argument(
+        "--run", type=_run_spec, action="append", required=True, help="GROUP=TEST_JSON[:METHOD][@VAL_JSON][|NOTE]"
+    )
     gathering.add_argument("--compare", type=_comparison, action="append", default=[], help="FIRST:SECOND")
     gathering.add_argument("--out", type=Path, required=True)
     tabling = commands.add_parser("table", help="markdown tables of a gathered JSON")
     tabling.add_argument("study", type=Path)
+    tabling.add_argument("--readme", type=Path, help=f"rewrite the block between {BEGIN} and {END} in this file")
+    tabling.add_argument("--check", action="store_true", help="with --readme: exit 1 if the block is stale")
     args = parser.parse_args(argv)
     try:
         if args.command == "gather":
             study = gather(args.run, args.compare)
             args.out.write_text(json.dumps(study, indent=1) + "\n")
             print(table(study))
-        else:
-            print(table(json.loads(args.study.read_text())))
+            return 0
+        markdown = table(json.loads(args.study.read_text()))
+        if args.readme is None:
+            print(markdown)
+            return 0
+        text = args.readme.read_text()
+        updated = with_block(text, markdown)
+        if args.check:
+            if updated != text:
+                print(f"seed_study: the table in {args.readme} is not what {args.study} gives", file=sys.stderr)
+                return 1
+            return 0
+        args.readme.write_text(updated)
     except (ValueError, OSError, KeyError) as error:
         print(f"seed_study: {error}", file=sys.stderr)
         return 2

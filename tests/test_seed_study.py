@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import importlib.util
 import json
+import sys
 from pathlib import Path
 from types import ModuleType
 from typing import Any
@@ -17,6 +18,7 @@ def _script() -> ModuleType:
     spec = importlib.util.spec_from_file_location("seed_study", ROOT / "scripts" / "seed_study.py")
     assert spec is not None and spec.loader is not None
     module = importlib.util.module_from_spec(spec)
+    sys.modules["seed_study"] = module  # its dataclasses look their module up there
     spec.loader.exec_module(module)
     return module
 
@@ -46,16 +48,15 @@ def _write(tmp_path: Path, name: str, payload: dict[str, Any]) -> Path:
 
 def test_gather_pairs_runs_and_averages_each_recipe(tmp_path: Path) -> None:
     buildings = [1, 1, 2, 2]
+    val = _payload("ours", [5, 5, 5, 5], [7, 7, 7, 7], buildings)
+    val["protocol"]["split"] = "val"
+    run = seed_study.RunSpec
     runs = [
-        (
-            "ours",
-            _write(tmp_path, "a", _payload("ours", [10, 12, 14, 16], [20, 20, 20, 20], buildings)),
-            "ours",
-            "seed 0",
-        ),
-        ("ours", _write(tmp_path, "b", _payload("ours", [6, 8, 10, 12], [30, 30, 30, 30], buildings)), "ours", ""),
-        ("depth", _write(tmp_path, "c", _payload("depth", [9, 9, 9, 9], [25, 25, 25, 25], buildings)), "depth", ""),
-    ]
+        run("ours", _write(tmp_path, "a", _payload("ours", [10, 12, 14, 16], [20] * 4, buildings)), "ours",
+            _write(tmp_path, "a_val", val), "seed 0"),
+        run("ours", _write(tmp_path, "b", _payload("ours", [6, 8, 10, 12], [30] * 4, buildings)), "ours"),
+        run("depth", _write(tmp_path, "c", _payload("depth", [9, 9, 9, 9], [25] * 4, buildings)), "depth"),
+    ]  # fmt: skip
     study = seed_study.gather(runs, [("ours", "depth")])
     comparison = study["comparisons"][0]
     assert comparison["room"]["difference_m2"]["mean"] == pytest.approx(11.0 - 9.0)
@@ -66,19 +67,30 @@ def test_gather_pairs_runs_and_averages_each_recipe(tmp_path: Path) -> None:
     markdown = seed_study.table(study)
     assert "| ours − depth | 2 vs 1 | 2.0 [" in markdown
     assert markdown.count("| ours |") == 2
-    assert markdown.count("| seed 0 | — |") == 1  # the run's note; training and env steps unknown for the others
-    assert markdown.count("| — | — |") == 2
+    assert markdown.count("| seed 0 | — | 5.0 / 7.0 |") == 1  # the run's note and validation scores
+    assert markdown.count("| — | — | — |") == 2  # no note, training record or validation rows for the others
 
 
 def test_gather_refuses_runs_from_other_starts(tmp_path: Path) -> None:
     first = _write(tmp_path, "a", _payload("ours", [1, 2, 3, 4], [1, 2, 3, 4], [1, 1, 2, 2]))
     other_buildings = _write(tmp_path, "b", _payload("ours", [1, 2, 3, 4], [1, 2, 3, 4], [1, 2, 2, 2]))
     with pytest.raises(ValueError, match="same room starts"):
-        seed_study.gather([("ours", first, "ours", ""), ("ours", other_buildings, "ours", "")], [])
+        seed_study.gather(
+            [seed_study.RunSpec("ours", first, "ours"), seed_study.RunSpec("ours", other_buildings, "ours")], []
+        )
     other_protocol = _payload("ours", [1, 2, 3, 4], [1, 2, 3, 4], [1, 1, 2, 2])
     other_protocol["protocol"]["seed"] = 1
     with pytest.raises(ValueError, match="protocol seed"):
         seed_study.gather(
-            [("ours", first, "ours", ""), ("ours", _write(tmp_path, "c", other_protocol), "ours", "")], []
+            [
+                seed_study.RunSpec("ours", first, "ours"),
+                seed_study.RunSpec("ours", _write(tmp_path, "c", other_protocol), "ours"),
+            ],
+            [],
         )
+    other_weights = _payload("ours", [1, 2, 3, 4], [1, 2, 3, 4], [1, 1, 2, 2])
+    other_weights["protocol"]["split"] = "val"
+    other_weights["provenance"]["checkpoint_weights_sha256"] = "cd"
+    with pytest.raises(ValueError, match="other weights"):
+        seed_study.gather([seed_study.RunSpec("ours", first, "ours", _write(tmp_path, "d", other_weights))], [])
     assert seed_study.main(["gather", "--run", f"ours={first}:depth", "--out", str(tmp_path / "x.json")]) == 2
