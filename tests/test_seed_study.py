@@ -94,3 +94,10 @@ def test_gather_refuses_runs_from_other_starts(tmp_path: Path) -> None:
     with pytest.raises(ValueError, match="other weights"):
         seed_study.gather([seed_study.RunSpec("ours", first, "ours", _write(tmp_path, "d", other_weights))], [])
     assert seed_study.main(["gather", "--run", f"ours={first}:depth", "--out", str(tmp_path / "x.json")]) == 2
+
+
+def test_models_readme_shows_what_the_committed_study_gives() -> None:
+    study = ROOT / "benchmarks" / "results" / "evaluation" / "seeds.json"
+    readme = ROOT / "src" / "semantic_exploration" / "semantic_exploration" / "models" / "README.md"
+    assert seed_study.main(["table", str(study), "--readme", str(readme), "--check"]) == 0
+    assert seed_study.with_block(readme.read_text(), "stale") != readme.read_text()  # the check can fail
