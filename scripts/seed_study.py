@@ -55,6 +55,7 @@ def _training_of(payload: dict[str, Any], method: str, checkpoint: str) -> dict[
             "seed": args.get("seed"),
             "overrides": list(args.get("override", [])),
             "update": state["update"],
+            "precision": state.get("precision"),
             "env_steps": state["step"],
             "run_dir": args.get("run_dir"),
         }

@@ -89,6 +89,7 @@ def main(argv: list[str] | None = None) -> None:
     payload["training"] = {
         "command": ns.command,
         "seed": payload["args"]["seed"],
+        "precision": payload.get("precision", "not recorded"),  # older checkpoints lack it
         "method": payload.get("method", "ours"),
         "env_steps": int(payload["step"]),
         "run_env_steps": int(last_update * payload["step"] / max(payload["update"], 1)),

@@ -10,6 +10,8 @@ from semantic_exploration.agent import build_agent
 from semantic_exploration.baselines.learned import AGENT_BUILDERS, build_method_agent
 from semantic_exploration.checkpoint import CheckpointError, load_agent_part, load_checkpoint, save_checkpoint
 from semantic_exploration.cli import preset_with_overrides
+from semantic_exploration.config import LITE
+from semantic_exploration.hardware import resolve_precision
 from semantic_exploration.training.a2c import Args, gae_advantages, n_step_returns, train
 from semantic_exploration.training.metrics import read_jsonl
 
@@ -102,6 +104,7 @@ def test_one_update_logs_finite_losses_curves_and_a_checkpoint(tmp_path: Path) -
     assert (tmp_path / "reward.png").stat().st_size > 0
     payload = torch.load(tmp_path / "checkpoint_0000002.pt", weights_only=True)
     assert payload["update"] == 2 and payload["step"] == 2 * STEPS_PER_UPDATE
+    assert payload["precision"] == resolve_precision(LITE.train.precision, "cpu")  # 'auto' resolved, as it trained
     prefixes = {key.split(".")[0] for key in payload["model"]}
     assert prefixes == {"segmenter", "policy"}
 

@@ -553,6 +553,7 @@ def _train(args: Args, context: DistContext, device: torch.device) -> dict[str, 
             "rng": _rng_state(generator, context),
             "args": {**dataclasses.asdict(args), "num_envs": num_envs},
             "world_size": context.world_size,
+            "precision": precision,  # what train.precision resolved to on this machine ('auto' says nothing)
         }
         if context.is_main:
             save_checkpoint(path, payload)
