@@ -29,7 +29,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "src" / "semantic_exploration"))
 
 from semantic_exploration.checkpoint import CheckpointError, load_checkpoint  # noqa: E402
-from semantic_exploration.evaluation.evaluate import MERGE_PROTOCOL, START_KINDS  # noqa: E402
+from semantic_exploration.evaluation.evaluate import MERGE_PROTOCOL, START_KINDS, weights_digest  # noqa: E402
 from semantic_exploration.evaluation.statistics import interval, runs_difference_interval  # noqa: E402
 
 
@@ -104,7 +104,7 @@ def gather(runs: list[RunSpec], comparisons: list[tuple[str, str]]) -> dict[str,
             "training": _training_of(payload, run.method, checkpoint), "rows": rows,
         }  # fmt: skip
         if run.val is not None:
-            record["val"] = _val_rows(run, sha256)
+            record["val"] = _val_rows(run, checkpoint, sha256)
         study["runs"].append(record)
     for kind in START_KINDS:
         starts = [np.asarray(run["rows"][kind]["per_episode"]["building_seed"]) for run in study["runs"]]
@@ -115,13 +115,23 @@ def gather(runs: list[RunSpec], comparisons: list[tuple[str, str]]) -> dict[str,
     return study
 
 
-def _val_rows(run: RunSpec, test_sha256: str) -> dict[str, Any]:
+def _same_weights(first: str, second: str) -> bool:
+    """Whether two checkpoint files hold the same weights (a shipped model is re-saved, e.g. without Adam's
+    moments, so its file differs from the run's checkpoint it came from); False where either is not here."""
+    try:
+        return weights_digest(first) == weights_digest(second)
+    except (CheckpointError, OSError):
+        return False
+
+
+def _val_rows(run: RunSpec, test_path: str, test_sha256: str) -> dict[str, Any]:
     """The validation scores of the model whose test rows ``run`` names (the same weights: checked)."""
     assert run.val is not None
     payload = json.loads(run.val.read_text())
     if payload["protocol"].get("split") != "val" or run.method not in payload["table1"]:
         raise ValueError(f"{run.val} has no validation-split {run.method!r} rows")
-    if _checkpoint_of(payload, run.method)[1] != test_sha256:
+    val_path, val_sha256 = _checkpoint_of(payload, run.method)
+    if val_sha256 != test_sha256 and not _same_weights(val_path, test_path):
         raise ValueError(f"{run.val} evaluated other weights than {run.test}")
     return {kind: payload["table1"][run.method][kind]["score_m2"] for kind in START_KINDS}
 
