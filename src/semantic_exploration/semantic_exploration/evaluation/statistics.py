@@ -102,8 +102,7 @@ def runs_difference_interval(
     rng = np.random.default_rng(seed + 1)
 
     def resampled_sums(runs: np.ndarray) -> np.ndarray:
-        per_building = np.zeros((len(runs), count))
-        np.add.at(per_building, (slice(None), inverse), runs)
+        per_building = np.stack([np.bincount(inverse, weights=row, minlength=count) for row in runs])
         weights = np.zeros((resamples, len(runs)))  # run draws with replacement, averaged
         np.add.at(weights, (np.arange(resamples)[:, None], rng.integers(0, len(runs), (resamples, len(runs)))), 1.0)
         weights /= len(runs)
