@@ -31,7 +31,7 @@ sys.path.insert(0, str(ROOT / "benchmarks"))
 # The benchmarks `make bench` runs.
 from run_all import BENCHMARKS as MAKE_BENCH  # noqa: E402
 
-from semantic_exploration.evaluation.report import readme_block  # noqa: E402
+from semantic_exploration.evaluation.report import readme_block, replace_block  # noqa: E402
 
 
 def _load(name: str, results: Path = RESULTS) -> dict[str, Any] | None:
@@ -400,10 +400,10 @@ def render_benchmarks_readme(results: Path = RESULTS) -> str:
 
 
 def _replace(text: str, begin: str, end: str, block: str) -> str:
-    if begin not in text or end not in text:
-        raise SystemExit(f"README.md has no {begin} ... {end} block")
-    before, rest = text.split(begin, 1)
-    return before + block + rest.split(end, 1)[1]
+    try:
+        return replace_block(text, begin, end, block, "README.md")
+    except ValueError as error:
+        raise SystemExit(str(error)) from None
 
 
 def render_readme(text: str) -> str:

@@ -29,7 +29,12 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "src" / "semantic_exploration"))
 
 from semantic_exploration.checkpoint import CheckpointError, load_checkpoint  # noqa: E402
-from semantic_exploration.evaluation.evaluate import MERGE_PROTOCOL, START_KINDS, weights_digest  # noqa: E402
+from semantic_exploration.evaluation.evaluate import (  # noqa: E402
+    START_KINDS,
+    differing_protocol_field,
+    weights_digest,
+)
+from semantic_exploration.evaluation.report import interval_cell, replace_block  # noqa: E402
 from semantic_exploration.evaluation.statistics import interval, runs_difference_interval  # noqa: E402
 
 
@@ -77,9 +82,9 @@ class RunSpec:
 def _same_protocol(payloads: list[tuple[Path, dict[str, Any]]]) -> None:
     first = payloads[0][1]["protocol"]
     for path, payload in payloads[1:]:
-        for key in MERGE_PROTOCOL:
-            if payload["protocol"].get(key) != first.get(key):
-                raise ValueError(f"{path}: protocol {key} is {payload['protocol'].get(key)!r}, not {first.get(key)!r}")
+        key = differing_protocol_field(first, payload["protocol"])
+        if key is not None:
+            raise ValueError(f"{path}: protocol {key} is {payload['protocol'].get(key)!r}, not {first.get(key)!r}")
 
 
 def gather(runs: list[RunSpec], comparisons: list[tuple[str, str]]) -> dict[str, Any]:
@@ -180,7 +185,7 @@ def table(study: dict[str, Any]) -> str:
         steps = training.get("env_steps")
         where, update = _model_of(run)
         score = {k: run["rows"][k]["score_m2"] for k in START_KINDS}
-        cells = [f"{score[k]['mean']:.1f} [{score[k]['low']:.1f}, {score[k]['high']:.1f}]" for k in START_KINDS]
+        cells = [interval_cell(score[k]) for k in START_KINDS]
         steps_text = f"{steps / 1000:.0f}k" if steps else "—"
         seed = training.get("seed")
         described = run.get("note") or (f"seed {seed}" if seed is not None else "—")
@@ -198,7 +203,7 @@ def table(study: dict[str, Any]) -> str:
         cells = []
         for kind in START_KINDS:
             d, p = c[kind]["difference_m2"], c[kind]["single_pairs_m2"]
-            cells += [f"{d['mean']:.1f} [{d['low']:.1f}, {d['high']:.1f}]", f"{p['min']:.1f} to {p['max']:.1f}"]
+            cells += [interval_cell(d), f"{p['min']:.1f} to {p['max']:.1f}"]
         runs = c["room"]["runs"]
         lines.append(f"| {c['first']} − {c['second']} | {runs[0]} vs {runs[1]} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
@@ -210,11 +215,7 @@ BEGIN, END = "<!-- seeds:begin -->", "<!-- seeds:end -->"
 
 def with_block(text: str, markdown: str) -> str:
     """``text`` with the block between the markers replaced by ``markdown``."""
-    head, begin, rest = text.partition(BEGIN)
-    _, end, tail = rest.partition(END)
-    if not begin or not end:
-        raise ValueError(f"no {BEGIN} ... {END} block")
-    return f"{head}{BEGIN}\n{markdown}\n{END}{tail}"
+    return replace_block(text, BEGIN, END, f"{BEGIN}\n{markdown}\n{END}")
 
 
 def _run_spec(text: str) -> RunSpec:

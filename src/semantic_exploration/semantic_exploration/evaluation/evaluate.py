@@ -410,6 +410,11 @@ MERGE_PROTOCOL = ("split", "starts_per_kind", "buildings", "batch", "seed", "epi
 """Protocol fields two runs must share for their tables to be merged (then every method ran the same starts)."""
 
 
+def differing_protocol_field(first: dict[str, Any], second: dict[str, Any]) -> str | None:
+    """The first MERGE_PROTOCOL field in which two runs' protocols differ (None: they ran the same starts)."""
+    return next((key for key in MERGE_PROTOCOL if first.get(key) != second.get(key)), None)
+
+
 def merged_maps_name(methods: list[str]) -> str:
     """File name of the map figure of a merged run's methods (one per merged run, beside the base's maps.png)."""
     return f"maps_{methods[0]}.png"
@@ -447,10 +452,10 @@ def merge_base(base: dict[str, Any], head: dict[str, Any], replace: bool = False
     of the run's methods uses them. With ``replace``, rows of a method already merged into ``base`` (a retrained
     model) are dropped, a whole earlier merged run at a time, so that each map figure keeps its methods."""
     methods = list(head["methods"])
-    for key in MERGE_PROTOCOL:
-        if base["protocol"].get(key) != head["protocol"].get(key):
-            raise ValueError(f"cannot merge: protocol {key} is {base['protocol'].get(key)!r} in the base run and "
-                             f"{head['protocol'].get(key)!r} in this one")
+    key = differing_protocol_field(base["protocol"], head["protocol"])
+    if key is not None:
+        raise ValueError(f"cannot merge: protocol {key} is {base['protocol'].get(key)!r} in the base run and "
+                         f"{head['protocol'].get(key)!r} in this one")
     # Training hyper-parameters do not change an evaluation: where both runs hash the rest, that is compared.
     both_digest = all("preset_eval_sha256" in run["provenance"] for run in (base, head))
     key = "preset_eval_sha256" if both_digest else "preset_sha256"

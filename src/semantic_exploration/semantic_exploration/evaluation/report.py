@@ -40,9 +40,13 @@ CLASSICAL_ORDER = (("frontier", "ours"),)
 """Pairs the paper does not have: the classical method a roboticist would deploy instead, on the same maps."""
 
 
-def _cell(entry: dict[str, Any], key: str = "score_m2", digits: int = 1) -> str:
-    value = entry[key]
+def interval_cell(value: dict[str, Any], digits: int = 1) -> str:
+    """An interval's JSON form (mean, low, high) as a table cell: ``mean [low, high]``."""
     return f"{value['mean']:.{digits}f} [{value['low']:.{digits}f}, {value['high']:.{digits}f}]"
+
+
+def _cell(entry: dict[str, Any], key: str = "score_m2", digits: int = 1) -> str:
+    return interval_cell(entry[key], digits)
 
 
 def table1_markdown(payload: dict[str, Any], methods: tuple[str, ...] | None = None,
@@ -388,12 +392,16 @@ def readme_block(payload: dict[str, Any], figures: str, json_path: str | None = 
 
 def update_readme(readme: Path, payload: dict[str, Any], figures: str) -> None:
     """Replace the block between the markers in ``readme``."""
-    text = readme.read_text()
-    if BEGIN not in text or END not in text:
-        raise ValueError(f"{readme} has no {BEGIN} ... {END} block")
-    before, rest = text.split(BEGIN, 1)
-    _, after = rest.split(END, 1)
-    readme.write_text(before + readme_block(payload, figures) + after)
+    readme.write_text(replace_block(readme.read_text(), BEGIN, END, readme_block(payload, figures), str(readme)))
+
+
+def replace_block(text: str, begin: str, end: str, block: str, where: str = "the text") -> str:
+    """``text`` with everything from marker ``begin`` to marker ``end`` replaced by ``block`` (which carries the
+    markers itself); ValueError naming ``where`` if either marker is missing."""
+    if begin not in text or end not in text:
+        raise ValueError(f"{where} has no {begin} ... {end} block")
+    before, rest = text.split(begin, 1)
+    return before + block + rest.split(end, 1)[1]
 
 
 def main(argv: list[str] | None = None) -> None:
