@@ -37,6 +37,18 @@ def test_metrics_by_hand() -> None:
     assert abs(metrics["floor_iou"] - 1 / 3) < 1e-9  # floor: 1 pixel in both, 3 in either
 
 
+def test_metrics_at_the_bem_threshold_by_hand() -> None:
+    labels = torch.tensor([[[0, 0, 1, 2]], [[0, 3, 3, 3]]])
+    floor_logit = torch.tensor([[[9.0, 0.0, 9.0, 1.0]], [[9.0, 9.0, 9.0, 0.0]]])  # others 0: softmax 0.9997 at 9
+    logits = torch.stack([floor_logit, *(torch.zeros_like(floor_logit),) * 3], dim=1)
+    metrics = segmentation_metrics(logits, labels, threshold=0.8)
+    # Above 0.8: (0, 0) floor, (0, 2) not; (1, 0) floor, (1, 1), (1, 2) not. Floor pixels: 3.
+    assert metrics["floor_precision_at_threshold"] == 2 / 5
+    assert metrics["floor_recall_at_threshold"] == 2 / 3
+    assert metrics["false_floor_pixels_per_image"] == 3 / 2
+    assert segmentation_metrics(logits, labels, threshold=0.99999)["false_floor_pixels_per_image"] == 0.0
+
+
 def test_cross_entropy_falls_on_a_fixed_batch() -> None:
     torch.manual_seed(0)
     preset = preset_with_overrides("lite", TINY)

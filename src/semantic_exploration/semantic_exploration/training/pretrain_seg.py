@@ -22,7 +22,14 @@ from torch.nn.functional import cross_entropy
 from semantic_exploration.actions import NUM_ACTIONS
 from semantic_exploration.checkpoint import preset_fingerprint, save_checkpoint
 from semantic_exploration.cli import parse_dataclass_args, preset_with_overrides
-from semantic_exploration.perception import FLOOR_CLASS, build_segmenter, predicted_classes, rgb_to_input
+from semantic_exploration.config import Preset
+from semantic_exploration.perception import (
+    FLOOR_CLASS,
+    build_segmenter,
+    floor_confidence,
+    predicted_classes,
+    rgb_to_input,
+)
 from semantic_exploration.sim.env import ExplorationVectorEnv
 from semantic_exploration.training.metrics import JsonlLog, ProgressBar
 
@@ -76,15 +83,23 @@ def median_frequency_weights(labels: torch.Tensor, num_classes: int) -> torch.Te
     return weights.float()
 
 
-def segmentation_metrics(logits: torch.Tensor, labels: torch.Tensor) -> dict[str, float]:
-    """Pixel accuracy and floor IoU of logits [B, C, H, W] against labels [B, H, W]."""
+def segmentation_metrics(logits: torch.Tensor, labels: torch.Tensor, threshold: float = 0.8) -> dict[str, float]:
+    """Pixel accuracy and floor IoU of logits [B, C, H, W] against labels [B, H, W], and the floor as the BEM
+    sees it: precision and recall of the pixels whose floor confidence exceeds ``threshold``
+    (``map.free_threshold``), and how many non-floor pixels per image pass it (what becomes falsely free)."""
     predicted = predicted_classes(logits)
     labels = labels.to(predicted.device).long()
     floor_predicted, floor_true = predicted == FLOOR_CLASS, labels == FLOOR_CLASS
     union = (floor_predicted | floor_true).sum().item()
+    confident = floor_confidence(logits) > threshold
+    confident_count, true_count = confident.sum().item(), floor_true.sum().item()
+    confident_floor = (confident & floor_true).sum().item()
     return {
         "pixel_accuracy": (predicted == labels).float().mean().item(),
         "floor_iou": (floor_predicted & floor_true).sum().item() / union if union else 1.0,
+        "floor_precision_at_threshold": confident_floor / confident_count if confident_count else 1.0,
+        "floor_recall_at_threshold": confident_floor / true_count if true_count else 1.0,
+        "false_floor_pixels_per_image": (confident_count - confident_floor) / labels.shape[0],
     }
 
 
@@ -103,15 +118,16 @@ def train_step(
 
 @torch.no_grad()
 def evaluate(
-    segmenter: nn.Module, frames: list[tuple[torch.Tensor, torch.Tensor]], device: torch.device
+    segmenter: nn.Module, frames: list[tuple[torch.Tensor, torch.Tensor]], device: torch.device,
+    threshold: float = 0.8,
 ) -> dict[str, float]:
-    """Unweighted cross-entropy, pixel accuracy and floor IoU over ``frames`` [(rgb, labels)], eval mode."""
+    """Unweighted cross-entropy and :func:`segmentation_metrics` over ``frames`` [(rgb, labels)], eval mode."""
     was_training = segmenter.training
     segmenter.eval()
     logits = torch.cat([segmenter(rgb_to_input(rgb.to(device))) for rgb, _ in frames])
     labels = torch.cat([labels.to(device) for _, labels in frames]).long()
     segmenter.train(was_training)
-    return {"ce": cross_entropy(logits, labels).item(), **segmentation_metrics(logits, labels)}
+    return {"ce": cross_entropy(logits, labels).item(), **segmentation_metrics(logits, labels, threshold)}
 
 
 class RandomWalkFrames:
@@ -129,6 +145,24 @@ class RandomWalkFrames:
         return frames
 
 
+def random_walk(
+    preset: Preset, split: str, args: PretrainArgs, device: torch.device, seed: int
+) -> RandomWalkFrames:
+    """``args.num_envs`` robots walking at random in ``args.building_pool`` buildings of ``split``."""
+    env = ExplorationVectorEnv(preset, args.num_envs, split=split, device=device,
+                               building_pool=args.building_pool, episode_steps=args.episode_steps)
+    return RandomWalkFrames(env, seed)
+
+
+def validation_frames(
+    preset: Preset, args: PretrainArgs, device: torch.device
+) -> list[tuple[torch.Tensor, torch.Tensor]]:
+    """The fixed validation set of a run with ``args``: ``args.eval_batches`` batches from a random walk in the
+    ``val`` buildings (seed + 1), every other step, so consecutive frames are not near-duplicates."""
+    stream = random_walk(preset, "val", args, device, args.seed + 1)
+    return [stream.next() for _ in range(2 * args.eval_batches)][::2]
+
+
 @dataclass
 class PretrainResult:
     """The trained network and how well it does on the validation frames."""
@@ -136,7 +170,7 @@ class PretrainResult:
     segmenter: nn.Module
     """The trained segmentation network."""
     metrics: dict[str, float]
-    """Last validation metrics: ce, pixel_accuracy, floor_iou."""
+    """Last validation metrics: ce and those of :func:`segmentation_metrics`."""
 
 
 def pretrain(args: PretrainArgs) -> PretrainResult:
@@ -147,15 +181,8 @@ def pretrain(args: PretrainArgs) -> PretrainResult:
     segmenter = build_segmenter(preset.network, torch.Generator().manual_seed(args.seed)).to(device).train()
     optimizer = torch.optim.Adam(segmenter.parameters(), lr=args.learning_rate)
 
-    def random_walk(split: str, seed: int) -> RandomWalkFrames:
-        env = ExplorationVectorEnv(preset, args.num_envs, split=split, device=device,
-                                   building_pool=args.building_pool, episode_steps=args.episode_steps)
-        return RandomWalkFrames(env, seed)
-
-    train_frames = random_walk("train", args.seed)
-    val_stream = random_walk("val", args.seed + 1)
-    # Every other step of the val walk, so consecutive validation frames are not near-duplicates.
-    val_frames = [val_stream.next() for _ in range(2 * args.eval_batches)][::2]
+    train_frames = random_walk(preset, "train", args, device, args.seed)
+    val_frames = validation_frames(preset, args, device)
     class_weights = None
     if args.class_weighted:
         # Estimated on training frames (these batches are not trained on; the walk just moves on).
@@ -170,14 +197,19 @@ def pretrain(args: PretrainArgs) -> PretrainResult:
         if log is not None:
             log.write(record)
 
-    metrics = evaluate(segmenter, val_frames, device)
+    threshold = preset.map.free_threshold
+
+    def validate() -> dict[str, float]:
+        return evaluate(segmenter, val_frames, device, threshold)
+
+    metrics = validate()
     write({"kind": "val", "step": 0, **metrics})
     for step in range(1, args.steps + 1):
         rgb, labels = train_frames.next()
         loss = train_step(segmenter, optimizer, rgb.to(device), labels.to(device), class_weights)
         write({"kind": "train", "step": step, "frames": step * args.num_envs, "ce": loss})
         if step % args.eval_every == 0 or step == args.steps:
-            metrics = evaluate(segmenter, val_frames, device)
+            metrics = validate()
             write({"kind": "val", "step": step, **metrics})
         if progress is not None:
             accuracy, iou = metrics["pixel_accuracy"], metrics["floor_iou"]
