@@ -88,16 +88,18 @@ def test_a_retrained_models_rows_replace_its_earlier_merged_run_whole() -> None:
     from semantic_exploration.evaluation.evaluate import merge_payloads
 
     base = merge_payloads(_run({"ours": 30.0, "random": 10.0}), _run({"depth-lstm": 40.0, "rgb-lstm": 20.0}))
-    base = merge_payloads(base, _run({"frontier": 35.0}))
+    base = merge_payloads(base, _run({"depth-lstm-8m": 35.0}))
     with pytest.raises(ValueError, match="'depth-lstm' is in both runs"):
         merge_payloads(base, _run({"depth-lstm": 50.0}))
     with pytest.raises(ValueError, match="merged with \\['rgb-lstm'\\]"):
         merge_payloads(base, _run({"depth-lstm": 50.0}), replace=True)
     merged = merge_payloads(base, _run({"rgb-lstm": 25.0, "depth-lstm": 50.0}), replace=True)
-    assert [run["methods"] for run in merged["provenance"]["merged_runs"]] == [["frontier"], ["rgb-lstm",
-                                                                                             "depth-lstm"]]
+    # The retrained rows take their place among the others again (the registry's order), not the end.
+    runs = [run["methods"] for run in merged["provenance"]["merged_runs"]]
+    assert runs == [["rgb-lstm", "depth-lstm"], ["depth-lstm-8m"]]
     assert merged["table1"]["depth-lstm"]["room"]["ratio_vs_random"]["mean"] == pytest.approx(5.0, rel=0.05)
-    assert list(merged["table1"]) == ["ours", "random", "frontier", "rgb-lstm", "depth-lstm"]
+    assert list(merged["table1"]) == ["ours", "random", "rgb-lstm", "depth-lstm", "depth-lstm-8m"]
+    assert list(merged["methods"]) == list(merged["table1"])
     assert base["table1"]["depth-lstm"]["room"]["ratio_vs_random"]["mean"] == pytest.approx(4.0, rel=0.05)
 
 

@@ -443,7 +443,18 @@ def merge_payloads(base: dict[str, Any], extra: dict[str, Any], replace: bool = 
     merged["provenance"].setdefault("baseline_checkpoints", {}).update(extra["provenance"]["baseline_checkpoints"])
     merged["provenance"].setdefault("merged_runs", []).append(
         {**extra["provenance"], "methods": list(extra["table1"]), "wall_s": extra["timing"]["wall_s"]})
+    # A retrained method's rows keep their place among the others (the tables list methods in this order).
+    for section in (merged["table1"], merged["methods"]):
+        ordered = sorted(section.items(), key=lambda item: _registry_position(item[0]))
+        section.clear()
+        section.update(ordered)
+    merged["provenance"]["merged_runs"].sort(key=lambda run: _registry_position(run["methods"][0]))
     return merged
+
+
+def _registry_position(method: str) -> int:
+    """Where ``method`` stands in :data:`METHODS` (unknown names after all known ones)."""
+    return list(METHODS).index(method) if method in METHODS else len(METHODS)
 
 
 def merge_base(base: dict[str, Any], head: dict[str, Any], replace: bool = False) -> dict[str, Any]:
