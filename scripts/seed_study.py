@@ -5,6 +5,8 @@ precision), each evaluated on the same test starts, gathered into one JSON and c
         --run ours=out/seed-ours1/evaluation.json --run depth-lstm-8m=benchmarks/results/evaluation.json \
         --run depth-lstm-8m=out/seed-depth1/evaluation.json --compare ours:depth-lstm-8m \
         --out benchmarks/results/evaluation/seeds.json
+    .venv/bin/python scripts/seed_study.py gather --onto benchmarks/results/evaluation/seeds.json \
+        --run depth-lstm-8m=out/seed-depth3/evaluation.json --out benchmarks/results/evaluation/seeds.json
     .venv/bin/python scripts/seed_study.py table benchmarks/results/evaluation/seeds.json --readme MODELS_README
 
 ``--run GROUP=JSON`` takes the Table 1 rows of method GROUP from an ``explore-evaluate`` JSON (``GROUP=JSON:METHOD``
@@ -87,14 +89,25 @@ def _same_protocol(payloads: list[tuple[Path, dict[str, Any]]]) -> None:
             raise ValueError(f"{path}: protocol {key} is {payload['protocol'].get(key)!r}, not {first.get(key)!r}")
 
 
-def gather(runs: list[RunSpec], comparisons: list[tuple[str, str]]) -> dict[str, Any]:
-    """The study's JSON: every run's rows and per-episode scores, and each comparison of two recipes."""
+def gather(
+    runs: list[RunSpec], comparisons: list[tuple[str, str]], onto: dict[str, Any] | None = None
+) -> dict[str, Any]:
+    """The study's JSON: every run's rows and per-episode scores, and each comparison of two recipes. ``onto``: an
+    earlier study whose runs are kept (the new ones are added after them) and whose comparisons are made again
+    with every run, unless ``comparisons`` names others."""
     tests = [(run.test, json.loads(run.test.read_text())) for run in runs]
     vals = [(run.val, json.loads(run.val.read_text())) for run in runs if run.val is not None]
     _same_protocol(tests)
     if vals:
         _same_protocol(vals)  # type: ignore[arg-type]
     study: dict[str, Any] = {"protocol": tests[0][1]["protocol"], "runs": [], "comparisons": []}
+    if onto is not None:
+        key = differing_protocol_field(onto["protocol"], study["protocol"])
+        if key is not None:
+            new, earlier = study["protocol"].get(key), onto["protocol"].get(key)
+            raise ValueError(f"protocol {key} is {new!r}, the study's {earlier!r}")
+        study["runs"] = list(onto["runs"])
+        comparisons = comparisons or [(c["first"], c["second"]) for c in onto["comparisons"]]
     for run, (path, payload) in zip(runs, tests, strict=True):
         if run.method not in payload["table1"]:
             raise ValueError(f"{path} has no {run.method!r} rows")
@@ -243,6 +256,9 @@ def main(argv: list[str] | None = None) -> int:
         "--run", type=_run_spec, action="append", required=True, help="GROUP=TEST_JSON[:METHOD][@VAL_JSON][|NOTE]"
     )
     gathering.add_argument("--compare", type=_comparison, action="append", default=[], help="FIRST:SECOND")
+    gathering.add_argument(
+        "--onto", type=Path, help="an earlier study JSON: keep its runs, add these, and make its comparisons again"
+    )
     gathering.add_argument("--out", type=Path, required=True)
     tabling = commands.add_parser("table", help="markdown tables of a gathered JSON")
     tabling.add_argument("study", type=Path)
@@ -251,7 +267,8 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         if args.command == "gather":
-            study = gather(args.run, args.compare)
+            onto = json.loads(args.onto.read_text()) if args.onto is not None else None
+            study = gather(args.run, args.compare, onto)
             args.out.write_text(json.dumps(study, indent=1) + "\n")
             print(table(study))
             return 0

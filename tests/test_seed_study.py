@@ -71,6 +71,32 @@ def test_gather_pairs_runs_and_averages_each_recipe(tmp_path: Path) -> None:
     assert markdown.count("| — | — | — |") == 2  # no note, training record or validation rows for the others
 
 
+def test_gather_onto_an_earlier_study_adds_runs_and_compares_again(tmp_path: Path) -> None:
+    buildings = [1, 1, 2, 2]
+    run = seed_study.RunSpec
+    earlier = seed_study.gather(
+        [
+            run("ours", _write(tmp_path, "a", _payload("ours", [10, 12, 14, 16], [20] * 4, buildings)), "ours"),
+            run("depth", _write(tmp_path, "c", _payload("depth", [9, 9, 9, 9], [25] * 4, buildings)), "depth"),
+        ],
+        [("ours", "depth")],
+    )
+    onto = _write(tmp_path, "study", earlier)
+    more = _write(tmp_path, "d", _payload("depth", [13, 13, 13, 13], [25] * 4, buildings))
+    out = tmp_path / "study2.json"
+    assert seed_study.main(["gather", "--onto", str(onto), "--run", f"depth={more}|seed 1", "--out", str(out)]) == 0
+    study = json.loads(out.read_text())
+    assert [r["group"] for r in study["runs"]] == ["ours", "depth", "depth"]  # the earlier runs first, unchanged
+    assert study["runs"][:2] == earlier["runs"]
+    (comparison,) = study["comparisons"]  # the earlier comparison, made again with the new run
+    assert comparison["room"]["runs"] == [1, 2]
+    assert comparison["room"]["difference_m2"]["mean"] == pytest.approx(13.0 - 11.0)
+    other = _payload("depth", [13, 13, 13, 13], [25] * 4, buildings)
+    other["protocol"]["seed"] = 1
+    other_run = _write(tmp_path, "e", other)
+    assert seed_study.main(["gather", "--onto", str(onto), "--run", f"depth={other_run}", "--out", str(out)]) == 2
+
+
 def test_gather_refuses_runs_from_other_starts(tmp_path: Path) -> None:
     first = _write(tmp_path, "a", _payload("ours", [1, 2, 3, 4], [1, 2, 3, 4], [1, 1, 2, 2]))
     other_buildings = _write(tmp_path, "b", _payload("ours", [1, 2, 3, 4], [1, 2, 3, 4], [1, 2, 2, 2]))
