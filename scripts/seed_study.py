@@ -93,8 +93,8 @@ def gather(
     runs: list[RunSpec], comparisons: list[tuple[str, str]], onto: dict[str, Any] | None = None
 ) -> dict[str, Any]:
     """The study's JSON: every run's rows and per-episode scores, and each comparison of two recipes. ``onto``: an
-    earlier study whose runs are kept (the new ones are added after them) and whose comparisons are made again
-    with every run, unless ``comparisons`` names others."""
+    earlier study whose runs are kept (a new run goes after the last of its recipe's) and whose comparisons are
+    made again with every run, unless ``comparisons`` names others."""
     tests = [(run.test, json.loads(run.test.read_text())) for run in runs]
     vals = [(run.val, json.loads(run.val.read_text())) for run in runs if run.val is not None]
     _same_protocol(tests)
@@ -124,6 +124,10 @@ def gather(
         if run.val is not None:
             record["val"] = _val_rows(run, checkpoint, sha256)
         study["runs"].append(record)
+    first_seen: dict[str, int] = {}
+    for record in study["runs"]:
+        first_seen.setdefault(record["group"], len(first_seen))
+    study["runs"].sort(key=lambda record: first_seen[record["group"]])  # stable: a recipe's runs stay in order
     for kind in START_KINDS:
         starts = [np.asarray(run["rows"][kind]["per_episode"]["building_seed"]) for run in study["runs"]]
         if any(not np.array_equal(s, starts[0]) for s in starts):

@@ -83,14 +83,20 @@ def test_gather_onto_an_earlier_study_adds_runs_and_compares_again(tmp_path: Pat
     )
     onto = _write(tmp_path, "study", earlier)
     more = _write(tmp_path, "d", _payload("depth", [13, 13, 13, 13], [25] * 4, buildings))
+    ours_again = _write(tmp_path, "f", _payload("ours", [11, 13, 15, 17], [20] * 4, buildings))
     out = tmp_path / "study2.json"
-    assert seed_study.main(["gather", "--onto", str(onto), "--run", f"depth={more}|seed 1", "--out", str(out)]) == 0
+    argv = ["gather", "--onto", str(onto), "--run", f"depth={more}|seed 1", "--run", f"ours={ours_again}"]
+    assert seed_study.main([*argv, "--out", str(out)]) == 0
     study = json.loads(out.read_text())
-    assert [r["group"] for r in study["runs"]] == ["ours", "depth", "depth"]  # the earlier runs first, unchanged
-    assert study["runs"][:2] == earlier["runs"]
+    # The earlier runs unchanged, each new one after the last of its recipe's.
+    assert [(r["group"], r["source"]) for r in study["runs"]] == [
+        ("ours", str(tmp_path / "a.json")), ("ours", str(ours_again)), ("depth", str(tmp_path / "c.json")),
+        ("depth", str(more)),
+    ]  # fmt: skip
+    assert [study["runs"][0], study["runs"][2]] == earlier["runs"]
     (comparison,) = study["comparisons"]  # the earlier comparison, made again with the new run
-    assert comparison["room"]["runs"] == [1, 2]
-    assert comparison["room"]["difference_m2"]["mean"] == pytest.approx(13.0 - 11.0)
+    assert comparison["room"]["runs"] == [2, 2]
+    assert comparison["room"]["difference_m2"]["mean"] == pytest.approx((13.0 + 14.0) / 2 - (9.0 + 13.0) / 2)
     other = _payload("depth", [13, 13, 13, 13], [25] * 4, buildings)
     other["protocol"]["seed"] = 1
     other_run = _write(tmp_path, "e", other)
