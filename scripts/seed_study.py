@@ -97,15 +97,11 @@ def gather(
     made again with every run, unless ``comparisons`` names others."""
     tests = [(run.test, json.loads(run.test.read_text())) for run in runs]
     vals = [(run.val, json.loads(run.val.read_text())) for run in runs if run.val is not None]
-    _same_protocol(tests)
+    _same_protocol([(Path("the --onto study"), onto), *tests] if onto is not None else tests)
     if vals:
         _same_protocol(vals)  # type: ignore[arg-type]
     study: dict[str, Any] = {"protocol": tests[0][1]["protocol"], "runs": [], "comparisons": []}
     if onto is not None:
-        key = differing_protocol_field(onto["protocol"], study["protocol"])
-        if key is not None:
-            new, earlier = study["protocol"].get(key), onto["protocol"].get(key)
-            raise ValueError(f"protocol {key} is {new!r}, the study's {earlier!r}")
         study["runs"] = list(onto["runs"])
         comparisons = comparisons or [(c["first"], c["second"]) for c in onto["comparisons"]]
     for run, (path, payload) in zip(runs, tests, strict=True):

@@ -19,8 +19,8 @@ import torch
 from semantic_exploration.checkpoint import CheckpointError, load_agent_part
 from semantic_exploration.cli import preset_with_overrides
 from semantic_exploration.config import Preset
-from semantic_exploration.perception import FLOOR_CLASS, build_segmenter, floor_confidence, rgb_to_input
-from semantic_exploration.training.pretrain_seg import PretrainArgs, segmentation_metrics, validation_frames
+from semantic_exploration.perception import FLOOR_CLASS, build_segmenter, floor_confidence
+from semantic_exploration.training.pretrain_seg import PretrainArgs, predict, segmentation_metrics, validation_frames
 
 FRAMES = PretrainArgs(eval_batches=16, seed=0)
 """The validation set: pre-training's defaults (32 robots, 16 buildings, 25-step walks), 16 batches (512 frames)."""
@@ -44,9 +44,7 @@ def first_mapped_row(preset: Preset) -> int:
 def quality(segmenter: torch.nn.Module, preset: Preset, frames: list[tuple[torch.Tensor, torch.Tensor]]) -> dict:
     """segmentation_metrics over ``frames``, and the non-floor pixels per image above the threshold by image row
     (keyed by the floor distance that row sees; the rows that the projection samples)."""
-    segmenter.eval()
-    logits = torch.cat([segmenter(rgb_to_input(rgb)) for rgb, _ in frames])
-    labels = torch.cat([labels for _, labels in frames]).long()
+    logits, labels = predict(segmenter, frames, torch.device("cpu"))
     result = segmentation_metrics(logits, labels, preset.map.free_threshold)
     false_floor = (floor_confidence(logits) > preset.map.free_threshold) & (labels != FLOOR_CLASS)
     by_row = {

@@ -117,16 +117,26 @@ def train_step(
 
 
 @torch.no_grad()
-def evaluate(
-    segmenter: nn.Module, frames: list[tuple[torch.Tensor, torch.Tensor]], device: torch.device,
-    threshold: float = 0.8,
-) -> dict[str, float]:
-    """Unweighted cross-entropy and :func:`segmentation_metrics` over ``frames`` [(rgb, labels)], eval mode."""
+def predict(
+    segmenter: nn.Module, frames: list[tuple[torch.Tensor, torch.Tensor]], device: torch.device
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """(logits [N, C, H, W], int64 labels [N, H, W]) of all ``frames`` [(rgb, labels)], in eval mode (the
+    segmenter's mode is restored)."""
     was_training = segmenter.training
     segmenter.eval()
     logits = torch.cat([segmenter(rgb_to_input(rgb.to(device))) for rgb, _ in frames])
     labels = torch.cat([labels.to(device) for _, labels in frames]).long()
     segmenter.train(was_training)
+    return logits, labels
+
+
+@torch.no_grad()
+def evaluate(
+    segmenter: nn.Module, frames: list[tuple[torch.Tensor, torch.Tensor]], device: torch.device,
+    threshold: float = 0.8,
+) -> dict[str, float]:
+    """Unweighted cross-entropy and :func:`segmentation_metrics` over ``frames`` [(rgb, labels)], eval mode."""
+    logits, labels = predict(segmenter, frames, device)
     return {"ce": cross_entropy(logits, labels).item(), **segmentation_metrics(logits, labels, threshold)}
 
 
