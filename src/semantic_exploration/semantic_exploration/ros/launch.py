@@ -120,20 +120,40 @@ def stop(children: list[Child], timeout_s: float = 5.0) -> None:
                 child.process.wait(max(0.0, deadline - time.monotonic()))
 
 
+class Stopped(Exception):
+    """The launcher was asked to stop by ``signum`` (Ctrl-C, or SIGTERM / SIGHUP as a service manager sends)."""
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(signal.Signals(signum).name)
+        self.signum = signum
+
+
+def _stop_on(signum: int, _frame: object) -> None:
+    raise Stopped(signum)
+
+
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
+"""Each stops the graph the same way: as ros2 launch does, a launcher that is told to stop stops its nodes first
+(left to the default action, SIGTERM would end the launcher alone and leave the four nodes running)."""
+
+
 def run(args: argparse.Namespace) -> int:
-    """Start everything, stream logs, stop cleanly; returns sim_node's exit code."""
+    """Start everything, stream logs, stop cleanly; returns sim_node's exit code (128 + the signal's number when
+    a signal stopped it, as a shell reports it)."""
+    previous = {signum: signal.signal(signum, _stop_on) for signum in STOP_SIGNALS}
+    try:
+        return _run(args)
+    finally:
+        for signum, handler in previous.items():
+            signal.signal(signum, handler)
+
+
+def _run(args: argparse.Namespace) -> int:
     env = dict(os.environ, PYTHONUNBUFFERED="1", RCUTILS_COLORIZED_OUTPUT="0")
     children: list[Child] = []
     selector = selectors.DefaultSelector()
-    for name, command in build_commands(args):
-        process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, env=env)
-        children.append(Child(name, process))
-        selector.register(process.stdout, selectors.EVENT_READ, name)  # type: ignore[arg-type]
-        if name == "recorder":
-            time.sleep(1.0)  # the recorder should see the topics from their first message on
-    sim = next(c for c in children if c.name in ("sim_node", COMPOSED))
     colour = sys.stdout.isatty()
-    interrupted = False
+    stopped_by: int | None = None
     deadline = time.monotonic() + args.timeout if args.timeout else None
 
     def emit(name: str, line: bytes) -> None:
@@ -144,6 +164,13 @@ def run(args: argparse.Namespace) -> int:
         sys.stdout.flush()
 
     try:
+        for name, command in build_commands(args):
+            process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, env=env)
+            children.append(Child(name, process))
+            selector.register(process.stdout, selectors.EVENT_READ, name)  # type: ignore[arg-type]
+            if name == "recorder":
+                time.sleep(1.0)  # the recorder should see the topics from their first message on
+        sim = next(c for c in children if c.name in ("sim_node", COMPOSED))
         while True:
             for key, _ in selector.select(timeout=0.2):
                 line = key.fileobj.readline()  # type: ignore[union-attr]
@@ -160,15 +187,20 @@ def run(args: argparse.Namespace) -> int:
             if deadline and time.monotonic() > deadline:
                 emit("launch", f"timeout of {args.timeout} s reached; stopping the graph".encode())
                 break
-    except KeyboardInterrupt:
-        interrupted = True
-        emit("launch", b"Ctrl-C: stopping the graph")
-    stop(children)
-    for key in list(selector.get_map().values()):
-        for line in key.fileobj.readlines():  # type: ignore[union-attr]
-            emit(key.data, line)
-    code = sim.process.returncode
-    return 130 if interrupted else (code if code is not None else 1)
+    except Stopped as stopped:
+        stopped_by = stopped.signum
+        emit("launch", f"{stopped}: stopping the graph".encode())
+    finally:
+        for signum in STOP_SIGNALS:  # stop() escalates to SIGKILL by itself; a second Ctrl-C must not cut it short
+            signal.signal(signum, signal.SIG_IGN)
+        stop(children)
+        for key in list(selector.get_map().values()):
+            for line in key.fileobj.readlines():  # type: ignore[union-attr]
+                emit(key.data, line)
+    if stopped_by is not None:
+        return 128 + stopped_by
+    code = next(c.process.returncode for c in children if c.name in ("sim_node", COMPOSED))
+    return code if code is not None else 1
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:

@@ -1,0 +1,61 @@
+"""explore-launch stops its nodes whichever way it is told to stop."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from semantic_exploration.ros.launch import STOP_SIGNALS
+
+
+def children_of(pid: int) -> list[int]:
+    return [int(c) for c in Path(f"/proc/{pid}/task/{pid}/children").read_text().split()]
+
+
+def running(pid: int) -> bool:
+    """Alive and not a zombie (a child the launcher left behind is re-parented, not reaped)."""
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
+    except FileNotFoundError:
+        return False
+
+
+def test_every_stop_signal_is_handled() -> None:
+    assert set(STOP_SIGNALS) == {signal.SIGINT, signal.SIGTERM, signal.SIGHUP}
+
+
+@pytest.mark.ros
+@pytest.mark.slow
+@pytest.mark.skipif(not Path("/proc/self/task").exists(), reason="reads the process tree from Linux's /proc")
+def test_sigterm_stops_the_nodes_with_the_launcher() -> None:
+    """SIGTERM (a service manager's stop, `kill`, `timeout`) must not leave the four nodes running on their own:
+    the launcher stops them as on Ctrl-C and exits with 128 + 15."""
+    command = [str(Path(sys.executable).parent / "explore-launch"), "--timeout", "300", "-p", "seed:=4"]
+    command += ["-p", "train.episode_steps:=100000"]  # far more than the test waits for
+    launcher = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    nodes: list[int] = []
+    try:
+        assert launcher.stdout is not None
+        deadline = time.monotonic() + 180
+        for line in launcher.stdout:
+            if "graph is up" in line or time.monotonic() > deadline:
+                break
+        nodes = children_of(launcher.pid)
+        assert len(nodes) == 4, "the four nodes should be running before the launcher is stopped"
+        launcher.send_signal(signal.SIGTERM)
+        output = launcher.communicate(timeout=60)[0]
+    finally:
+        if launcher.poll() is None:
+            launcher.kill()
+        for pid in nodes:
+            if running(pid):
+                os.kill(pid, signal.SIGKILL)
+    assert launcher.returncode == 128 + signal.SIGTERM, output[-2000:]
+    assert "SIGTERM: stopping the graph" in output
+    assert not [pid for pid in nodes if running(pid)], "nodes outlived the launcher"
