@@ -11,8 +11,6 @@ from pathlib import Path
 
 import pytest
 
-from semantic_exploration.ros.launch import STOP_SIGNALS
-
 
 def children_of(pid: int) -> list[int]:
     return [int(c) for c in Path(f"/proc/{pid}/task/{pid}/children").read_text().split()]
@@ -26,16 +24,13 @@ def running(pid: int) -> bool:
         return False
 
 
-def test_every_stop_signal_is_handled() -> None:
-    assert set(STOP_SIGNALS) == {signal.SIGINT, signal.SIGTERM, signal.SIGHUP}
-
-
 @pytest.mark.ros
 @pytest.mark.slow
 @pytest.mark.skipif(not Path("/proc/self/task").exists(), reason="reads the process tree from Linux's /proc")
-def test_sigterm_stops_the_nodes_with_the_launcher() -> None:
-    """SIGTERM (a service manager's stop, `kill`, `timeout`) must not leave the four nodes running on their own:
-    the launcher stops them as on Ctrl-C and exits with 128 + 15."""
+@pytest.mark.parametrize("stop_signal", [signal.SIGTERM, signal.SIGHUP])
+def test_a_stop_signal_stops_the_nodes_with_the_launcher(stop_signal: signal.Signals) -> None:
+    """SIGTERM (a service manager's stop, `kill`, `timeout`) or SIGHUP (the terminal closed) must not leave the four
+    nodes running on their own: the launcher stops them as on Ctrl-C and exits with 128 + the signal."""
     command = [str(Path(sys.executable).parent / "explore-launch"), "--timeout", "300", "-p", "seed:=4"]
     command += ["-p", "train.episode_steps:=100000"]  # far more than the test waits for
     launcher = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
@@ -48,7 +43,7 @@ def test_sigterm_stops_the_nodes_with_the_launcher() -> None:
                 break
         nodes = children_of(launcher.pid)
         assert len(nodes) == 4, "the four nodes should be running before the launcher is stopped"
-        launcher.send_signal(signal.SIGTERM)
+        launcher.send_signal(stop_signal)
         output = launcher.communicate(timeout=60)[0]
     finally:
         if launcher.poll() is None:
@@ -56,6 +51,6 @@ def test_sigterm_stops_the_nodes_with_the_launcher() -> None:
         for pid in nodes:
             if running(pid):
                 os.kill(pid, signal.SIGKILL)
-    assert launcher.returncode == 128 + signal.SIGTERM, output[-2000:]
-    assert "SIGTERM: stopping the graph" in output
+    assert launcher.returncode == 128 + stop_signal, output[-2000:]
+    assert f"{stop_signal.name}: stopping the graph" in output
     assert not [pid for pid in nodes if running(pid)], "nodes outlived the launcher"

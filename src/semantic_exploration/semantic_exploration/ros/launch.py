@@ -1,6 +1,6 @@
 """explore-launch: start the four nodes as separate processes from one params file, as `ros2 launch`
-would; stream their logs with node prefixes; stop them all on Ctrl-C or when sim_node finishes its
-episode budget. ``--record DIR`` also records every topic to a rosbag2 MCAP bag.
+would; stream their logs with node prefixes; stop them all on Ctrl-C (or SIGTERM, SIGHUP) or when sim_node
+finishes its episode budget. ``--record DIR`` also records every topic to a rosbag2 MCAP bag.
 
 ``--base continuous`` runs the graph as on a real robot: sim_node moves continuously (motion:=continuous,
 cmd_vel a velocity), base_node executes each action closed-loop on its odometry and hands the graph one
