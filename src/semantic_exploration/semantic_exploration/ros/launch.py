@@ -170,7 +170,7 @@ def _run(args: argparse.Namespace) -> int:
             selector.register(process.stdout, selectors.EVENT_READ, name)  # type: ignore[arg-type]
             if name == "recorder":
                 time.sleep(1.0)  # the recorder should see the topics from their first message on
-        sim = next(c for c in children if c.name in ("sim_node", COMPOSED))
+        sim = _sim(children)
         while True:
             for key, _ in selector.select(timeout=0.2):
                 line = key.fileobj.readline()  # type: ignore[union-attr]
@@ -199,8 +199,13 @@ def _run(args: argparse.Namespace) -> int:
                 emit(key.data, line)
     if stopped_by is not None:
         return 128 + stopped_by
-    code = next(c.process.returncode for c in children if c.name in ("sim_node", COMPOSED))
+    code = _sim(children).process.returncode
     return code if code is not None else 1
+
+
+def _sim(children: list[Child]) -> Child:
+    """The process whose end ends the graph: sim_node, or the composed process that holds it."""
+    return next(c for c in children if c.name in ("sim_node", COMPOSED))
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:

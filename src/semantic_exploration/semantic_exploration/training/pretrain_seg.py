@@ -22,7 +22,7 @@ from torch.nn.functional import cross_entropy
 from semantic_exploration.actions import NUM_ACTIONS
 from semantic_exploration.checkpoint import preset_fingerprint, save_checkpoint
 from semantic_exploration.cli import parse_dataclass_args, preset_with_overrides
-from semantic_exploration.config import Preset
+from semantic_exploration.config import MapConfig, Preset
 from semantic_exploration.perception import (
     FLOOR_CLASS,
     build_segmenter,
@@ -83,7 +83,9 @@ def median_frequency_weights(labels: torch.Tensor, num_classes: int) -> torch.Te
     return weights.float()
 
 
-def segmentation_metrics(logits: torch.Tensor, labels: torch.Tensor, threshold: float = 0.8) -> dict[str, float]:
+def segmentation_metrics(
+    logits: torch.Tensor, labels: torch.Tensor, threshold: float = MapConfig.free_threshold
+) -> dict[str, float]:
     """Pixel accuracy and floor IoU of logits [B, C, H, W] against labels [B, H, W], and the floor as the BEM
     sees it: precision and recall of the pixels whose floor confidence exceeds ``threshold``
     (``map.free_threshold``), and how many non-floor pixels per image pass it (what becomes falsely free)."""
@@ -133,7 +135,7 @@ def predict(
 @torch.no_grad()
 def evaluate(
     segmenter: nn.Module, frames: list[tuple[torch.Tensor, torch.Tensor]], device: torch.device,
-    threshold: float = 0.8,
+    threshold: float = MapConfig.free_threshold,
 ) -> dict[str, float]:
     """Unweighted cross-entropy and :func:`segmentation_metrics` over ``frames`` [(rgb, labels)], eval mode."""
     logits, labels = predict(segmenter, frames, device)
