@@ -4,8 +4,10 @@
    default test building with the shipped model; steps/s comes from the arrival times of
    /exploration/status. The same four nodes composed in one process (explore-launch --compose) run it too,
    and the in-process loop (evaluation.rollout, batch 1, same preset, building, seed and checkpoint).
-   The three alternate five times (once with --quick); the medians are compared, with the CPU time the
-   processes spent per step. One more graph run with the nodes on rclpy's SingleThreadedExecutor, runs
+   The three alternate five times (once with --quick); each ratio is the median over the repeats of one
+   run against the in-process run beside it (this VM's speed drifts by tens of percent within minutes, so
+   runs minutes apart are not compared), with the CPU time the processes spent per step. One more graph
+   run with the nodes on rclpy's SingleThreadedExecutor, runs
    with other thread settings of the node processes (threads:=2, OMP_WAIT_POLICY=PASSIVE, all on one CPU), a
    breakdown of the processes' CPU time by thread, and one with an observer on the stage topics, whose
    arrival times split the step into sim, sem_seg, mapper and policy; the in-process stages are timed
@@ -511,6 +513,10 @@ def main() -> None:
         composed_runs.append(graph_steps_per_s(steps, seed, compose=True))
         in_processes.append(in_process_steps_per_s(steps, seed))
     graph, composed, in_process = _median_run(graphs), _median_run(composed_runs), _median_run(in_processes)
+    ratio_each, composed_ratio_each = (
+        [run["steps_per_s"] / beside["steps_per_s"] for run, beside in zip(runs, in_processes, strict=True)]
+        for runs in (graphs, composed_runs)
+    )
     # The breakdown reads every thread's /proc entry while the graph runs, which slows it: a run of its own.
     breakdown = graph_steps_per_s(steps, seed, thread_breakdown=True)
     single = graph_steps_per_s(steps, seed, executor="single")
@@ -543,9 +549,12 @@ def main() -> None:
         "in_process_steps_per_s_each": [run["steps_per_s"] for run in in_processes],
         "graph_thread_breakdown": breakdown,
         "graph_single_threaded_executor": single,
-        "ratio": graph["steps_per_s"] / in_process["steps_per_s"],
+        # Each run against the in-process run of its own repeat; the medians of those paired ratios.
+        "ratio": float(np.median(ratio_each)),
+        "ratio_each": ratio_each,
         "ratio_goal": 0.7,
-        "composed_ratio": composed["steps_per_s"] / in_process["steps_per_s"],
+        "composed_ratio": float(np.median(composed_ratio_each)),
+        "composed_ratio_each": composed_ratio_each,
         "composed_ratio_goal": 0.9,
         # CPU spent per step by all processes of each run against the in-process loop's (the median runs').
         "cpu_ms_per_step": {

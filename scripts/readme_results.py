@@ -253,12 +253,16 @@ def _graph_figures(data: dict[str, Any]) -> list[str]:
     rows = []
     for label, key, ratio, goal in loops:
         each = ", ".join(f"{v:.1f}" for v in data.get(f"{key}_steps_per_s_each", []))
+        paired = data.get("ratio_each" if key == "graph" else f"{key}_ratio_each")
+        spread = f" ({min(paired):.2f}-{max(paired):.2f})" if paired else ""
         rows.append([
             label, f"{data[key]['steps_per_s']:.1f}" + (f" ({each})" if each else ""),
-            "1" if ratio is None else f"{ratio:.2f}", "" if goal is None else f"≥ {goal}",
+            "1" if ratio is None else f"{ratio:.2f}{spread}", "" if goal is None else f"≥ {goal}",
             f"{data[key]['cpu_ms_per_step']:.1f}",
         ])  # fmt: skip
-    header = ["loop", "steps/s, median (runs)", "ratio to in-process", "goal", "CPU-ms per step"]
+    paired = "ratio_each" in data  # older JSON: the ratio of the medians
+    ratio_header = "ratio to in-process, median of repeats (range)" if paired else "ratio to in-process"
+    header = ["loop", "steps/s, median (runs)", ratio_header, "goal", "CPU-ms per step"]
     lines = [f"Conditions: {data['conditions']}.", "", *_table(header, rows)]
     if hop := data.get("hop_257x257_rgb8"):
         lines += ["", f"One 257×257 rgb8 image between two processes: {hop['median_ms']:.2f} ms median, "
