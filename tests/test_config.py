@@ -45,9 +45,11 @@ def test_overrides_and_errors() -> None:
 @pytest.mark.parametrize(
     ("key", "value", "error"),
     [
-        ("map.crop_scales", 3, "must be a list"),
-        ("camera.width", [32], "must be int"),
-        ("camera.width", "wide", "invalid literal"),
+        ("map.crop_scales", 3, "'map.crop_scales' must be a list of int, got 3"),
+        ("map.crop_scales", ["a", "b"], "'map.crop_scales' must be a list of int"),
+        ("camera.width", [32], "'camera.width' must be int, got \\[32\\]"),
+        ("camera.width", "wide", "'camera.width' must be int, got 'wide'"),
+        ("train.learning_rate", "fast", "'train.learning_rate' must be float, got 'fast'"),
     ],
 )
 def test_an_override_of_the_wrong_type_is_one_value_error(key: str, value: object, error: str) -> None:

@@ -221,10 +221,23 @@ def test_a_checkpoint_of_another_method_is_refused(tmp_path: Path) -> None:
         build_method_agent("cnn-projection", preset_with_overrides("lite", TINY), checkpoint=str(checkpoint))
 
 
-def test_an_unknown_method_is_one_error_line(capsys: pytest.CaptureFixture[str]) -> None:
+@pytest.mark.parametrize(("argv", "error"), [
+    (["--method", "lstm-of-dreams"], "unknown --method 'lstm-of-dreams'; one of ours,"),
+    (["--preset", "huge"], "unknown preset 'huge'; known presets: paper, lite"),
+    (["--override", "map.nope=3"], "unknown preset field 'map.nope'"),
+    (["--override", "train.learning_rate=fast"], "preset field 'train.learning_rate' must be float, got 'fast'"),
+    (["--total-steps", "-5"], "--total-steps must be at least 1, got -5"),
+    (["--num-envs", "-1"], "--num-envs must be at least 0, got -1"),
+    (["--building-pool", "0"], "--building-pool must be at least 1, got 0"),
+    (["--max-minutes", "-1"], "--max-minutes must be at least 0, got -1"),
+])  # fmt: skip
+def test_settings_no_run_can_start_with_are_one_usage_error(
+    argv: list[str], error: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     from semantic_exploration.training.a2c import main
 
     with pytest.raises(SystemExit) as exit_info:
-        main(["--method", "lstm-of-dreams"])
+        main([*argv, "--run-dir", str(tmp_path / "run")])
     assert exit_info.value.code == 2
-    assert "unknown --method 'lstm-of-dreams'" in capsys.readouterr().err
+    assert f"explore-train: error: {error}" in capsys.readouterr().err
+    assert not (tmp_path / "run").exists()  # refused before anything is written

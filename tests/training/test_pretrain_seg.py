@@ -2,6 +2,7 @@
 
 from pathlib import Path
 
+import pytest
 import torch
 
 from semantic_exploration.agent import ExplorationAgent
@@ -71,3 +72,22 @@ def test_pretrain_writes_a_segmenter_checkpoint_for_a2c(tmp_path: Path) -> None:
     load_agent_part(agent.segmenter, out, agent.preset, "segmenter")
     written = torch.load(out, weights_only=True)["model"]
     assert torch.equal(agent.segmenter.classifier.weight, written["segmenter.classifier.weight"])
+
+
+@pytest.mark.parametrize(("argv", "error"), [
+    (["--preset", "huge"], "unknown preset 'huge'"),
+    (["--override", "map.crop_scales=a,b"], "preset field 'map.crop_scales' must be a list of int"),
+    (["--steps", "0"], "--steps must be at least 1, got 0"),
+    (["--learning-rate", "0"], "--learning-rate must be positive, got 0"),
+])  # fmt: skip
+def test_settings_no_pretraining_can_start_with_are_one_usage_error(
+    argv: list[str], error: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from semantic_exploration.training.pretrain_seg import main
+
+    out = tmp_path / "seg" / "segmenter.pt"
+    with pytest.raises(SystemExit) as exit_info:
+        main([*argv, "--out", str(out)])
+    assert exit_info.value.code == 2
+    assert f"explore-pretrain-seg: error: {error}" in capsys.readouterr().err
+    assert not out.parent.exists()

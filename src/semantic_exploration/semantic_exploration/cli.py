@@ -7,6 +7,7 @@ import argparse
 import contextlib
 import dataclasses
 import json
+from collections.abc import Callable
 from typing import TypeVar
 
 from semantic_exploration.config import Preset, field_docs, get_preset, with_overrides
@@ -32,8 +33,23 @@ def preset_with_overrides(name: str, overrides: list[str]) -> Preset:
     return with_overrides(get_preset(name), dict(parse_override(item) for item in overrides))
 
 
-def parse_dataclass_args(config: type[ArgsT], argv: list[str] | None, prog: str, description: str) -> ArgsT:
-    """An instance of the dataclass ``config`` from the command line: one option per field, its doc as help."""
+def check_at_least(args: object, minimum: float, *names: str) -> None:
+    """ValueError naming the first of the options ``names`` (fields of ``args``) that is below ``minimum``."""
+    for name in names:
+        if (value := getattr(args, name)) < minimum:
+            raise ValueError(f"--{name.replace('_', '-')} must be at least {minimum:g}, got {value:g}")
+
+
+def parse_dataclass_args(
+    config: type[ArgsT],
+    argv: list[str] | None,
+    prog: str,
+    description: str,
+    check: Callable[[ArgsT], None] | None = None,
+) -> ArgsT:
+    """An instance of the dataclass ``config`` from the command line: one option per field, its doc as help.
+    ``check`` raises ValueError for settings no run can start with; that becomes a usage error (exit 2), before
+    anything is built or written."""
     docs = field_docs(config)
     parser = argparse.ArgumentParser(prog=prog, description=description)
     for spec in dataclasses.fields(config):  # type: ignore[arg-type]
@@ -45,4 +61,10 @@ def parse_dataclass_args(config: type[ArgsT], argv: list[str] | None, prog: str,
             parser.add_argument(option, nargs="*", default=default, help=docs[spec.name])
         else:
             parser.add_argument(option, type=type(default), default=default, help=docs[spec.name])
-    return config(**vars(parser.parse_args(argv)))
+    args = config(**vars(parser.parse_args(argv)))
+    if check is not None:
+        try:
+            check(args)
+        except ValueError as error:
+            parser.error(str(error))
+    return args

@@ -266,15 +266,20 @@ def with_overrides(preset: Preset, overrides: dict[str, object]) -> Preset:
         current = getattr(getattr(preset, section), name, None)
         if current is None and name not in {f.name for f in dataclasses.fields(getattr(preset, section))}:
             raise ValueError(f"unknown preset field {key!r}")
-        if isinstance(current, tuple):
-            if not isinstance(value, list | tuple):
-                raise ValueError(f"preset field {key!r} must be a list, got {value!r}")
-            value = tuple(type(current[0])(v) for v in value)
-        elif isinstance(current, bool):
-            value = bool(value)
-        elif isinstance(current, (int, float, str)):
-            if not isinstance(value, int | float | str):
-                raise ValueError(f"preset field {key!r} must be {type(current).__name__}, got {value!r}")
-            value = type(current)(value)
+        kind: type[Any] = type(current[0] if isinstance(current, tuple) and current else current)
+        try:
+            if isinstance(current, tuple):
+                if not isinstance(value, list | tuple):
+                    raise ValueError
+                value = tuple(kind(v) for v in value)
+            elif isinstance(current, bool):
+                value = bool(value)
+            elif isinstance(current, (int, float, str)):
+                if not isinstance(value, int | float | str):
+                    raise ValueError
+                value = kind(value)
+        except (TypeError, ValueError):
+            wanted = f"a list of {kind.__name__}" if isinstance(current, tuple) else kind.__name__
+            raise ValueError(f"preset field {key!r} must be {wanted}, got {value!r}") from None
         changes.setdefault(section, {})[name] = value
     return preset.replace(**{s: dataclasses.replace(getattr(preset, s), **c) for s, c in changes.items()})

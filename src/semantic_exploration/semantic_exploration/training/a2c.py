@@ -68,7 +68,7 @@ from semantic_exploration.checkpoint import (
     preset_fingerprint,
     save_checkpoint,
 )
-from semantic_exploration.cli import parse_dataclass_args, preset_with_overrides
+from semantic_exploration.cli import check_at_least, parse_dataclass_args, preset_with_overrides
 from semantic_exploration.config import SECTIONS
 from semantic_exploration.evaluation.statistics import interval
 from semantic_exploration.hardware import resolve_precision
@@ -696,13 +696,20 @@ def save_checkpoint_link(run_dir: Path, update: int) -> None:
     (run_dir / "latest.txt").write_text(f"checkpoint_{update:07d}.pt\n")
 
 
+def check_args(args: Args) -> None:
+    """ValueError for settings no run can start with: an unknown method, preset, field or value, a count below
+    its least."""
+    if args.method not in AGENT_BUILDERS:
+        raise ValueError(f"unknown --method {args.method!r}; one of {', '.join(AGENT_BUILDERS)}")
+    preset_with_overrides(args.preset, args.override)
+    check_at_least(args, 1, "total_steps", "building_pool", "checkpoint_every", "eval_buildings", "threads")
+    check_at_least(args, 1, "plot_every")
+    check_at_least(args, 0, "schedule_steps", "max_minutes", "num_envs", "eval_every", "eval_envs", "pretrain_steps")
+
+
 def main(argv: list[str] | None = None) -> None:
     """explore-train entry point."""
-    args = parse_dataclass_args(Args, argv, "explore-train", __doc__.split("\n\n")[0])
-    if args.method not in AGENT_BUILDERS:
-        print(f"explore-train: error: unknown --method {args.method!r}; one of {', '.join(AGENT_BUILDERS)}",
-              file=sys.stderr)
-        sys.exit(2)
+    args = parse_dataclass_args(Args, argv, "explore-train", __doc__.split("\n\n")[0], check_args)
     try:
         summary = train(args)
     except CheckpointError as error:

@@ -21,7 +21,7 @@ from torch.nn.functional import cross_entropy
 
 from semantic_exploration.actions import NUM_ACTIONS
 from semantic_exploration.checkpoint import preset_fingerprint, save_checkpoint
-from semantic_exploration.cli import parse_dataclass_args, preset_with_overrides
+from semantic_exploration.cli import check_at_least, parse_dataclass_args, preset_with_overrides
 from semantic_exploration.config import MapConfig, Preset
 from semantic_exploration.perception import (
     FLOOR_CLASS,
@@ -244,9 +244,19 @@ def pretrain(args: PretrainArgs) -> PretrainResult:
     return PretrainResult(segmenter, metrics)
 
 
+def check_args(args: PretrainArgs) -> None:
+    """ValueError for settings no pre-training can start with: an unknown preset, field or value, a count below
+    its least."""
+    preset_with_overrides(args.preset, args.override)
+    check_at_least(args, 1, "steps", "num_envs", "episode_steps", "building_pool", "eval_every", "eval_batches")
+    check_at_least(args, 1, "threads")
+    if not args.learning_rate > 0:
+        raise ValueError(f"--learning-rate must be positive, got {args.learning_rate:g}")
+
+
 def main(argv: list[str] | None = None) -> None:
     """explore-pretrain-seg entry point."""
-    args = parse_dataclass_args(PretrainArgs, argv, "explore-pretrain-seg", __doc__.split("\n\n")[0])
+    args = parse_dataclass_args(PretrainArgs, argv, "explore-pretrain-seg", __doc__.split("\n\n")[0], check_args)
     metrics = pretrain(args).metrics
     print(f"val pixel accuracy {metrics['pixel_accuracy']:.3f}, floor IoU {metrics['floor_iou']:.3f}, "
           f"CE {metrics['ce']:.3f}; wrote {args.out}")
