@@ -1,4 +1,4 @@
-"""explore-launch stops its nodes whichever way it is told to stop."""
+"""explore-launch refuses settings it cannot run, and stops its nodes whichever way it is told to stop."""
 
 from __future__ import annotations
 
@@ -10,6 +10,23 @@ import time
 from pathlib import Path
 
 import pytest
+
+from semantic_exploration.ros.launch import parse_args
+
+
+@pytest.mark.parametrize(("argv", "error"), [
+    (["--episodes", "-1"], "--episodes must be at least 0, got -1"),
+    (["--timeout", "-5"], "--timeout must be at least 0, got -5"),
+    (["--timeout", "nan"], "--timeout must be at least 0, got nan"),
+    (["--foxglove", "--foxglove-port", "99999"], "--foxglove-port must be a TCP port (1-65535), got 99999"),
+    (["--compose", "--base", "continuous"], "--compose runs the discrete graph only"),
+])  # fmt: skip
+def test_settings_no_graph_can_run_with_are_one_usage_error(
+    argv: list[str], error: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    with pytest.raises(SystemExit) as exit_info:
+        parse_args(argv)
+    assert exit_info.value.code == 2 and f"explore-launch: error: {error}" in capsys.readouterr().err
 
 
 def children_of(pid: int) -> list[int]:

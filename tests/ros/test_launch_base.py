@@ -41,12 +41,6 @@ def test_continuous_base_starts_base_node_and_remaps_the_graph_onto_its_frames()
     assert not any("motion" in a for a in arguments(discrete["sim_node"], "-p"))
 
 
-def test_compose_with_a_continuous_base_is_refused(capsys: pytest.CaptureFixture[str]) -> None:
-    with pytest.raises(SystemExit) as exit_info:
-        parse_args(["--compose", "--base", "continuous"])
-    assert exit_info.value.code == 2 and "--compose runs the discrete graph only" in capsys.readouterr().err
-
-
 @pytest.mark.ros
 @pytest.mark.slow
 def test_an_episode_of_the_shipped_model_runs_end_to_end(tmp_path: Path) -> None:

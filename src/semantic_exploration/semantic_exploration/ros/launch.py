@@ -212,7 +212,9 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(prog="explore-launch", description=__doc__.split("\n\n")[0])
     parser.add_argument("--params", type=Path, default=default_params_file(), help="ROS params file for all nodes")
     parser.add_argument("-p", "--param", action="append", default=[], metavar="NAME:=VALUE", help="extra -p for all")
-    parser.add_argument("--episodes", type=int, default=None, help="episode budget (overrides the params file)")
+    parser.add_argument(
+        "--episodes", type=int, default=None, help="episode budget (overrides the params file; 0 = until stopped)"
+    )
     parser.add_argument("--record", type=Path, default=None, metavar="DIR", help="record all topics to this bag")
     parser.add_argument(
         "--record-compression", default="zstd", choices=["none", "lz4", "zstd"], help="MCAP chunk compression"
@@ -235,6 +237,12 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     args = parser.parse_args(argv)
     if args.compose and args.base != "discrete":
         parser.error("--compose runs the discrete graph only")
+    if args.episodes is not None and args.episodes < 0:
+        parser.error(f"--episodes must be at least 0, got {args.episodes}")
+    if not args.timeout >= 0:  # NaN included
+        parser.error(f"--timeout must be at least 0, got {args.timeout:g}")
+    if not 1 <= args.foxglove_port <= 65535:
+        parser.error(f"--foxglove-port must be a TCP port (1-65535), got {args.foxglove_port}")
     return args
 
 
