@@ -1,7 +1,9 @@
-"""How node processes start: the per-process thread setting, and one line with status 2 for a bad one."""
+"""How node processes start: the per-process thread setting, one line with status 2 for a bad one, and a quiet
+exit when stopped while still starting."""
 
 from __future__ import annotations
 
+import signal
 import subprocess
 import sys
 from pathlib import Path
@@ -36,3 +38,23 @@ def test_a_bad_thread_count_stops_the_node_with_one_line(value: str) -> None:
     fatal = [line for line in stderr.splitlines() if line.startswith("[FATAL]")]
     assert len(fatal) == 1 and "parameter threads must be an integer >= 1" in fatal[0], stderr
     assert "Traceback" not in stderr
+
+
+def test_ctrl_c_while_a_node_is_still_being_built_exits_quietly() -> None:
+    # A launcher stopping the graph (or Ctrl-C) can reach a node while it builds its world or loads its model.
+    script = (
+        "import time\n"
+        "from semantic_exploration.ros.node_main import run_nodes\n"
+        "def slow_node():\n"
+        "    print('building', flush=True)\n"
+        "    time.sleep(60)\n"
+        "run_nodes([slow_node])\n"
+    )
+    process = subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    try:
+        assert process.stdout is not None and process.stdout.readline() == b"building\n"
+        process.send_signal(signal.SIGINT)
+        _, stderr = process.communicate(timeout=30)
+    finally:
+        process.kill()
+    assert process.returncode == 130 and b"Traceback" not in stderr, stderr.decode()

@@ -5,6 +5,7 @@ from __future__ import annotations
 import os
 import sys
 from collections.abc import Callable, Sequence
+from typing import NoReturn
 
 import rclpy
 import torch
@@ -45,11 +46,18 @@ def run_nodes(
         work = attach(nodes) if attach is not None else None
     except (CheckpointError, ValueError) as error:
         print(f"[FATAL] {error}", file=sys.stderr)
-        for node in nodes:
-            node.destroy_node()
-        rclpy.try_shutdown()
-        sys.exit(2)
+        _stop(nodes, status=2)
+    except KeyboardInterrupt:
+        # Ctrl-C (or a launcher stopping the graph) while a node was still being built: as quiet as during spin.
+        _stop(nodes, status=130)
     spin(nodes, until, work)
+
+
+def _stop(nodes: Sequence[Node], status: int) -> NoReturn:
+    for node in nodes:
+        node.destroy_node()
+    rclpy.try_shutdown()
+    sys.exit(status)
 
 
 THREADS_PARAMETER = "threads"
