@@ -4,7 +4,7 @@ import dataclasses
 
 import pytest
 
-from semantic_exploration.config import LITE, PAPER, SECTIONS, field_docs, get_preset, with_overrides
+from semantic_exploration.config import LITE, PAPER, SECTIONS, Preset, field_docs, get_preset, with_overrides
 
 
 def test_paper_numbers() -> None:
@@ -55,6 +55,34 @@ def test_overrides_and_errors() -> None:
 def test_an_override_of_the_wrong_type_is_one_value_error(key: str, value: object, error: str) -> None:
     with pytest.raises(ValueError, match=error):
         with_overrides(LITE, {key: value})
+
+
+@pytest.mark.parametrize(("key", "value", "error"), [
+    ("train.episode_steps", -3, "train.episode_steps must be > 0, got -3"),
+    ("train.learning_rate", float("nan"), "train.learning_rate must be > 0, got nan"),
+    ("train.gamma", 1.5, r"train.gamma must be within \[0, 1\], got 1.5"),
+    ("train.entropy_coef", -0.1, "train.entropy_coef must be >= 0, got -0.1"),
+    ("map.crop_cells", 64, "map.crop_cells must be a positive odd number, got 64"),
+    ("map.size_cells", 0, "map.size_cells must be a positive odd number, got 0"),
+    ("map.crop_scales", [1, 0], r"map.crop_scales must be one or more positive integers, got \(1, 0\)"),
+    ("map.crop_scales", [], r"map.crop_scales must be one or more positive integers, got \(\)"),
+    ("map.free_threshold", 1.2, r"map.free_threshold must be within \[0, 1\], got 1.2"),
+    ("camera.hfov_deg", 180, r"camera.hfov_deg must be within \(0, 180\), got 180.0"),
+    ("camera.width", 0, "camera.width must be > 0, got 0"),
+    ("robot.step_m", 0, "robot.step_m must be > 0, got 0.0"),
+    ("robot.odom_rot_std_deg", -1, "robot.odom_rot_std_deg must be >= 0, got -1.0"),
+])  # fmt: skip
+def test_a_value_outside_its_range_is_one_value_error_naming_the_field(key: str, value: object, error: str) -> None:
+    # The nodes' parameters and every CLI's --override reach the configs through with_overrides.
+    with pytest.raises(ValueError, match=f"^{error}$"):
+        with_overrides(LITE, {key: value})
+
+
+@pytest.mark.parametrize("preset", [LITE, PAPER], ids=["lite", "paper"])
+def test_the_presets_and_their_edge_values_are_accepted(preset: Preset) -> None:
+    edges = {"train.gamma": 1.0, "train.gae_lambda": 0.0, "map.free_threshold": 0.0, "camera.pixel_noise_std": 0.0,
+             "map.crop_scales": [1], "train.entropy_coef": 0.0}  # fmt: skip
+    assert with_overrides(preset, edges).map.crop_scales == (1,)
 
 
 def test_precision_is_checked() -> None:

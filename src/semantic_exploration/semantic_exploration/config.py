@@ -15,6 +15,27 @@ from typing import Any
 import numpy as np
 
 
+def _check(section: str, config: object, positive: tuple[str, ...] = (), at_least_zero: tuple[str, ...] = (),
+           odd: tuple[str, ...] = (), fraction: tuple[str, ...] = ()) -> None:
+    """ValueError naming the first field of ``config`` outside its range (NaN is outside every range): > 0,
+    >= 0, a positive odd integer, or within [0, 1]."""
+    def fail(name: str, wanted: str) -> ValueError:
+        return ValueError(f"{section}.{name} must be {wanted}, got {getattr(config, name)!r}")
+
+    for name in positive:
+        if not getattr(config, name) > 0:
+            raise fail(name, "> 0")
+    for name in at_least_zero:
+        if not getattr(config, name) >= 0:
+            raise fail(name, ">= 0")
+    for name in odd:
+        if not (getattr(config, name) > 0 and getattr(config, name) % 2 == 1):
+            raise fail(name, "a positive odd number")
+    for name in fraction:
+        if not 0 <= getattr(config, name) <= 1:
+            raise fail(name, "within [0, 1]")
+
+
 @dataclass(frozen=True)
 class CameraConfig:
     """A calibrated pinhole camera rigidly mounted on the robot, looking along the robot's heading."""
@@ -33,6 +54,12 @@ class CameraConfig:
     """Rays stop here; pixels that hit nothing closer get this depth."""
     pixel_noise_std: float = 4.0
     """Std of additive Gaussian sensor noise on RGB, in 0-255 units."""
+
+    def __post_init__(self) -> None:
+        _check("camera", self, positive=("width", "height", "mount_height_m", "max_depth_m"),
+               at_least_zero=("pixel_noise_std",))
+        if not 0 < self.hfov_deg < 180:
+            raise ValueError(f"camera.hfov_deg must be within (0, 180), got {self.hfov_deg!r}")
 
     @property
     def fx(self) -> float:
@@ -78,6 +105,10 @@ class RobotConfig:
     odom_rot_std_deg: float = 0.0
     """Std of the per-step heading error (deg)."""
 
+    def __post_init__(self) -> None:
+        _check("robot", self, positive=("radius_m", "step_m", "turn_rad"),
+               at_least_zero=("odom_trans_std_m", "odom_rot_std_deg"))
+
 
 @dataclass(frozen=True)
 class MapConfig:
@@ -106,6 +137,13 @@ class MapConfig:
     """Subtracted from the AEM cells of a move's target that the robot failed to reach."""
     aem_saturation: float = 40.0
     """AEM values are encoded as round(127 * tanh(a / aem_saturation)) for ROS and the policy."""
+
+    def __post_init__(self) -> None:
+        _check("map", self, positive=("cell_m", "projection_range_m", "aem_saturation"),
+               odd=("size_cells", "crop_cells"), at_least_zero=("non_floor_evidence", "visit_bonus", "bump_penalty"),
+               fraction=("free_threshold",))
+        if not self.crop_scales or not all(scale > 0 for scale in self.crop_scales):
+            raise ValueError(f"map.crop_scales must be one or more positive integers, got {self.crop_scales!r}")
 
 
 @dataclass(frozen=True)
@@ -185,6 +223,9 @@ class TrainConfig:
     recent GPUs), or 'auto' (bfloat16 where it is native, see hardware.py). Evaluation and nodes use float32."""
 
     def __post_init__(self) -> None:
+        _check("train", self, positive=("num_envs", "episode_steps", "n_steps", "learning_rate", "max_grad_norm"),
+               at_least_zero=("value_coef", "entropy_coef", "seg_coef", "segmenter_policy_grad",
+                              "entropy_final_fraction", "lr_final_fraction"), fraction=("gamma", "gae_lambda"))
         if self.precision not in PRECISIONS:
             raise ValueError(f"train.precision must be one of {', '.join(PRECISIONS)}, not {self.precision!r}")
 
