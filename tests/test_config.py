@@ -71,6 +71,7 @@ def test_an_override_of_the_wrong_type_is_one_value_error(key: str, value: objec
     ("camera.width", 0, "camera.width must be > 0, got 0"),
     ("robot.step_m", 0, "robot.step_m must be > 0, got 0.0"),
     ("robot.odom_rot_std_deg", -1, "robot.odom_rot_std_deg must be >= 0, got -1.0"),
+    ("network.policy_width", 0, "network.policy_width must be > 0, got 0"),
 ])  # fmt: skip
 def test_a_value_outside_its_range_is_one_value_error_naming_the_field(key: str, value: object, error: str) -> None:
     # The nodes' parameters and every CLI's --override reach the configs through with_overrides.

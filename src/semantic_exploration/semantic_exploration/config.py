@@ -167,6 +167,10 @@ class NetworkConfig:
     num_classes: int = 4
     """Semantic super-classes: floor, structure, furniture, clutter."""
 
+    def __post_init__(self) -> None:
+        _check("network", self, positive=("seg_output_stride", "seg_width", "aspp_channels", "policy_width",
+                                          "num_classes"))
+
 
 @dataclass(frozen=True)
 class RewardConfig:
