@@ -138,7 +138,7 @@ def test_cli_writes_json_tables_and_figures(tmp_path: Path) -> None:
     (["--methods", "nonsense"], "invalid choice"),
     (["--checkpoint", "/nonexistent.pt"], "does not exist"),
     (["--override", "camera.nofield=3"], "unknown preset field"),
-    (["--override", "camera.width=abc"], "invalid literal"),
+    (["--override", "camera.width=abc"], "preset field 'camera.width' must be int, got 'abc'"),
     (["--starts", "0"], "at least 1"),
     (["--replace"], "--replace needs --merge"),
 ])
