@@ -34,9 +34,10 @@ def preset_with_overrides(name: str, overrides: list[str]) -> Preset:
 
 
 def check_at_least(args: object, minimum: float, *names: str) -> None:
-    """ValueError naming the first of the options ``names`` (fields of ``args``) that is below ``minimum``."""
+    """ValueError naming the first of the options ``names`` (fields of ``args``) that is below ``minimum`` (or
+    NaN); an option left unset (None) passes."""
     for name in names:
-        if (value := getattr(args, name)) < minimum:
+        if (value := getattr(args, name)) is not None and not value >= minimum:
             raise ValueError(f"--{name.replace('_', '-')} must be at least {minimum:g}, got {value:g}")
 
 

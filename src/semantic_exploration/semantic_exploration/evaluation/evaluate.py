@@ -39,7 +39,7 @@ from semantic_exploration.checkpoint import (
     preset_fingerprint,
     resolve_checkpoint,
 )
-from semantic_exploration.cli import parse_override
+from semantic_exploration.cli import check_at_least, parse_override
 from semantic_exploration.config import Preset, get_preset, with_overrides
 from semantic_exploration.evaluation.methods import METHODS, get_method
 from semantic_exploration.evaluation.rollout import MethodEpisodes, run_method_episodes
@@ -708,9 +708,10 @@ def main(argv: list[str] | None = None) -> None:
     """explore-evaluate entry point."""
     parser = build_parser()
     ns = parser.parse_args(argv)
-    for name in ("starts", "buildings", "batch", "noise_starts", "workers", "threads"):
-        if getattr(ns, name) < 1:
-            parser.error(f"--{name.replace('_', '-')} must be at least 1")
+    try:
+        check_at_least(ns, 1, "starts", "buildings", "batch", "noise_starts", "workers", "threads")
+    except ValueError as error:
+        parser.error(str(error))
     args = SuiteArgs(
         preset=ns.preset,
         checkpoint=ns.checkpoint,

@@ -23,6 +23,7 @@ from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 
+from semantic_exploration.cli import check_at_least
 from semantic_exploration.ros import topics
 
 NODES = ("sim_node", "sem_seg_node", "mapper_node", "policy_node")
@@ -237,10 +238,10 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     args = parser.parse_args(argv)
     if args.compose and args.base != "discrete":
         parser.error("--compose runs the discrete graph only")
-    if args.episodes is not None and args.episodes < 0:
-        parser.error(f"--episodes must be at least 0, got {args.episodes}")
-    if not args.timeout >= 0:  # NaN included
-        parser.error(f"--timeout must be at least 0, got {args.timeout:g}")
+    try:
+        check_at_least(args, 0, "episodes", "timeout")
+    except ValueError as error:
+        parser.error(str(error))
     if not 1 <= args.foxglove_port <= 65535:
         parser.error(f"--foxglove-port must be a TCP port (1-65535), got {args.foxglove_port}")
     return args

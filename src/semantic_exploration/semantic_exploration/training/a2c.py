@@ -702,8 +702,9 @@ def check_args(args: Args) -> None:
     if args.method not in AGENT_BUILDERS:
         raise ValueError(f"unknown --method {args.method!r}; one of {', '.join(AGENT_BUILDERS)}")
     preset_with_overrides(args.preset, args.override)
-    check_at_least(args, 1, "total_steps", "building_pool", "checkpoint_every", "eval_buildings", "threads")
-    check_at_least(args, 1, "plot_every")
+    check_at_least(
+        args, 1, "total_steps", "building_pool", "checkpoint_every", "eval_buildings", "threads", "plot_every"
+    )
     check_at_least(args, 0, "schedule_steps", "max_minutes", "num_envs", "eval_every", "eval_envs", "pretrain_steps")
 
 

@@ -248,8 +248,9 @@ def check_args(args: PretrainArgs) -> None:
     """ValueError for settings no pre-training can start with: an unknown preset, field or value, a count below
     its least."""
     preset_with_overrides(args.preset, args.override)
-    check_at_least(args, 1, "steps", "num_envs", "episode_steps", "building_pool", "eval_every", "eval_batches")
-    check_at_least(args, 1, "threads")
+    check_at_least(
+        args, 1, "steps", "num_envs", "episode_steps", "building_pool", "eval_every", "eval_batches", "threads"
+    )
     if not args.learning_rate > 0:
         raise ValueError(f"--learning-rate must be positive, got {args.learning_rate:g}")
 
