@@ -468,9 +468,10 @@ def _median_run(runs: list[dict[str, float]]) -> dict[str, float]:
 
 
 def cold_stage_bound(in_process_ms: float, stages: dict[str, dict[str, float]], ring_ms: float) -> float:
-    """The four-process ratio reachable if the graph added nothing but the empty ring's round trip and what each
-    stage loses by starting in a process that has just been idle (its in-process time after 5 ms of sleep,
-    against back-to-back): on this VM the same work runs markedly slower after a pause."""
+    """The four-process ratio if the graph added nothing but the empty ring's round trip and what each stage loses
+    by starting in a process that has just been idle (its in-process time after 5 ms of sleep, against
+    back-to-back): on this VM the same work runs markedly slower after a pause. An estimate, not a bound: stages
+    that wait less than 5 ms lose less (a faster graph exceeds it)."""
     cold = sum(stages["in_process_idle_5ms"].values()) - sum(stages["in_process_idle_0ms"].values())
     return in_process_ms / (in_process_ms + max(cold, 0.0) + ring_ms)
 

@@ -275,8 +275,9 @@ def _graph_figures(data: dict[str, Any]) -> list[str]:
     if "ratio_bound_from_cold_stages" in data:
         cold, warm = (sum(data["stage_ms_median"][f"in_process_idle_{ms}ms"].values()) for ms in (5, 0))
         lines += ["", f"Each in-process stage after 5 ms of idle (as every graph stage starts in a process that has "
-                      f"just waited): {cold:.1f} ms per step against {warm:.1f} back-to-back; with the ring, a bound "
-                      f"of {data['ratio_bound_from_cold_stages']:.2f} on the four-process ratio before any ROS work."]
+                      f"just waited): {cold:.1f} ms per step against {warm:.1f} back-to-back; with the ring, "
+                      f"{data['ratio_bound_from_cold_stages']:.2f} for the four-process ratio if every stage paid that "
+                      f"5 ms penalty (an estimate, not a bound: a graph whose stages wait less pays less)."]
     if (breakdown := data.get("graph_thread_breakdown")) and (study := data.get("threads_study")):
         variants = "; ".join(f"{name}: {run['steps_per_s']:.1f}" for name, run in study.items())
         single = data["graph_single_threaded_executor"]["steps_per_s"]
