@@ -132,10 +132,11 @@ def test_published_crop_shows_the_map_in_place() -> None:
     assert torch.equal(crop_to_grid_rows(crop_to_grid_rows(crop)), crop)
 
 
-def test_known_window_is_the_bounding_box_of_known_cells() -> None:
-    free, bumped = np.zeros((41, 41), bool), np.zeros((41, 41), bool)
+@pytest.mark.parametrize("free_dtype", [np.bool_, np.float32])  # mapper_node passes the BEM as float 0 / 1
+def test_known_window_is_the_bounding_box_of_known_cells(free_dtype: type) -> None:
+    free, bumped = np.zeros((41, 41), free_dtype), np.zeros((41, 41), bool)
     assert known_window(free, bumped) == (slice(20, 21), slice(20, 21))  # nothing known: the start cell
-    free[10:15, 22:30] = True
+    free[10:15, 22:30] = 1
     bumped[16, 5] = True
     rows, cols = known_window(free, bumped)
     assert (rows, cols) == (slice(10, 17), slice(5, 30))

@@ -6,6 +6,11 @@ import math
 import numpy as np
 import pytest
 from builtin_interfaces.msg import Time
+from geometry_msgs.msg import Pose, PoseStamped, PoseWithCovariance, Quaternion
+from nav_msgs.msg import MapMetaData, OccupancyGrid, Odometry
+from rclpy.serialization import serialize_message
+from sensor_msgs.msg import Image
+from std_msgs.msg import Header
 
 from semantic_exploration.config import LITE
 from semantic_exploration.mapping.occupancy import window_origin_xy
@@ -108,3 +113,85 @@ def test_camera_info_matches_the_camera() -> None:
     msg = convert.camera_info_msg(LITE.camera, HEADER)
     assert (msg.width, msg.height) == (LITE.camera.width, LITE.camera.height)
     np.testing.assert_allclose(np.array(msg.k).reshape(3, 3), LITE.camera.intrinsics())
+
+
+def _constructed(msg_type: type, **fields: object) -> object:
+    """The message as its generated constructor builds it (defaults first, then the fields)."""
+    msg = msg_type()
+    for name, value in fields.items():
+        setattr(msg, name, value)
+    return msg
+
+
+@pytest.mark.parametrize(
+    ("built", "constructed"),
+    [
+        (
+            lambda: convert.header(Time(sec=3, nanosec=7), "odom"),
+            lambda: _constructed(Header, stamp=Time(sec=3, nanosec=7), frame_id="odom"),
+        ),
+        (lambda: convert.stamp_of_ns(3_000_000_007), lambda: Time(sec=3, nanosec=7)),
+        (lambda: convert.planar_pose(1.5, -2.0, 0.3), lambda: _planar_pose_constructed(1.5, -2.0, 0.3)),
+        (
+            lambda: convert.odometry_msg(np.array([1.5, -2.0, 0.3]), HEADER),
+            lambda: _constructed(
+                Odometry,
+                header=HEADER,
+                child_frame_id="base_link",
+                pose=_constructed(PoseWithCovariance, pose=_planar_pose_constructed(1.5, -2.0, 0.3)),
+            ),
+        ),
+        (
+            lambda: convert.occupancy_grid_msg(
+                np.arange(-1, 11, dtype=np.int8).reshape(3, 4), 0.1, (1.5, -2.0, 0.3), HEADER
+            ),
+            lambda: _constructed(
+                OccupancyGrid,
+                header=HEADER,
+                info=_constructed(
+                    MapMetaData,
+                    map_load_time=HEADER.stamp,
+                    resolution=0.1,
+                    width=4,
+                    height=3,
+                    origin=_planar_pose_constructed(1.5, -2.0, 0.3),
+                ),
+                data=bytes(np.arange(-1, 11, dtype=np.int8)),
+            ),
+        ),
+        (
+            lambda: convert.image_msg(np.arange(24, dtype=np.uint8).reshape(2, 4, 3), "rgb8", HEADER),
+            lambda: _constructed(
+                Image, header=HEADER, height=2, width=4, encoding="rgb8", step=12, data=bytes(range(24))
+            ),
+        ),
+        (
+            lambda: convert.pose_stamped(np.array([1.5, -2.0, 0.3]), HEADER),
+            lambda: _constructed(PoseStamped, header=HEADER, pose=_planar_pose_constructed(1.5, -2.0, 0.3)),
+        ),
+    ],
+    ids=["header", "stamp", "pose", "odometry", "occupancy_grid", "image", "pose_stamped"],
+)
+def test_built_messages_equal_and_serialise_as_constructed_ones(built, constructed) -> None:
+    fast, slow = built(), constructed()
+    assert type(fast) is type(slow)
+    assert fast == slow
+    assert serialize_message(fast) == serialize_message(slow)
+    assert repr(fast) == repr(slow)
+
+
+def _planar_pose_constructed(x: float, y: float, yaw: float) -> Pose:
+    pose = Pose()
+    pose.position.x, pose.position.y = x, y
+    pose.orientation = Quaternion(z=math.sin(yaw / 2.0), w=math.cos(yaw / 2.0))
+    return pose
+
+
+def test_build_still_converts_each_field_through_its_setter() -> None:
+    msg = convert.build(OccupancyGrid, header=HEADER, info=MapMetaData(), data=b"\x01\xff")
+    assert list(msg.data) == [1, -1]  # bytes became the int8 array the constructor would have made
+
+
+def test_build_wants_every_field() -> None:
+    with pytest.raises(TypeError, match="every field"):
+        convert.build(OccupancyGrid, header=HEADER, data=b"")

@@ -150,12 +150,10 @@ class MapperNode(Node):
         ]
         if not final:
             # The last frame of an episode is only mapped and scored: no action follows it.
+            grid_rows = crop_to_grid_rows(policy_input_codes(crops).numpy())  # all scales in one go
             for index, scale in enumerate(map_cfg.crop_scales):
-                code = policy_input_codes(crops[index]).numpy()
                 geometry = crop_grid_geometry(pose, map_cfg.crop_cells, scale, map_cfg.cell_m)
-                grid = convert.occupancy_grid_msg(
-                    crop_to_grid_rows(code), map_cfg.cell_m * scale, geometry, odom_header
-                )
+                grid = convert.occupancy_grid_msg(grid_rows[index], map_cfg.cell_m * scale, geometry, odom_header)
                 sent.append((self.crop_pubs[scale], grid))
         for publisher, msg in sent:
             publisher.publish(msg)

@@ -112,12 +112,14 @@ def map_origin_xy(map_cfg: MapConfig) -> tuple[float, float]:
 def known_window(bem: np.ndarray, bumped: np.ndarray) -> tuple[slice, slice]:
     """(rows, cols) of the smallest window of [S, S] maps that holds every known (free or bumped) cell; the
     centre cell, where the episode started, while none is known. /map carries only this window."""
-    known = np.asarray(bem, bool) | np.asarray(bumped, bool)
-    rows, cols = np.flatnonzero(known.any(axis=1)), np.flatnonzero(known.any(axis=0))
+    known = np.logical_or(bem, bumped)  # nonzero cells, without a bool copy of either map first
+    rows = np.flatnonzero(known.any(axis=1))
     if rows.size == 0:
         centre_row, centre_col = known.shape[0] // 2, known.shape[1] // 2
         return slice(centre_row, centre_row + 1), slice(centre_col, centre_col + 1)
-    return slice(int(rows[0]), int(rows[-1]) + 1), slice(int(cols[0]), int(cols[-1]) + 1)
+    row_span = slice(int(rows[0]), int(rows[-1]) + 1)
+    cols = np.flatnonzero(known[row_span].any(axis=0))  # only the known rows can hold known columns
+    return row_span, slice(int(cols[0]), int(cols[-1]) + 1)
 
 
 def window_origin_xy(map_cfg: MapConfig, row0: int, col0: int) -> tuple[float, float]:

@@ -6,12 +6,24 @@ drop the message, they never crash on bad input.
 
 from __future__ import annotations
 
+import functools
 import math
+import os
+from typing import Any, TypeVar
 
 import numpy as np
 from builtin_interfaces.msg import Time
-from geometry_msgs.msg import Pose, PoseStamped, Quaternion
-from nav_msgs.msg import OccupancyGrid, Odometry
+from geometry_msgs.msg import (
+    Point,
+    Pose,
+    PoseStamped,
+    PoseWithCovariance,
+    Quaternion,
+    Twist,
+    TwistWithCovariance,
+    Vector3,
+)
+from nav_msgs.msg import MapMetaData, OccupancyGrid, Odometry
 from sensor_msgs.msg import CameraInfo, Image
 from std_msgs.msg import Header
 
@@ -37,9 +49,35 @@ _ENCODINGS: dict[str, tuple[int, np.dtype]] = {
 }
 
 
+Message = TypeVar("Message")
+
+_CHECK_FIELDS = os.environ.get("ROS_PYTHON_CHECK_FIELDS", "") == "1"
+"""Whether generated messages type-check their fields, as rosidl_generator_py decides it (off unless set)."""
+
+
+def build(msg_type: type[Message], **fields: Any) -> Message:
+    """``msg_type(**fields)`` with every field given, in a third of the time for nested types: the generated
+    ``__init__`` builds a default for each field even when one is passed (``kwargs.get('header', Header())``), and
+    for an OccupancyGrid or Odometry those throwaway submessages cost more than the message (a tenth of the
+    composed graph's overhead per step). Each field still goes through the message's own setter (its conversions;
+    its checks under ROS_PYTHON_CHECK_FIELDS=1); only the defaults are skipped, so every field must be given."""
+    if fields.keys() != _field_names(msg_type):
+        raise TypeError(f"build({msg_type.__name__}) needs every field: {sorted(_field_names(msg_type))}")
+    msg = msg_type.__new__(msg_type)
+    msg._check_fields = _CHECK_FIELDS  # type: ignore[attr-defined]
+    for name, value in fields.items():
+        setattr(msg, name, value)
+    return msg
+
+
+@functools.cache
+def _field_names(msg_type: type) -> frozenset[str]:
+    return frozenset(msg_type.get_fields_and_field_types())  # type: ignore[attr-defined]
+
+
 def header(stamp: Time, frame_id: str) -> Header:
     """A Header with the given stamp and frame."""
-    return Header(stamp=stamp, frame_id=frame_id)
+    return build(Header, stamp=stamp, frame_id=frame_id)
 
 
 def stamp_ns(stamp: Time) -> int:
@@ -49,7 +87,7 @@ def stamp_ns(stamp: Time) -> int:
 
 def stamp_of_ns(ns: int) -> Time:
     """Integer nanoseconds as builtin_interfaces/Time."""
-    return Time(sec=int(ns // 1_000_000_000), nanosec=int(ns % 1_000_000_000))
+    return build(Time, sec=int(ns // 1_000_000_000), nanosec=int(ns % 1_000_000_000))
 
 
 def image_msg(array: np.ndarray, encoding: str, msg_header: Header) -> Image:
@@ -57,10 +95,16 @@ def image_msg(array: np.ndarray, encoding: str, msg_header: Header) -> Image:
     channels, dtype = _ENCODINGS[encoding]
     data = np.ascontiguousarray(array, dtype=dtype)
     height, width = data.shape[:2]
-    msg = Image(header=msg_header, height=height, width=width, encoding=encoding, is_bigendian=0)
-    msg.step = width * channels * dtype.itemsize
-    msg.data = data.tobytes()
-    return msg
+    return build(
+        Image,
+        header=msg_header,
+        height=height,
+        width=width,
+        encoding=encoding,
+        is_bigendian=0,
+        step=width * channels * dtype.itemsize,
+        data=data.tobytes(),
+    )
 
 
 def array_from_image(msg: Image, encoding: str, size: tuple[int, int] | None = None) -> np.ndarray:
@@ -95,7 +139,7 @@ def camera_info_msg(camera: CameraConfig, msg_header: Header) -> CameraInfo:
 
 def quaternion_of_yaw(yaw: float) -> Quaternion:
     """A rotation about z."""
-    return Quaternion(x=0.0, y=0.0, z=math.sin(yaw / 2.0), w=math.cos(yaw / 2.0))
+    return build(Quaternion, x=0.0, y=0.0, z=math.sin(yaw / 2.0), w=math.cos(yaw / 2.0))
 
 
 def yaw_of_quaternion(q: Quaternion) -> float:
@@ -105,17 +149,24 @@ def yaw_of_quaternion(q: Quaternion) -> float:
 
 def planar_pose(x: float, y: float, yaw: float) -> Pose:
     """A Pose on the floor plane."""
-    pose = Pose()
-    pose.position.x, pose.position.y = float(x), float(y)
-    pose.orientation = quaternion_of_yaw(float(yaw))
-    return pose
+    return build(Pose, position=build(Point, x=float(x), y=float(y), z=0.0), orientation=quaternion_of_yaw(float(yaw)))
+
+
+def _zero_twist() -> TwistWithCovariance:
+    zero = {"x": 0.0, "y": 0.0, "z": 0.0}
+    twist = build(Twist, linear=build(Vector3, **zero), angular=build(Vector3, **zero))
+    return build(TwistWithCovariance, twist=twist, covariance=np.zeros(36))
 
 
 def odometry_msg(pose_xyyaw: np.ndarray, msg_header: Header, child_frame_id: str = "base_link") -> Odometry:
     """Odometry reporting a planar pose (x, y, yaw) in ``msg_header.frame_id``."""
-    msg = Odometry(header=msg_header, child_frame_id=child_frame_id)
-    msg.pose.pose = planar_pose(*pose_xyyaw[:3])
-    return msg
+    return build(
+        Odometry,
+        header=msg_header,
+        child_frame_id=child_frame_id,
+        pose=build(PoseWithCovariance, pose=planar_pose(*pose_xyyaw[:3]), covariance=np.zeros(36)),
+        twist=_zero_twist(),
+    )
 
 
 def pose_from_odometry(msg: Odometry) -> np.ndarray:
@@ -135,13 +186,17 @@ def occupancy_grid_msg(
 ) -> OccupancyGrid:
     """An OccupancyGrid of int8 ``data_int8`` [rows, cols], already in OccupancyGrid row order."""
     rows, cols = data_int8.shape
-    msg = OccupancyGrid(header=msg_header)
-    msg.info.map_load_time = msg_header.stamp
-    msg.info.resolution = float(resolution)
-    msg.info.width, msg.info.height = cols, rows
-    msg.info.origin = planar_pose(*origin_xyyaw)
-    msg.data = np.ascontiguousarray(data_int8, dtype=np.int8).tobytes()
-    return msg
+    info = build(
+        MapMetaData,
+        map_load_time=msg_header.stamp,
+        resolution=float(resolution),
+        width=cols,
+        height=rows,
+        origin=planar_pose(*origin_xyyaw),
+    )
+    return build(
+        OccupancyGrid, header=msg_header, info=info, data=np.ascontiguousarray(data_int8, dtype=np.int8).tobytes()
+    )
 
 
 def array_from_occupancy_grid(msg: OccupancyGrid, shape: tuple[int, int] | None = None) -> np.ndarray:
@@ -199,4 +254,4 @@ def full_map_from_grid(msg: OccupancyGrid, map_cfg: MapConfig) -> np.ndarray:
 
 def pose_stamped(pose_xyyaw: np.ndarray, msg_header: Header) -> PoseStamped:
     """A PoseStamped of a planar pose."""
-    return PoseStamped(header=msg_header, pose=planar_pose(*pose_xyyaw[:3]))
+    return build(PoseStamped, header=msg_header, pose=planar_pose(*pose_xyyaw[:3]))
