@@ -103,6 +103,35 @@ def test_a_retrained_models_rows_replace_its_earlier_merged_run_whole() -> None:
     assert base["table1"]["depth-lstm"]["room"]["ratio_vs_random"]["mean"] == pytest.approx(4.0, rel=0.05)
 
 
+def test_a_new_base_run_carries_the_earlier_merged_rows_re_paired_with_its_ours() -> None:
+    import pytest
+
+    from semantic_exploration.evaluation.evaluate import carry_over_merged_runs, merge_payloads
+
+    earlier = merge_payloads(_run({"ours": 30.0, "random": 10.0}), _run({"depth-lstm": 40.0, "rgb-lstm": 20.0}))
+    earlier = merge_payloads(earlier, _run({"depth-lstm-8m": 35.0}))
+    retrained = _run({"ours": 38.0, "random": 10.0})
+    retrained["provenance"]["checkpoint_weights_sha256"] = "v"  # new weights of ours
+    retrained["provenance"]["training"] = {"ours": {"command": "new"}}
+    for run in earlier["provenance"]["merged_runs"]:  # every run records the ours it ran beside
+        run["training"] = {"ours": {"command": "old"}, **{m: {"command": m} for m in run["methods"]}}
+    carried = carry_over_merged_runs(retrained, earlier)
+    assert carried["provenance"]["training"]["ours"] == {"command": "new"}
+    assert carried["provenance"]["training"]["rgb-lstm"] == {"command": "rgb-lstm"}
+    # The same rows as merging the earlier runs into the new base run would give, paired with the new ours.
+    expected = merge_payloads(merge_payloads(retrained, _run({"depth-lstm": 40.0, "rgb-lstm": 20.0})),
+                              _run({"depth-lstm-8m": 35.0}))
+    assert list(carried["table1"]) == list(expected["table1"])
+    for method in ("depth-lstm", "rgb-lstm", "depth-lstm-8m"):
+        assert carried["table1"][method] == expected["table1"][method]
+    assert carried["table1"]["depth-lstm"]["room"]["difference_vs_ours_m2"]["mean"] == pytest.approx(2.0, abs=0.1)
+    runs = [run["methods"] for run in carried["provenance"]["merged_runs"]]
+    assert runs == [["depth-lstm", "rgb-lstm"], ["depth-lstm-8m"]]
+    with_frontier = merge_payloads(earlier, _run({"frontier": 20.0}))  # frontier maps with ours' segmenter
+    with pytest.raises(ValueError, match="cannot carry over \\['frontier'\\]"):
+        carry_over_merged_runs(retrained, with_frontier)
+
+
 def test_runs_whose_presets_differ_only_in_training_fields_merge() -> None:
     import pytest
 

@@ -141,6 +141,8 @@ def test_cli_writes_json_tables_and_figures(tmp_path: Path) -> None:
     (["--override", "camera.width=abc"], "preset field 'camera.width' must be int, got 'abc'"),
     (["--starts", "0"], "at least 1"),
     (["--replace"], "--replace needs --merge"),
+    (["--carry-over", "a.json", "--merge", "b.json"], "cannot be merged into another"),
+    (["--carry-over", "/nonexistent.json"], "cannot read --carry-over"),
 ])
 def test_bad_input_is_one_line_and_exit_2(argv: list[str], message: str, tmp_path: Path,
                                           capsys: pytest.CaptureFixture[str]) -> None:
@@ -163,6 +165,11 @@ def test_a_merge_that_cannot_be_made_is_refused_before_the_run(tmp_path: Path, c
                            "--out", str(tmp_path)])
         assert exit_info.value.code == 2
         assert message in capsys.readouterr().err
+    with pytest.raises(SystemExit) as exit_info:  # the same for rows carried over from an earlier run
+        evaluate.main(["--methods", "ours", "random", "--starts", "2", "--workers", "1", "--no-progress",
+                       "--carry-over", str(base), "--out", str(tmp_path)])
+    assert exit_info.value.code == 2
+    assert "cannot carry over: protocol starts_per_kind" in capsys.readouterr().err
     assert not (tmp_path / "evaluation.json").exists()
 
 

@@ -17,6 +17,7 @@ import hashlib
 import json
 import os
 import platform
+import shutil
 import subprocess
 import sys
 import time
@@ -439,7 +440,9 @@ def merge_payloads(base: dict[str, Any], extra: dict[str, Any], replace: bool = 
         merged["table1"][method] = by_kind
         merged["methods"][method] = extra["methods"][method]
         merged["timing"]["cpu_ms_per_robot_step"][method] = extra["timing"]["cpu_ms_per_robot_step"][method]
-    merged["provenance"].setdefault("training", {}).update(extra["provenance"].get("training", {}))
+    # Only the merged methods' training records: every run also records ours', which the base run's stands for.
+    training = extra["provenance"].get("training", {})
+    merged["provenance"].setdefault("training", {}).update({m: training[m] for m in extra["table1"] if m in training})
     merged["provenance"].setdefault("baseline_checkpoints", {}).update(extra["provenance"]["baseline_checkpoints"])
     merged["provenance"].setdefault("merged_runs", []).append(
         {**extra["provenance"], "methods": list(extra["table1"]), "wall_s": extra["timing"]["wall_s"]})
@@ -450,6 +453,50 @@ def merge_payloads(base: dict[str, Any], extra: dict[str, Any], replace: bool = 
         section.update(ordered)
     merged["provenance"]["merged_runs"].sort(key=lambda run: _registry_position(run["methods"][0]))
     return merged
+
+
+def carry_over_merged_runs(base: dict[str, Any], earlier: dict[str, Any]) -> dict[str, Any]:
+    """``base`` (a new run of ours and random, e.g. for retrained weights of ours) with the rows that ``earlier``
+    had merged in, re-paired with the new run's ours and random: their episodes started from the same poses and
+    do not depend on ours' weights, so they need not run again. A merged run whose methods use ours' weights
+    (or a protocol that differs) is refused with ValueError: evaluate it again with --merge."""
+    check_carry_over(earlier, base)
+    payload = base
+    for run in earlier["provenance"].get("merged_runs", []):
+        methods = run["methods"]
+        rows = {
+            method: {kind: _unpaired(entry) for kind, entry in earlier["table1"][method].items()} for method in methods
+        }
+        extra = {
+            "protocol": earlier["protocol"],
+            "provenance": run,
+            "methods": {method: earlier["methods"][method] for method in methods},
+            "table1": rows,
+            "timing": {
+                "wall_s": run["wall_s"],
+                "cpu_ms_per_robot_step": {m: earlier["timing"]["cpu_ms_per_robot_step"][m] for m in methods},
+            },
+        }
+        payload = merge_payloads(payload, extra)
+    return payload
+
+
+def check_carry_over(earlier: dict[str, Any], head: dict[str, Any]) -> None:
+    """ValueError where :func:`carry_over_merged_runs` could not take ``earlier``'s merged rows into the run whose
+    :func:`payload_head` (or payload) is ``head``: another protocol, or rows that use ours' weights."""
+    key = differing_protocol_field(earlier["protocol"], head["protocol"])
+    if key is not None:
+        raise ValueError(f"cannot carry over: protocol {key} is {earlier['protocol'].get(key)!r} in the earlier run "
+                         f"and {head['protocol'].get(key)!r} in this one")
+    for run in earlier["provenance"].get("merged_runs", []):
+        dependent = [m for m in run["methods"] if m not in METHODS or METHODS[m].uses_checkpoint]
+        if dependent:
+            raise ValueError(f"cannot carry over {dependent}: they use ours' weights; evaluate them again")
+
+
+def _unpaired(entry: dict[str, Any]) -> dict[str, Any]:
+    """A merged Table 1 entry without what was computed against its base run's ours and random."""
+    return {key: value for key, value in entry.items() if not key.startswith(("difference_vs_", "ratio_vs_"))}
 
 
 def _registry_position(method: str) -> int:
@@ -696,12 +743,31 @@ def build_parser() -> argparse.ArgumentParser:
         help="add this run's methods to an earlier run's JSON of the same protocol (paired with its ours and random)",
     )
     parser.add_argument(
+        "--carry-over",
+        type=Path,
+        default=None,
+        metavar="EVALUATION_JSON",
+        help="a new base run (e.g. retrained ours): also take the rows an earlier JSON of the same protocol had "
+             "merged, re-paired with this run's ours and random (rows that use ours' weights must run again)",
+    )
+    parser.add_argument(
         "--replace",
         action="store_true",
         help="with --merge: this run's rows replace those the earlier JSON merged for the same methods (a "
              "retrained model); all methods of an earlier merged run must be evaluated again together",
     )
     return parser
+
+
+def _read_json_argument(path: Path | None, option: str) -> dict[str, Any] | None:
+    """The JSON file an option names (None without one); a clear error and exit 2 where it cannot be read."""
+    if path is None:
+        return None
+    try:
+        return json.loads(path.read_text())
+    except (OSError, json.JSONDecodeError) as error:
+        print(f"explore-evaluate: error: cannot read {option} {path}: {error}", file=sys.stderr)
+        sys.exit(2)
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -731,18 +797,20 @@ def main(argv: list[str] | None = None) -> None:
     )
     if ns.replace and ns.merge is None:
         parser.error("--replace needs --merge")
-    try:
-        base = json.loads(ns.merge.read_text()) if ns.merge else None
-    except (OSError, json.JSONDecodeError) as error:
-        print(f"explore-evaluate: error: cannot read --merge {ns.merge}: {error}", file=sys.stderr)
-        sys.exit(2)
+    if ns.carry_over is not None and ns.merge is not None:
+        parser.error("--carry-over makes a new base run; it cannot be merged into another (--merge)")
+    base, earlier = _read_json_argument(ns.merge, "--merge"), _read_json_argument(ns.carry_over, "--carry-over")
     try:
         with_overrides(get_preset(args.preset), args.overrides)
         check = None if base is None else lambda head: merge_base(base, head, replace=ns.replace)
+        if earlier is not None:
+            check = lambda head: check_carry_over(earlier, head)  # noqa: E731 (refused before any job runs)
         payload, samples = run_suite(args, check)  # a merge that cannot be made is refused before the run
         run_payload = payload
         if base is not None:
             payload = merge_payloads(base, payload, replace=ns.replace)
+        if earlier is not None:
+            payload = carry_over_merged_runs(payload, earlier)
     except (CheckpointError, ValueError, TypeError) as error:
         print(f"explore-evaluate: error: {error}", file=sys.stderr)
         sys.exit(2)
@@ -752,6 +820,10 @@ def main(argv: list[str] | None = None) -> None:
     write_json_atomically(payload, json_path)
     if base is None:
         write_report(payload, samples, ns.out)
+        for run in payload["provenance"].get("merged_runs", []) if earlier is not None else []:
+            figure = ns.carry_over.parent / merged_maps_name(run["methods"])  # the carried rows' maps, if beside it
+            if figure.exists() and figure.parent.resolve() != ns.out.resolve():
+                shutil.copyfile(figure, ns.out / figure.name)
     else:  # the base run's map figures stay; this run's methods get their own
         write_report(payload, None, ns.out)
         name = merged_maps_name(list(run_payload["table1"]))
