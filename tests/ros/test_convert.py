@@ -8,7 +8,7 @@ import pytest
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import Pose, PoseStamped, PoseWithCovariance, Quaternion
 from nav_msgs.msg import MapMetaData, OccupancyGrid, Odometry
-from rclpy.serialization import serialize_message
+from rclpy.serialization import deserialize_message, serialize_message
 from sensor_msgs.msg import Image
 from std_msgs.msg import Header
 
@@ -176,7 +176,9 @@ def test_built_messages_equal_and_serialise_as_constructed_ones(built, construct
     fast, slow = built(), constructed()
     assert type(fast) is type(slow)
     assert fast == slow
-    assert serialize_message(fast) == serialize_message(slow)
+    # Through the C type support and back (bytes are not compared: CDR padding is left uninitialised).
+    round_trip = [deserialize_message(serialize_message(msg), type(msg)) for msg in (fast, slow)]
+    assert round_trip[0] == round_trip[1]
     assert repr(fast) == repr(slow)
 
 
