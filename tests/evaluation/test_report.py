@@ -127,6 +127,7 @@ def test_a_new_base_run_carries_the_earlier_merged_rows_re_paired_with_its_ours(
     assert carried["table1"]["depth-lstm"]["room"]["difference_vs_ours_m2"]["mean"] == pytest.approx(2.0, abs=0.1)
     runs = [run["methods"] for run in carried["provenance"]["merged_runs"]]
     assert runs == [["depth-lstm", "rgb-lstm"], ["depth-lstm-8m"]]
+    assert all(run["carried_over"] for run in carried["provenance"]["merged_runs"])
     with_frontier = merge_payloads(earlier, _run({"frontier": 20.0}))  # frontier maps with ours' segmenter
     with pytest.raises(ValueError, match="cannot carry over \\['frontier'\\]"):
         carry_over_merged_runs(retrained, with_frontier)

@@ -469,7 +469,7 @@ def carry_over_merged_runs(base: dict[str, Any], earlier: dict[str, Any]) -> dic
         }
         extra = {
             "protocol": earlier["protocol"],
-            "provenance": run,
+            "provenance": {**run, "carried_over": True},
             "methods": {method: earlier["methods"][method] for method in methods},
             "table1": rows,
             "timing": {

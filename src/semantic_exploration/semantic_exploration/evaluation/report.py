@@ -362,8 +362,9 @@ def readme_block(payload: dict[str, Any], figures: str, json_path: str | None = 
         head += (
             f" Rows {', '.join(run['methods'])}: `{run['command']}` at commit `{(run['git_commit'] or '?')[:10]}` on "
             f"{run['date'][:10]} ({run['machine']['cpu']}, {run['wall_s'] / 60:.0f} min), paired with this run's "
-            f"episodes (same protocol and seed, so the same starts; ours' weights sha256 "
-            f"`{(run.get('checkpoint_weights_sha256') or '?')[:12]}`)."
+            f"episodes (same protocol and seed, so the same starts; "
+            + ("carried over from an earlier base run: rows that do not use ours' weights)." if run.get("carried_over")
+               else f"ours' weights sha256 `{(run.get('checkpoint_weights_sha256') or '?')[:12]}`).")
         )
     parts = [BEGIN, head, "", table1_compact_markdown(payload)]
     for title, section in (("Ablations of ours (the paper's Table 4)", ablation_markdown(payload)),
