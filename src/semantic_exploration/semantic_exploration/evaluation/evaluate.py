@@ -802,9 +802,11 @@ def main(argv: list[str] | None = None) -> None:
     base, earlier = _read_json_argument(ns.merge, "--merge"), _read_json_argument(ns.carry_over, "--carry-over")
     try:
         with_overrides(get_preset(args.preset), args.overrides)
-        check = None if base is None else lambda head: merge_base(base, head, replace=ns.replace)
+        check: Callable[[dict[str, Any]], object] | None = None
+        if base is not None:
+            check = lambda head: merge_base(base, head, replace=ns.replace)  # noqa: E731 (refused before any job)
         if earlier is not None:
-            check = lambda head: check_carry_over(earlier, head)  # noqa: E731 (refused before any job runs)
+            check = lambda head: check_carry_over(earlier, head)  # noqa: E731
         payload, samples = run_suite(args, check)  # a merge that cannot be made is refused before the run
         run_payload = payload
         if base is not None:

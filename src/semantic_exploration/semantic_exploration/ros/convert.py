@@ -6,7 +6,6 @@ drop the message, they never crash on bad input.
 
 from __future__ import annotations
 
-import functools
 import math
 import os
 from typing import Any, TypeVar
@@ -70,9 +69,14 @@ def build(msg_type: type[Message], **fields: Any) -> Message:
     return msg
 
 
-@functools.cache
+_FIELD_NAMES: dict[type, frozenset[str]] = {}
+
+
 def _field_names(msg_type: type) -> frozenset[str]:
-    return frozenset(msg_type.get_fields_and_field_types())  # type: ignore[attr-defined]
+    names = _FIELD_NAMES.get(msg_type)
+    if names is None:
+        names = _FIELD_NAMES[msg_type] = frozenset(msg_type.get_fields_and_field_types())  # type: ignore[attr-defined]
+    return names
 
 
 def header(stamp: Time, frame_id: str) -> Header:
