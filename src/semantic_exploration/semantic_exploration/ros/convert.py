@@ -55,11 +55,12 @@ _CHECK_FIELDS = os.environ.get("ROS_PYTHON_CHECK_FIELDS", "") == "1"
 
 
 def build(msg_type: type[Message], **fields: Any) -> Message:
-    """``msg_type(**fields)`` with every field given, in a third of the time for nested types: the generated
-    ``__init__`` builds a default for each field even when one is passed (``kwargs.get('header', Header())``), and
-    for an OccupancyGrid or Odometry those throwaway submessages cost more than the message (a tenth of the
-    composed graph's overhead per step). Each field still goes through the message's own setter (its conversions;
-    its checks under ROS_PYTHON_CHECK_FIELDS=1); only the defaults are skipped, so every field must be given."""
+    """``msg_type(**fields)`` with every field given, without the generated ``__init__``'s waste: it builds a
+    default for each field even when one is passed (``kwargs.get('header', Header())``), so an OccupancyGrid first
+    built a Header, MapMetaData and Pose to throw away (measured: a crop grid in about half the time with this;
+    building messages was about a tenth of the composed graph's per-step overhead). Each field still goes through
+    the message's own setter (its conversions; its checks under ROS_PYTHON_CHECK_FIELDS=1); only the defaults are
+    skipped, so every field must be given."""
     if fields.keys() != _field_names(msg_type):
         raise TypeError(f"build({msg_type.__name__}) needs every field: {sorted(_field_names(msg_type))}")
     msg = msg_type.__new__(msg_type)
