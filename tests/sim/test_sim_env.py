@@ -1,5 +1,8 @@
 """The vectorised exploration environment: API, autoreset, seeding, start kinds."""
 
+import gc
+import weakref
+
 import numpy as np
 import pytest
 import torch
@@ -93,3 +96,18 @@ def test_score_current_episode(env):
     correct, false, score = env.score_maps(free, 0.05)
     assert torch.allclose(correct, torch.full((3,), 0.0025, dtype=torch.float64)) and (false == 0).all()
     assert env.score_map(0, free[0].numpy(), 0.05).correct_m2 == pytest.approx(0.0025)
+
+
+def test_a_dropped_env_frees_its_renderer_at_once():
+    # A training run builds a pool for pre-training and then one for A2C: with 256 buildings each holds ~4 GB,
+    # so the first must go when dropped, not when the cyclic garbage collector next happens to run.
+    gc.disable()
+    try:
+        dropped = ExplorationVectorEnv(LITE, num_envs=2, split="val", building_pool=1, episode_steps=3)
+        dropped.reset(seed=0)
+        dropped.step(np.zeros(2, np.int64))
+        renderer = weakref.ref(dropped.renderer)
+        del dropped
+        assert renderer() is None
+    finally:
+        gc.enable()

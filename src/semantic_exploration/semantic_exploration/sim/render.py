@@ -313,12 +313,15 @@ class Renderer:
         self.face_footprint = 1.0 / (f * TEXEL_M)
         self.top_footprint = inv_row_slope.abs()[:, None] * self.face_footprint
         self._pack(buildings, row_slope)
-        # What the render loops call: the methods, or this renderer's torch.compile'd versions of them.
-        self._run_events, self._run_shade, self._run_pixel_events = self._events, self._shade, self._pixel_events
+        # What the render loops call (with self): the methods, or torch.compile'd versions of them. Unbound, so
+        # that a renderer holds no reference to itself: its gigabytes go when the last user drops it, not
+        # whenever the cyclic garbage collector next runs (a pool of 256 buildings packs into 4 GB).
+        self._run_events, self._run_shade = Renderer._events, Renderer._shade
+        self._run_pixel_events = Renderer._pixel_events
         if compile_kernels:
-            self._run_events = torch.compile(self._events, dynamic=True)
-            self._run_shade = torch.compile(self._shade, dynamic=True)
-            self._run_pixel_events = torch.compile(self._pixel_events, dynamic=True)
+            self._run_events = torch.compile(Renderer._events, dynamic=True)
+            self._run_shade = torch.compile(Renderer._shade, dynamic=True)
+            self._run_pixel_events = torch.compile(Renderer._pixel_events, dynamic=True)
         atlas, offsets = _padded_atlas()
         self.atlas = torch.from_numpy(atlas).to(self.device)
         self.mip_offsets = torch.from_numpy(offsets).to(self.device)
@@ -599,7 +602,7 @@ class Renderer:
         step = max(1, (1 << 18) // (height * width))
         for lo in range(0, batch, step):
             sl = slice(lo, min(lo + step, batch))
-            colour, labels[sl], depth[sl], *appearance = self._run_shade(key[sl], rays[:, sl], exposure[sl])
+            colour, labels[sl], depth[sl], *appearance = self._run_shade(self, key[sl], rays[:, sl], exposure[sl])
             if material is not None and surface is not None:
                 material[sl], surface[sl] = appearance
             if noise is not None:
@@ -676,7 +679,7 @@ class Renderer:
                 begin = counters[axis]
                 stop, offsets = _crossings_until(family, begin, end)
                 if offsets is not None:
-                    slot, key, full, top_min = self._run_events(family, params[2], begin, stop, offsets, axis)
+                    slot, key, full, top_min = self._run_events(self, family, params[2], begin, stop, offsets, axis)
                     best.scatter_reduce_(0, slot.reshape(-1), key.reshape(-1), "amin")
                     top_row_min = torch.minimum(top_row_min, top_min)
                     done |= full
@@ -828,7 +831,8 @@ class Renderer:
                 begin = counters[axis]
                 stop, offsets = _crossings_until(family, begin, end)
                 if offsets is not None:
-                    found = torch.minimum(found, self._run_pixel_events(family, params[2], begin, stop, offsets, axis))
+                    hit = self._run_pixel_events(self, family, params[2], begin, stop, offsets, axis)
+                    found = torch.minimum(found, hit)
                 counters[axis] = torch.maximum(stop, begin)
             # Every cell entered before ``end`` has been tested, so a hit in this window is the first one.
             hit = found != _NO_HIT
