@@ -193,8 +193,10 @@ def pretrain(args: PretrainArgs) -> PretrainResult:
     segmenter = build_segmenter(preset.network, torch.Generator().manual_seed(args.seed)).to(device).train()
     optimizer = torch.optim.Adam(segmenter.parameters(), lr=args.learning_rate)
 
-    train_frames = random_walk(preset, "train", args, device, args.seed)
+    # The validation frames first: their pool of buildings is dropped once they are rendered, so its packing
+    # (a 256-building pool peaks near 7 GB) does not come on top of the training pool.
     val_frames = validation_frames(preset, args, device)
+    train_frames = random_walk(preset, "train", args, device, args.seed)
     class_weights = None
     if args.class_weighted:
         # Estimated on training frames (these batches are not trained on; the walk just moves on).
