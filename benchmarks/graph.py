@@ -22,6 +22,7 @@ Writes benchmarks/results/graph.json.  Usage: python benchmarks/graph.py [--quic
 from __future__ import annotations
 
 import argparse
+import contextlib
 import itertools
 import json
 import os
@@ -90,6 +91,7 @@ def graph_run(
     params: tuple[str, ...] = (),
     thread_breakdown: bool = False,
     cpus: set[int] | None = None,
+    node_cpus: dict[str, set[int]] | None = None,
 ) -> dict[str, Any]:
     """Launch the graph for one episode of ``steps`` steps; time its status messages. ``observe_stages``
     also listens to the stage topics (more subscribers, so only for the breakdown, not the ratio);
@@ -97,7 +99,8 @@ def graph_run(
     process (explore-launch --compose); ``env`` adds environment variables, ``params`` -p assignments.
     The CPU time of the launched processes (user + system, all of them) is reported per step; with
     ``thread_breakdown`` also the CPU seconds of each of their threads by name (main thread, DDS, OpenMP...).
-    ``cpus``: the CPUs the launched processes may run on (all of them by default)."""
+    ``cpus``: the CPUs the launched processes may run on (all of them by default); ``node_cpus``: node name ->
+    the CPUs that node's process (every thread of it) is pinned to, as soon as the process is seen."""
     import rclpy
     from exploration_msgs.msg import ExplorationStatus
     from geometry_msgs.msg import Twist
@@ -142,8 +145,11 @@ def graph_run(
     ticks: dict[int, int] = {}  # the latest CPU ticks of every process seen (one that exited keeps its last)
     threads: dict[str, float] = {}
     next_sample = 0.0
+    unpinned = dict(node_cpus or {})
     while launcher.poll() is None:
         spinner.spin_once(timeout_sec=0.05)
+        if unpinned:
+            _pin_nodes(launcher.pid, unpinned)
         # Reading /proc costs the 2 cores that the graph runs on: sample a few times a second, not per status.
         if statuses and statuses[-1][0] < steps and time.monotonic() >= next_sample:
             next_sample = time.monotonic() + CPU_SAMPLE_PERIOD_S
@@ -158,8 +164,9 @@ def graph_run(
     node.destroy_node()
     rclpy.try_shutdown()
     label = f"graph ({'composed, ' if compose else ''}{executor} executor{', observed' if observe_stages else ''})"
-    if env or params or cpus is not None:
+    if env or params or cpus is not None or node_cpus:
         pinned = [] if cpus is None else [f"cpus={sorted(cpus)}"]
+        pinned += [f"{name} on {sorted(on)}" for name, on in (node_cpus or {}).items()]
         label += f" {' '.join([*(f'{k}={v}' for k, v in (env or {}).items()), *params, *pinned])}"
     # The sim does not wait for this observer, so the first statuses may pass before it is discovered:
     # the rate is taken over the steps heard.
@@ -179,6 +186,21 @@ def graph_run(
     if thread_breakdown:
         result["thread_cpu_s"] = threads
     return result
+
+
+def _pin_nodes(root: int, unpinned: dict[str, set[int]]) -> None:
+    """Pin every thread of each of ``root``'s descendant node processes named in ``unpinned`` (node name -> CPUs)
+    to its CPUs, and forget the ones pinned (threads started later inherit the affinity of their creator)."""
+    for pid in _descendants(root):
+        try:
+            command = Path(f"/proc/{pid}/cmdline").read_bytes().split(b"\0")
+        except OSError:
+            continue
+        for name in [name for name in unpinned if any(part.endswith(name.encode()) for part in command)]:
+            for task in Path(f"/proc/{pid}/task").iterdir():
+                with contextlib.suppress(OSError):  # the thread ended meanwhile
+                    os.sched_setaffinity(int(task.name), unpinned[name])
+            del unpinned[name]
 
 
 def _descendants(root: int) -> dict[int, int]:
@@ -527,6 +549,9 @@ def main() -> None:
         "threads:=2 in every node": graph_steps_per_s(steps, seed, params=("threads:=2",)),
         "OMP_WAIT_POLICY=PASSIVE": graph_steps_per_s(steps, seed, env={"OMP_WAIT_POLICY": "PASSIVE"}),
         "every process on CPU 0": graph_steps_per_s(steps, seed, cpus={0}),
+        **({"sim, sem_seg on CPU 0; mapper, policy on CPU 1": graph_steps_per_s(
+            steps, seed, node_cpus={"sim_node": {0}, "sem_seg_node": {0}, "mapper_node": {1}, "policy_node": {1}}
+        )} if len(os.sched_getaffinity(0)) >= 2 else {}),
         "in-process (reference)": in_process_steps_per_s(steps, seed),
     }
     observed = graph_steps_per_s(steps, seed, observe_stages=True)
