@@ -71,6 +71,7 @@ def build(msg_type: type[Message], **fields: Any) -> Message:
 
 
 _FIELD_NAMES: dict[type, frozenset[str]] = {}
+"""Field names by message class: a plain dict, as functools.cache's typing refuses a message class as a key."""
 
 
 def _field_names(msg_type: type) -> frozenset[str]:
