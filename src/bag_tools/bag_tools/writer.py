@@ -134,10 +134,6 @@ class BagWriter:
         """Whether ``close()`` has run."""
         return self._closed
 
-    def has_topic(self, name: str) -> bool:
-        """Whether ``add_topic(name, ...)`` was called."""
-        return name in self._topics
-
     def _guard(self, operation: Callable[[], object]) -> None:
         if self._closed:
             raise ValueError(f"bag {self.path} is closed")

@@ -109,8 +109,3 @@ class FrameGate:
     def finished(self) -> bool:
         """Is the episode budget spent (the last final frame handed out)?"""
         return self.phase is Phase.FINISHED
-
-    @property
-    def next_report(self) -> FrameReport:
-        """What the next frame will say."""
-        return self._next

@@ -116,11 +116,6 @@ class Building:
         """bool [H, W]: bare floor inside the building."""
         return self.fine_class == FineClass.FLOOR
 
-    @property
-    def free_area_m2(self) -> float:
-        """Floor area not covered by anything (m^2)."""
-        return float(self.free.sum()) * self.cell_m**2
-
     def world_to_cell(self, xy: np.ndarray) -> np.ndarray:
         """int64 [..., 2] (row, col) of world points [..., 2] (x, y)."""
         xy = np.asarray(xy, dtype=np.float64)
