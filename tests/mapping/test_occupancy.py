@@ -85,6 +85,12 @@ def test_policy_input_is_the_decoded_code_with_a_tanh_gradient() -> None:
     torch.testing.assert_close(crops.grad, expected)
 
 
+@pytest.mark.parametrize("scale", [1.0, 50.0, 400.0])
+def test_policy_input_is_bit_identical_to_the_torch_codec(scale: float) -> None:
+    crops = torch.randn((4, 2, 65, 65), generator=torch.Generator().manual_seed(3)) * scale
+    assert torch.equal(policy_input(crops, SATURATION), decode_aem_code(encode_aem(crops, SATURATION)))
+
+
 def test_map_origin_is_the_corner_of_cell_zero() -> None:
     map_cfg = LITE.map
     x0, y0 = map_origin_xy(map_cfg)

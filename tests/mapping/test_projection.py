@@ -323,3 +323,28 @@ def test_kernel_backward_equals_grid_sample_backward(width: int) -> None:
     assert torch.equal(fast_values, values)
     assert grad.abs().sum() > 0 and (grad[:, : width // 3] == 0).all()  # nothing above the horizon
     torch.testing.assert_close(fast_grad, grad, rtol=1e-5, atol=1e-5)
+
+
+@pytest.mark.parametrize("use_kernel", [True, False])
+def test_channels_project_as_one_image_each(use_kernel: bool) -> None:
+    cam = camera(0.0)
+    poses = torch.tensor([POSE, (-3.2, 4.05, 2.5), (0.0, 0.0, -math.pi / 2)])
+    image = torch.rand((3, 4, cam.height, cam.width), generator=torch.Generator().manual_seed(5))
+    weight = torch.randn((3, 4, 1, 1), generator=torch.Generator().manual_seed(6))  # per robot and channel
+    projector = FloorProjector(cam, MAP, use_kernel=use_kernel)
+    channels = image.clone().requires_grad_()
+    frame = projector.project(channels, poses)
+    assert frame.confidence.shape[:2] == (3, 4)
+    picked = frame.select([1, 3])  # robot-major: robot 0's channels 1 and 3, then robot 1's, ...
+    assert picked.confidence.shape[0] == 6 and torch.equal(picked.row0, frame.row0.repeat_interleave(2))
+    floor_loss = (frame.select(0).confidence * weight[:, 0]).sum()
+    (floor_loss + (picked.confidence * weight[:, [1, 3]].flatten(0, 1)).sum()).backward()
+    assert channels.grad is not None and float(channels.grad[:, 2].abs().sum()) == 0.0  # channel 2 unused
+    for k in (0, 1, 3):
+        single = image[:, k].clone().requires_grad_()
+        alone = projector.project(single, poses)
+        assert torch.equal(alone.confidence, frame.select(k).confidence.detach())
+        assert torch.equal(alone.observed, frame.observed)
+        (alone.confidence * weight[:, k]).sum().backward()
+        assert single.grad is not None and single.grad.abs().sum() > 0
+        torch.testing.assert_close(channels.grad[:, k], single.grad)

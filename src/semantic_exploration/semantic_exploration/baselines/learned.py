@@ -144,22 +144,25 @@ class ProjectingFeaturesAgent(ExplorationAgent):
         seg_logits, _ = self.perceive(obs["rgb"].to(device), bfloat16)
         probabilities = torch.softmax(seg_logits, dim=1)
         odom = obs["odom"].to(device).to(torch.float32)
-        maps, newly_free, floor_input = self.mapper.step(maps, probabilities[:, FLOOR_CLASS], odom, move)
+        # Every class on one projection geometry; the floor's channel is exactly the frame ours maps.
+        frame = self.projector.project(probabilities, odom)
+        maps, newly_free, floor_input = self.mapper.step_frame(maps, frame.select(FLOOR_CLASS), odom, move)
         assert maps.features is not None, "maps from init_maps() of this agent carry the feature maps"
         map_cfg, size = self.preset.map, self.preset.map.size_cells
         batch, classes = probabilities.shape[:2]
         others = [k for k in range(classes) if k != FLOOR_CLASS]
         # The non-floor classes of every robot as one batch of B * (C - 1) maps, robot-major as the feature
-        # maps [B, C - 1, S, S] lie in memory: one projection, one map update and one crop for all of them.
+        # maps [B, C - 1, S, S] lie in memory: one map update and one crop for all of them.
+        features = frame.select(others)
         poses = odom.repeat_interleave(len(others), dim=0)
-        frame = self.projector.project(probabilities[:, others].flatten(0, 1), poses)
-        feature_maps = maps.features.view(batch * len(others), size, size)  # a view: updated in place
+        evidence = features.evidence(size)
         with torch.no_grad():
-            _add_window(feature_maps, frame.evidence(size).detach(), frame.row0, frame.col0)
-            crops = egocentric_crops(feature_maps, poses, map_cfg)
-        if frame.confidence.requires_grad:
-            gradient = window_crop_gradient(frame.evidence(size), poses, map_cfg, origin=(frame.row0, frame.col0))
-            crops = crops + self.preset.train.segmenter_policy_grad * gradient
+            _add_window(maps.features, evidence.detach().view(batch, len(others), *evidence.shape[-2:]),
+                        frame.row0, frame.col0)
+            crops = egocentric_crops(maps.features.view(batch * len(others), size, size), poses, map_cfg)
+        if evidence.requires_grad:
+            gradient = window_crop_gradient(evidence, poses, map_cfg, origin=(features.row0, features.col0))
+            crops.add_(gradient, alpha=self.preset.train.segmenter_policy_grad)  # in place: crops is a fresh tensor
         # [B * (C - 1), scales, c, c] -> [B, (C - 1) * scales, c, c]: class-major channels after the floor's.
         feature_input = policy_input(crops, map_cfg.aem_saturation).reshape(batch, -1, *crops.shape[-2:])
         aux = per_frame_cross_entropy(seg_logits, labels) if labels is not None else None
@@ -168,12 +171,14 @@ class ProjectingFeaturesAgent(ExplorationAgent):
 
 
 def _add_window(maps: torch.Tensor, window: torch.Tensor, row0: torch.Tensor, col0: torch.Tensor) -> None:
-    """``maps`` [B, S, S] += ``window`` [B, K, K] placed at map cell (row0, col0), clipped to the map, in place."""
+    """``maps`` [B, n, S, S] += ``window`` [B, n, K, K] placed at map cell (row0[b], col0[b]), clipped to the map,
+    in place: one slice per robot for all its n maps."""
     size, cells = maps.shape[-1], window.shape[-1]
     for robot, (r0, c0) in enumerate(zip(row0.tolist(), col0.tolist(), strict=True)):
         rows, cols = slice(max(r0, 0), min(r0 + cells, size)), slice(max(c0, 0), min(c0 + cells, size))
         if rows.start < rows.stop and cols.start < cols.stop:
-            maps[robot, rows, cols] += window[robot, rows.start - r0 : rows.stop - r0, cols.start - c0 : cols.stop - c0]
+            maps[robot, :, rows, cols] += window[robot, :, rows.start - r0 : rows.stop - r0,
+                                                 cols.start - c0 : cols.stop - c0]
 
 
 class BirdViewPatch:

@@ -109,5 +109,5 @@ class Mapper:
             evidence = frame.evidence(map_cfg.size_cells)
             gradient_path = window_crop_gradient(evidence, poses, map_cfg, origin=(frame.row0, frame.col0))
             # The value stays exactly crop(A_t); only the gradient of crop(M_t) flows, scaled as configured.
-            crops = crops + self.preset.train.segmenter_policy_grad * gradient_path
+            crops.add_(gradient_path, alpha=self.preset.train.segmenter_policy_grad)  # crops is a fresh tensor
         return maps, newly_free, policy_input(crops, map_cfg.aem_saturation)

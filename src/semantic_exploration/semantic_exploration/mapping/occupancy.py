@@ -15,7 +15,7 @@ operations so both give identical bits. Rounding is torch's (half to even).
 from __future__ import annotations
 
 import math
-from typing import TypeVar
+from typing import Any, TypeVar
 
 import numpy as np
 import torch
@@ -94,13 +94,31 @@ def policy_input_codes(policy_input_crops: torch.Tensor) -> torch.Tensor:
     return torch.round(policy_input_crops.detach() * AEM_CODE_MAX).to(torch.int8)
 
 
+class _StraightThroughCode(torch.autograd.Function):
+    """Forward ``decode_aem_code(encode_aem(crops))``, backward the gradient of ``tanh(crops / saturation)``.
+
+    One tanh serves both: ``round(127 * t) / 127`` is that encode->decode without the int8 round trip (the
+    rounded values are whole numbers in [-127, 127], exact in float32), half the elementwise passes of writing
+    it as ``quantised + (smooth - smooth.detach())``; the crops of the projecting-features ablation made that
+    the largest part of its map step."""
+
+    @staticmethod
+    def forward(ctx: Any, crops: torch.Tensor, saturation: float) -> torch.Tensor:  # ctx: autograd's context
+        smooth = torch.tanh(crops.float() / saturation)
+        ctx.save_for_backward(smooth)
+        ctx.saturation = saturation
+        return torch.round(AEM_CODE_MAX * smooth) / AEM_CODE_MAX
+
+    @staticmethod
+    def backward(ctx: Any, grad: torch.Tensor) -> tuple[torch.Tensor, None]:
+        (smooth,) = ctx.saved_tensors
+        return grad * (1 - smooth * smooth) / ctx.saturation, None
+
+
 def policy_input(crops: torch.Tensor, saturation: float) -> torch.Tensor:
     """The policy's input from float AEM crops: forward exactly ``decode_aem_code(encode_aem(crops))``,
     backward the gradient of ``tanh(crops / saturation)`` (straight through the rounding)."""
-    smooth = torch.tanh(crops / saturation)
-    quantised = decode_aem_code(encode_aem(crops.detach(), saturation))
-    # smooth - smooth.detach() is exactly 0 in the forward pass, so the value is the quantised code itself.
-    return quantised + (smooth - smooth.detach())
+    return _StraightThroughCode.apply(crops, saturation)
 
 
 def map_origin_xy(map_cfg: MapConfig) -> tuple[float, float]:

@@ -88,10 +88,13 @@ class _SampleGrad(ctypes.Structure):
 
 
 def _sample_observed(confidence: torch.Tensor, grid: torch.Tensor, observed: torch.Tensor) -> torch.Tensor:
-    """[B, K, K] confidence [B, H, W] sampled at ``grid`` [B, K, K, 2] where ``observed``, else 0."""
+    """[B, K, K] confidence [B, H, W] (or [B, C, K, K] of [B, C, H, W]) sampled at ``grid`` [B, K, K, 2] where
+    ``observed``, else 0."""
     # padding_mode="border" clamps the rim onto the edge pixels, which cover it.
-    sampled = grid_sample(confidence[:, None], grid, mode="bilinear", padding_mode="border", align_corners=True)
-    return torch.where(observed, sampled[:, 0], 0.0)
+    channels = confidence if confidence.dim() == 4 else confidence[:, None]
+    sampled = grid_sample(channels, grid, mode="bilinear", padding_mode="border", align_corners=True)
+    return torch.where(observed[:, None], sampled, 0.0) if confidence.dim() == 4 else torch.where(
+        observed, sampled[:, 0], 0.0)
 
 
 class _SampleObserved(torch.autograd.Function):
@@ -113,20 +116,25 @@ class _SampleObserved(torch.autograd.Function):
     @staticmethod
     def backward(ctx: Any, grad: torch.Tensor) -> tuple[torch.Tensor | None, ...]:
         grid, observed = ctx.saved_tensors
-        robots, height, width = ctx.image_shape
-        grad_image = torch.zeros(ctx.image_shape, dtype=torch.float32)
-        grad = grad.contiguous()
+        image_shape: torch.Size = ctx.image_shape
+        robots, height, width = image_shape[0], image_shape[-2], image_shape[-1]
+        # A [B, C, H, W] image shares one grid per robot: the kernel runs once per channel.
+        per_channel = grad[:, None] if grad.dim() == 3 else grad
+        grad_image = torch.zeros((per_channel.shape[1], robots, height, width), dtype=torch.float32)
         f32 = ctypes.c_float
-        call = _SampleGrad(
-            cells=grid.shape[1],
-            height=height,
-            width=width,
-            grid=native.pointer(grid, f32),
-            observed=native.pointer(observed, ctypes.c_uint8),
-            grad_cells=native.pointer(grad, f32),
-            grad_image=native.pointer(grad_image, f32),
-        )
-        native.run_ranges(ctx.kernel, call, robots, robots * grid.shape[1] ** 2 // _MIN_CHUNK_CELLS)
+        for channel in range(per_channel.shape[1]):
+            channel_grad = per_channel[:, channel].contiguous()
+            call = _SampleGrad(
+                cells=grid.shape[1],
+                height=height,
+                width=width,
+                grid=native.pointer(grid, f32),
+                observed=native.pointer(observed, ctypes.c_uint8),
+                grad_cells=native.pointer(channel_grad, f32),
+                grad_image=native.pointer(grad_image[channel], f32),
+            )
+            native.run_ranges(ctx.kernel, call, robots, robots * grid.shape[1] ** 2 // _MIN_CHUNK_CELLS)
+        grad_image = grad_image[0] if grad.dim() == 3 else grad_image.transpose(0, 1)
         return grad_image, None, None, None
 
 
@@ -138,7 +146,8 @@ class ProjectedFrame:
     """
 
     confidence: torch.Tensor
-    """[B, K, K] float: sampled floor confidence, 0 where not observed (differentiable wrt the image)."""
+    """[B, K, K] float: sampled floor confidence, 0 where not observed (differentiable wrt the image); [B, C, K, K]
+    for a C-channel image, until :meth:`select` takes channels out."""
     observed: torch.Tensor
     """[B, K, K] bool: the cell centre is in front of the camera, inside the image and within range."""
     row0: torch.Tensor
@@ -149,6 +158,16 @@ class ProjectedFrame:
     def detached(self) -> ProjectedFrame:
         """The same frame cut from the autograd graph."""
         return ProjectedFrame(self.confidence.detach(), self.observed, self.row0, self.col0)
+
+    def select(self, channels: int | list[int]) -> ProjectedFrame:
+        """The frame of one channel of a C-channel frame ([B, K, K]), or of several as B * len(channels) windows,
+        robot-major ([B * n, K, K]: robot b's channels at rows b * n .. b * n + n - 1)."""
+        if isinstance(channels, int):
+            return ProjectedFrame(self.confidence[:, channels], self.observed, self.row0, self.col0)
+        count, cells = len(channels), self.observed.shape[-1]
+        observed = self.observed[:, None].expand(-1, count, -1, -1).reshape(-1, cells, cells)
+        return ProjectedFrame(self.confidence[:, channels].flatten(0, 1), observed,
+                              self.row0.repeat_interleave(count), self.col0.repeat_interleave(count))
 
     def inside(self, size: int) -> torch.Tensor:
         """[B, K, K] bool: the observed cells that lie in a map of ``size`` cells."""
@@ -292,8 +311,11 @@ class FloorProjector:
         return grid, observed
 
     def project(self, confidence: torch.Tensor, pose: torch.Tensor) -> ProjectedFrame:
-        """Project ``confidence`` [B, H, W] (floor probability in [0, 1]) seen from odom ``pose`` [B, 3]."""
-        _, height, width = confidence.shape
+        """Project ``confidence`` [B, H, W] (floor probability in [0, 1]) seen from odom ``pose`` [B, 3].
+
+        ``confidence`` [B, C, H, W] (e.g. every class's probability) projects all C channels on one geometry:
+        the frame's ``confidence`` is then [B, C, K, K] (:meth:`ProjectedFrame.select` takes channels out)."""
+        height, width = confidence.shape[-2:]
         if (height, width) != (self.camera.height, self.camera.width):
             raise ValueError(f"confidence is {height}x{width}, camera is {self.camera.height}x{self.camera.width}")
         device = confidence.device
