@@ -51,10 +51,14 @@ VARIANTS: dict[str, list[str]] = {
     "lite, bfloat16 convolutions": ["train.precision=bfloat16"],
 }
 """Configurations measured: name -> preset overrides."""
+METHODS = ("projecting-features", "cnn-projection")
+"""The ablations that cost more per env step than ours (measured with ours' preset, best thread count): what
+decides how many env steps ours' training hour gives them."""
 
 
 def measure(
-    name: str, overrides: list[str], updates: int, threads: int, num_envs: int, processes: int = 1
+    name: str, overrides: list[str], updates: int, threads: int, num_envs: int, processes: int = 1,
+    method: str = "ours",
 ) -> dict[str, object]:
     """Steady-state steps/s and seconds per env step of each section, for ``updates`` updates (+1 warm-up).
 
@@ -62,8 +66,9 @@ def measure(
     each, so the update still spans ``num_envs`` robots; sections are rank 0's."""
     steps_per_update = 20 * num_envs
     with tempfile.TemporaryDirectory() as run_dir:
-        args = Args(override=overrides, total_steps=(updates + 1) * steps_per_update, num_envs=num_envs // processes,
-                    building_pool=2, run_dir=run_dir, eval_envs=0, threads=threads, progress=False)
+        args = Args(method=method, override=overrides, total_steps=(updates + 1) * steps_per_update,
+                    num_envs=num_envs // processes, building_pool=2, run_dir=run_dir, eval_envs=0, threads=threads,
+                    progress=False)
         started = time.perf_counter()
         if processes == 1:
             train(args)
@@ -85,6 +90,7 @@ def measure(
     precision = resolve_precision(preset_with_overrides("lite", overrides).train.precision)
     return {
         "name": name,
+        "method": method,
         "precision": precision,
         "overrides": overrides,
         "num_envs": num_envs,
@@ -186,6 +192,8 @@ def main() -> None:
                  for name, overrides in VARIANTS.items() if overrides]
         # Both cores as two DDP processes of one thread each: no intra-op thread hand-offs.
         runs.append(measure("lite, 2 DDP processes x 1 thread", [], updates, 1, args.num_envs, processes=2))
+        runs += [measure(f"lite, --method {method}", [], updates, best_threads, args.num_envs, method=method)
+                 for method in METHODS]
     result: dict[str, object] = {
         "benchmark": "train",
         "machine": machine_info(),

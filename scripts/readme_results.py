@@ -93,7 +93,8 @@ def benchmark_rows(results: Path = RESULTS) -> list[tuple[str, str, str, str]]:
                 (
                     f"training env steps/s: {label}, {run['threads']} thread(s) × {run.get('processes', 1)}",
                     f"{run['steps_per_s']:.0f}",
-                    f"≥ {train.get('goal_steps_per_s', 500):.0f}",
+                    # The goal is ours'; an ablation's figure says how far ours' hour takes it.
+                    f"≥ {train.get('goal_steps_per_s', 500):.0f}" if run.get("method", "ours") == "ours" else "—",
                     _machine(train),
                 )
             )
