@@ -87,14 +87,15 @@ def benchmark_rows(results: Path = RESULTS) -> list[tuple[str, str, str, str]]:
                 )
     if train := _load("train", results):
         for run in train["runs"]:
+            if run.get("method", "ours") != "ours":  # the goal is ours'; ablations' figures: benchmarks/README.md
+                continue
             precision = run.get("precision", "")
             label = run["name"] + (f" ({precision})" if precision and precision not in run["name"] else "")
             rows.append(
                 (
                     f"training env steps/s: {label}, {run['threads']} thread(s) × {run.get('processes', 1)}",
                     f"{run['steps_per_s']:.0f}",
-                    # The goal is ours'; an ablation's figure says how far ours' hour takes it.
-                    f"≥ {train.get('goal_steps_per_s', 500):.0f}" if run.get("method", "ours") == "ours" else "—",
+                    f"≥ {train.get('goal_steps_per_s', 500):.0f}",
                     _machine(train),
                 )
             )
