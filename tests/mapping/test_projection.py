@@ -348,3 +348,9 @@ def test_channels_project_as_one_image_each(use_kernel: bool) -> None:
         (alone.confidence * weight[:, k]).sum().backward()
         assert single.grad is not None and single.grad.abs().sum() > 0
         torch.testing.assert_close(channels.grad[:, k], single.grad)
+
+
+def test_confidence_of_the_wrong_rank_is_refused() -> None:
+    cam = camera(0.0)
+    with pytest.raises(ValueError, match=r"\[B, H, W\] or \[B, C, H, W\]"):
+        FloorProjector(cam, MAP).project(torch.rand((cam.height, cam.width)), torch.tensor([POSE]))

@@ -93,8 +93,8 @@ def _sample_observed(confidence: torch.Tensor, grid: torch.Tensor, observed: tor
     # padding_mode="border" clamps the rim onto the edge pixels, which cover it.
     channels = confidence if confidence.dim() == 4 else confidence[:, None]
     sampled = grid_sample(channels, grid, mode="bilinear", padding_mode="border", align_corners=True)
-    return torch.where(observed[:, None], sampled, 0.0) if confidence.dim() == 4 else torch.where(
-        observed, sampled[:, 0], 0.0)
+    sampled = torch.where(observed[:, None], sampled, 0.0)
+    return sampled if confidence.dim() == 4 else sampled[:, 0]
 
 
 class _SampleObserved(torch.autograd.Function):
@@ -315,6 +315,8 @@ class FloorProjector:
 
         ``confidence`` [B, C, H, W] (e.g. every class's probability) projects all C channels on one geometry:
         the frame's ``confidence`` is then [B, C, K, K] (:meth:`ProjectedFrame.select` takes channels out)."""
+        if confidence.dim() not in (3, 4):
+            raise ValueError(f"confidence must be [B, H, W] or [B, C, H, W], got shape {tuple(confidence.shape)}")
         height, width = confidence.shape[-2:]
         if (height, width) != (self.camera.height, self.camera.width):
             raise ValueError(f"confidence is {height}x{width}, camera is {self.camera.height}x{self.camera.width}")
