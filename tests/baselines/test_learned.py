@@ -1,11 +1,12 @@
 """The learned baselines' agents: their maps, their policy inputs, and what each shares with ours."""
 
 import math
+from pathlib import Path
 
 import pytest
 import torch
 
-from semantic_exploration.agent import NO_ACTION, ExplorationAgent
+from semantic_exploration.agent import NO_ACTION, ExplorationAgent, build_agent
 from semantic_exploration.baselines.learned import (
     AGENT_BUILDERS,
     DEPTH_8M,
@@ -14,7 +15,8 @@ from semantic_exploration.baselines.learned import (
     ProjectingFeaturesAgent,
     build_method_agent,
 )
-from semantic_exploration.config import LITE
+from semantic_exploration.checkpoint import CheckpointError, preset_fingerprint, save_checkpoint
+from semantic_exploration.config import LITE, with_overrides
 from semantic_exploration.mapping.mapper import move_report
 from semantic_exploration.mapping.projection import FloorProjector
 from semantic_exploration.perception import FLOOR_CLASS
@@ -126,3 +128,24 @@ def test_every_baseline_builds_at_the_papers_sizes(method: str) -> None:
     agent = AGENT_BUILDERS[method](PAPER, torch.Generator().manual_seed(0))
     size = sum(p.numel() for p in agent.parameters())
     assert size > 10_000_000  # a ResNet trunk (50 for the recurrent baselines, 18 for the map policies)
+
+
+def test_a_baseline_maps_its_input_as_its_checkpoint_was_trained(tmp_path: Path) -> None:
+    signed = with_overrides(LITE, {"map.non_floor_evidence": 0.5})
+    features = ProjectingFeaturesAgent(signed, torch.Generator().manual_seed(0))
+    fingerprint = preset_fingerprint(signed)
+    save_checkpoint(tmp_path / "pf.pt", {"method": "projecting-features", "preset": fingerprint,
+                                         "model": features.state_dict()})
+    loaded = build_method_agent("projecting-features", LITE, checkpoint=str(tmp_path / "pf.pt"))
+    assert isinstance(loaded, ProjectingFeaturesAgent) and loaded.mapper.preset.map.non_floor_evidence == 0.5
+    # A checkpoint written before the field existed was trained with its default (0), whatever the preset says.
+    del fingerprint["map"]["non_floor_evidence"]
+    save_checkpoint(tmp_path / "old.pt", {"method": "projecting-features", "preset": fingerprint,
+                                          "model": features.state_dict()})
+    old = build_method_agent("projecting-features", signed, checkpoint=str(tmp_path / "old.pt"))
+    assert isinstance(old, ProjectingFeaturesAgent) and old.mapper.preset.map.non_floor_evidence == 0.0
+    # Ours is still checked against the preset: in the node graph mapper_node maps with the configured one.
+    ours = ExplorationAgent(signed, torch.Generator().manual_seed(0))
+    save_checkpoint(tmp_path / "ours.pt", {"preset": preset_fingerprint(signed), "model": ours.state_dict()})
+    with pytest.raises(CheckpointError, match="map.non_floor_evidence: checkpoint 0.5, configured 0.0"):
+        build_agent(LITE, checkpoint=str(tmp_path / "ours.pt"))

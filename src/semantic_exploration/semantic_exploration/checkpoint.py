@@ -16,7 +16,7 @@ from typing import Any
 import torch
 from torch import nn
 
-from semantic_exploration.config import Preset
+from semantic_exploration.config import Preset, with_overrides
 
 FORMAT = "semantic_exploration/checkpoint-v1"
 
@@ -65,6 +65,24 @@ def preset_field_default(section: str, key: str) -> object:
     """The default of field ``key`` of the preset section ``section`` (a MISSING sentinel where it has none)."""
     fields = {f.name: f for f in dataclasses.fields(type(getattr(Preset(name=""), section)))}
     return fields[key].default if key in fields else dataclasses.MISSING
+
+
+AGENT_INPUT_FIELDS: tuple[tuple[str, str], ...] = (("map", "non_floor_evidence"),)
+"""Preset fields that shape only the AEM a learned agent computes as its own policy's input, never the scored BEM
+(it thresholds the floor confidence itself) nor the simulator: see :func:`with_agent_input_fields`."""
+
+
+def with_agent_input_fields(payload: dict[str, Any], preset: Preset) -> Preset:
+    """``preset`` with the checkpoint's values of :data:`AGENT_INPUT_FIELDS` (absent: the field's default, what a
+    checkpoint written before the field existed was trained with). The suite builds each learned baseline so, as
+    it was trained, beside an ours of other settings; ours' own checkpoint is still checked against the preset,
+    because in the node graph mapper_node makes its input from the configured preset."""
+    stored = payload.get("preset", {})
+    values = {}
+    for section, key in AGENT_INPUT_FIELDS:
+        trained = stored.get(section, {})
+        values[f"{section}.{key}"] = trained[key] if key in trained else preset_field_default(section, key)
+    return with_overrides(preset, values)
 
 
 def check_preset(payload: dict[str, Any], preset: Preset, path: str | Path, sections: tuple[str, ...]) -> None:

@@ -36,7 +36,13 @@ from semantic_exploration.agent import (
     build_agent,
     per_frame_cross_entropy,
 )
-from semantic_exploration.checkpoint import NETWORK_SECTIONS, CheckpointError, check_preset, load_checkpoint
+from semantic_exploration.checkpoint import (
+    NETWORK_SECTIONS,
+    CheckpointError,
+    check_preset,
+    load_checkpoint,
+    with_agent_input_fields,
+)
 from semantic_exploration.config import CameraConfig, MapConfig, Preset
 from semantic_exploration.mapping.crops import egocentric_crops, window_crop_gradient
 from semantic_exploration.mapping.depth_free_space import DepthFreeSpaceProjector
@@ -338,6 +344,8 @@ def build_method_agent(
         )
     if method == "ours":
         return build_agent(preset, seed, checkpoint, device)
+    if checkpoint and payload is not None:
+        preset = with_agent_input_fields(payload, preset)  # its own AEM as it was trained, beside any ours
     agent = AGENT_BUILDERS[method](preset, torch.Generator().manual_seed(seed))
     if checkpoint and payload is not None:
         check_preset(payload, preset, checkpoint, NETWORK_SECTIONS)
