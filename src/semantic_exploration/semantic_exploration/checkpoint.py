@@ -78,11 +78,15 @@ def with_agent_input_fields(payload: dict[str, Any], preset: Preset) -> Preset:
     it was trained, beside an ours of other settings; ours' own checkpoint is still checked against the preset,
     because in the node graph mapper_node makes its input from the configured preset."""
     stored = payload.get("preset", {})
-    values = {}
-    for section, key in AGENT_INPUT_FIELDS:
-        trained = stored.get(section, {})
-        values[f"{section}.{key}"] = trained[key] if key in trained else preset_field_default(section, key)
-    return with_overrides(preset, values)
+    return with_overrides(preset, {f"{section}.{key}": _trained_value(stored, section, key)
+                                   for section, key in AGENT_INPUT_FIELDS})
+
+
+def _trained_value(stored: dict[str, Any], section: str, key: str) -> object:
+    """A field of a checkpoint's stored preset; for a field added after the checkpoint was written, its default
+    (what the checkpoint behaved as)."""
+    stored_section = stored.get(section, {})
+    return stored_section[key] if key in stored_section else preset_field_default(section, key)
 
 
 def check_preset(payload: dict[str, Any], preset: Preset, path: str | Path, sections: tuple[str, ...]) -> None:
@@ -91,10 +95,8 @@ def check_preset(payload: dict[str, Any], preset: Preset, path: str | Path, sect
     wanted = preset_fingerprint(preset)
     mismatches = []
     for section in sections:
-        stored_section = stored.get(section, {})
         for key, value in wanted[section].items():
-            # A field added after the checkpoint was written: the checkpoint behaved as its default.
-            have = stored_section[key] if key in stored_section else preset_field_default(section, key)
+            have = _trained_value(stored, section, key)
             if isinstance(value, tuple):
                 have = tuple(have) if isinstance(have, (list, tuple)) else have
             if have != value:

@@ -79,8 +79,13 @@ def encode_aem(aem: ArrayLike, saturation: float) -> ArrayLike:
         scaled = np.float32(AEM_CODE_MAX) * np.tanh(values / np.float32(saturation))
         return np.round(scaled).astype(np.int8)
     values = _to_tensor(aem).float()
-    codes = torch.round(AEM_CODE_MAX * torch.tanh(values / saturation)).to(torch.int8)
+    codes = _rounded_code(torch.tanh(values / saturation)).to(torch.int8)
     return _like(codes, aem)  # type: ignore[return-value]
+
+
+def _rounded_code(smooth: torch.Tensor) -> torch.Tensor:
+    """The AEM code of ``tanh(a / saturation)`` as whole float32 values in [-127, 127]."""
+    return torch.round(AEM_CODE_MAX * smooth)
 
 
 def decode_aem_code(codes: ArrayLike) -> ArrayLike:
@@ -107,7 +112,7 @@ class _StraightThroughCode(torch.autograd.Function):
         smooth = torch.tanh(crops.float() / saturation)
         ctx.save_for_backward(smooth)
         ctx.saturation = saturation
-        return torch.round(AEM_CODE_MAX * smooth) / AEM_CODE_MAX
+        return _rounded_code(smooth) / AEM_CODE_MAX
 
     @staticmethod
     def backward(ctx: Any, grad: torch.Tensor) -> tuple[torch.Tensor, None]:
