@@ -89,14 +89,17 @@ def test_projecting_features_floor_channel_is_ours_and_the_rest_are_mapped(
     assert torch.equal(observed.policy_input[:, :scales], crops)
     assert torch.equal(observed.maps.bem, expected.bem)
     assert observed.maps.features is not None and bool((observed.maps.features.sum(dim=(2, 3)) > 0).all())
-    # Each feature map is its class's probability projected on its own (the AEM without the visit bonus).
+    # Each feature map is its class's probability projected on its own: the paper's AEM (no negative evidence)
+    # without the visit bonus.
     probabilities = torch.softmax(ours.perceive(first_frames["rgb"])[0], dim=1)
     others = [k for k in range(probabilities.shape[1]) if k != FLOOR_CLASS]
+    paper_aem = ExplorationAgent(with_overrides(LITE, {"map.non_floor_evidence": 0.0}))
     with torch.no_grad():
-        bonus_only = ours.map_step(ours.init_maps(3), torch.zeros_like(confidence), first_frames["odom"],
-                                   _start(first_frames))[0].aem
+        bonus_only = paper_aem.map_step(paper_aem.init_maps(3), torch.zeros_like(confidence), first_frames["odom"],
+                                        _start(first_frames))[0].aem
         for channel, k in enumerate(others):
-            alone = ours.map_step(ours.init_maps(3), probabilities[:, k], first_frames["odom"], _start(first_frames))[0]
+            alone = paper_aem.map_step(paper_aem.init_maps(3), probabilities[:, k], first_frames["odom"],
+                                       _start(first_frames))[0]
             torch.testing.assert_close(observed.maps.features[:, channel], alone.aem - bonus_only, rtol=0, atol=1e-5)
         assert bool((observed.maps.features[:, channel] > 0).any())
     # A new episode empties the feature maps with the AEM.
@@ -131,21 +134,28 @@ def test_every_baseline_builds_at_the_papers_sizes(method: str) -> None:
 
 
 def test_a_baseline_maps_its_input_as_its_checkpoint_was_trained(tmp_path: Path) -> None:
-    signed = with_overrides(LITE, {"map.non_floor_evidence": 0.5})
-    features = ProjectingFeaturesAgent(signed, torch.Generator().manual_seed(0))
-    fingerprint = preset_fingerprint(signed)
+    assert LITE.map.non_floor_evidence == 0.5  # the lite preset's AEM marks cells seen as not floor
+    paper_aem = with_overrides(LITE, {"map.non_floor_evidence": 0.0})
+    features = ProjectingFeaturesAgent(paper_aem, torch.Generator().manual_seed(0))
+    fingerprint = preset_fingerprint(paper_aem)
     save_checkpoint(tmp_path / "pf.pt", {"method": "projecting-features", "preset": fingerprint,
                                          "model": features.state_dict()})
     loaded = build_method_agent("projecting-features", LITE, checkpoint=str(tmp_path / "pf.pt"))
-    assert isinstance(loaded, ProjectingFeaturesAgent) and loaded.mapper.preset.map.non_floor_evidence == 0.5
+    assert isinstance(loaded, ProjectingFeaturesAgent) and loaded.mapper.preset.map.non_floor_evidence == 0.0
     # A checkpoint written before the field existed was trained with its default (0), whatever the preset says.
     del fingerprint["map"]["non_floor_evidence"]
     save_checkpoint(tmp_path / "old.pt", {"method": "projecting-features", "preset": fingerprint,
                                           "model": features.state_dict()})
-    old = build_method_agent("projecting-features", signed, checkpoint=str(tmp_path / "old.pt"))
+    old = build_method_agent("projecting-features", LITE, checkpoint=str(tmp_path / "old.pt"))
     assert isinstance(old, ProjectingFeaturesAgent) and old.mapper.preset.map.non_floor_evidence == 0.0
+    signed = with_overrides(paper_aem, {"map.non_floor_evidence": 0.5})
+    signed_features = ProjectingFeaturesAgent(signed, torch.Generator().manual_seed(0))
+    save_checkpoint(tmp_path / "pf-signed.pt", {"method": "projecting-features", "preset": preset_fingerprint(signed),
+                                                "model": signed_features.state_dict()})
+    loaded = build_method_agent("projecting-features", paper_aem, checkpoint=str(tmp_path / "pf-signed.pt"))
+    assert isinstance(loaded, ProjectingFeaturesAgent) and loaded.mapper.preset.map.non_floor_evidence == 0.5
     # Ours is still checked against the preset: in the node graph mapper_node maps with the configured one.
-    ours = ExplorationAgent(signed, torch.Generator().manual_seed(0))
-    save_checkpoint(tmp_path / "ours.pt", {"preset": preset_fingerprint(signed), "model": ours.state_dict()})
-    with pytest.raises(CheckpointError, match="map.non_floor_evidence: checkpoint 0.5, configured 0.0"):
+    ours = ExplorationAgent(paper_aem, torch.Generator().manual_seed(0))
+    save_checkpoint(tmp_path / "ours.pt", {"preset": preset_fingerprint(paper_aem), "model": ours.state_dict()})
+    with pytest.raises(CheckpointError, match="map.non_floor_evidence: checkpoint 0.0, configured 0.5"):
         build_agent(LITE, checkpoint=str(tmp_path / "ours.pt"))

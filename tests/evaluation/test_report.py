@@ -143,11 +143,12 @@ def test_runs_whose_presets_differ_only_in_training_fields_merge() -> None:
     assert preset_eval_digest(with_overrides(LITE, {"train.gae_lambda": 1.0})) == preset_eval_digest(LITE)
     assert preset_eval_digest(with_overrides(LITE, {"camera.width": 64})) != preset_eval_digest(LITE)
     # A field added since, at the value that behaves as before it existed, keeps the digests recorded before it.
-    fingerprint = {key: value for key, value in preset_fingerprint(LITE).items() if key != "train"}
+    paper_aem = with_overrides(LITE, {"map.non_floor_evidence": 0.0})
+    fingerprint = {key: value for key, value in preset_fingerprint(paper_aem).items() if key != "train"}
     del fingerprint["map"]["non_floor_evidence"]
     before = hashlib.sha256(json.dumps(fingerprint, sort_keys=True, default=list).encode()).hexdigest()
-    assert preset_eval_digest(LITE) == before
-    assert preset_eval_digest(with_overrides(LITE, {"map.non_floor_evidence": 0.5})) != preset_eval_digest(LITE)
+    assert preset_eval_digest(paper_aem) == before
+    assert preset_eval_digest(LITE) != preset_eval_digest(paper_aem)  # lite's AEM marks cells seen as not floor
     base, extra = _run({"ours": 30.0, "random": 10.0}), _run({"depth-lstm": 40.0})
     extra["provenance"]["preset_sha256"] = "q"  # e.g. a learning-rate schedule changed since
     with pytest.raises(ValueError, match="different presets"):  # without the evaluation digests: the whole preset

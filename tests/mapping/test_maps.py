@@ -16,7 +16,8 @@ from semantic_exploration.mapping.crops import egocentric_crops
 from semantic_exploration.mapping.maps import MapState, init_maps, reset_maps, update_maps
 from semantic_exploration.mapping.projection import FloorProjector, ProjectedFrame
 
-MAP = dataclasses.replace(LITE.map, size_cells=201, crop_cells=33, projection_range_m=2.0)
+# The paper's AEM (cells seen as not floor stay 0); the negative evidence lite maps with has its own test.
+MAP = dataclasses.replace(LITE.map, size_cells=201, crop_cells=33, projection_range_m=2.0, non_floor_evidence=0.0)
 ROBOT = LITE.robot
 CAMERA = dataclasses.replace(LITE.camera, width=32, height=32, pitch_deg=10.0)
 CENTRE = (MAP.size_cells - 1) // 2

@@ -256,7 +256,7 @@ PAPER = Preset(name="paper")
 LITE = Preset(
     name="lite",
     camera=CameraConfig(width=32, height=32),
-    map=MapConfig(cell_m=0.1, size_cells=321, crop_cells=65, crop_scales=(1, 3)),
+    map=MapConfig(cell_m=0.1, size_cells=321, crop_cells=65, crop_scales=(1, 3), non_floor_evidence=0.5),
     network=NetworkConfig(
         seg_backbone="lite", seg_width=16, aspp_channels=32, aspp_rates=(1, 2, 3), policy_trunk="lite", policy_width=16
     ),
