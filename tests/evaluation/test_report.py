@@ -161,6 +161,31 @@ def test_runs_whose_presets_differ_only_in_training_fields_merge() -> None:
         merge_payloads(base, extra)
 
 
+def test_runs_whose_presets_differ_only_in_agent_input_fields_pair() -> None:
+    import pytest
+
+    from semantic_exploration.config import LITE, with_overrides
+    from semantic_exploration.evaluation.evaluate import merge_payloads, preset_eval_digest, preset_pairing_digest
+
+    paper_aem = with_overrides(LITE, {"map.non_floor_evidence": 0.0})
+    # Rows recorded before lite's AEM changed (eval digest only) pair with rows recorded after it.
+    assert preset_pairing_digest(LITE) == preset_pairing_digest(paper_aem) == preset_eval_digest(paper_aem)
+    assert preset_pairing_digest(with_overrides(LITE, {"map.free_threshold": 0.5})) != preset_pairing_digest(LITE)
+    base, extra = _run({"ours": 30.0, "random": 10.0}), _run({"depth-lstm": 40.0})
+    base["provenance"].update(preset_eval_sha256=preset_eval_digest(LITE),
+                              preset_pairing_sha256=preset_pairing_digest(LITE))
+    extra["provenance"]["preset_eval_sha256"] = preset_eval_digest(paper_aem)
+    assert "depth-lstm" in merge_payloads(base, extra)["table1"]
+    extra["provenance"]["preset_eval_sha256"] = preset_eval_digest(with_overrides(paper_aem, {"map.cell_m": 0.05}))
+    with pytest.raises(ValueError, match="different presets"):
+        merge_payloads(base, extra)
+    # Rows that use ours' weights still need the same weights, and with them the same agent-input fields.
+    extra = _run({"frontier": 40.0})
+    extra["provenance"].update(preset_eval_sha256=preset_eval_digest(paper_aem), checkpoint_weights_sha256="v")
+    with pytest.raises(ValueError, match="different weights of ours"):
+        merge_payloads(base, extra)
+
+
 def test_the_budget_names_an_earlier_checkpoint_chosen_on_validation() -> None:
     from semantic_exploration.evaluation.report import _budget
 

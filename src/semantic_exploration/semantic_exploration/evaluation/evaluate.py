@@ -34,6 +34,7 @@ import torch
 from semantic_exploration.agent import build_agent
 from semantic_exploration.baselines.learned import build_method_agent
 from semantic_exploration.checkpoint import (
+    AGENT_INPUT_FIELDS,
     CheckpointError,
     load_checkpoint,
     preset_field_default,
@@ -407,6 +408,17 @@ def preset_eval_digest(preset: Preset) -> str:
     return preset_digest(preset, without=("train",))
 
 
+def preset_pairing_digest(preset: Preset) -> str:
+    """:func:`preset_eval_digest` with the :data:`AGENT_INPUT_FIELDS` at their defaults: what two runs must share
+    for their rows to pair (merge, carry over). Those fields shape only the input ours' own policy computes (each
+    learned baseline maps as its checkpoint records), so a row that depends on them comes from ours' checkpoint,
+    whose settings check_preset ties to the preset and whose weights :func:`merge_base` compares. At the defaults
+    the fields leave the digest (FIELDS_ADDED_SINCE_DIGESTS), so it equals the eval digest runs recorded before."""
+    defaults = {f"{section}.{key}": preset_field_default(section, key) for section, key in AGENT_INPUT_FIELDS}
+    return preset_eval_digest(with_overrides(preset, defaults))
+
+
+
 MERGE_PROTOCOL = ("split", "starts_per_kind", "buildings", "batch", "seed", "episode_steps")
 """Protocol fields two runs must share for their tables to be merged (then every method ran the same starts)."""
 
@@ -514,10 +526,14 @@ def merge_base(base: dict[str, Any], head: dict[str, Any], replace: bool = False
     if key is not None:
         raise ValueError(f"cannot merge: protocol {key} is {base['protocol'].get(key)!r} in the base run and "
                          f"{head['protocol'].get(key)!r} in this one")
-    # Training hyper-parameters do not change an evaluation: where both runs hash the rest, that is compared.
-    both_digest = all("preset_eval_sha256" in run["provenance"] for run in (base, head))
-    key = "preset_eval_sha256" if both_digest else "preset_sha256"
-    if base["provenance"][key] != head["provenance"][key]:
+    # Training hyper-parameters and the agent-input fields do not change a row that pairs (preset_pairing_digest);
+    # a run recorded before the pairing digest has its eval digest (equal where those fields were at defaults).
+    runs = (base["provenance"], head["provenance"])
+    if all("preset_eval_sha256" in run for run in runs):
+        digests = [run.get("preset_pairing_sha256", run["preset_eval_sha256"]) for run in runs]
+    else:  # recorded before the eval digest too: the whole preset
+        digests = [run["preset_sha256"] for run in runs]
+    if digests[0] != digests[1]:
         raise ValueError("cannot merge: the runs used different presets")
     key = "checkpoint_weights_sha256"
     weights = (base["provenance"].get(key), head["provenance"].get(key))
@@ -648,6 +664,7 @@ def provenance(
         "preset": preset.name,
         "preset_sha256": preset_digest(preset),
         "preset_eval_sha256": preset_eval_digest(preset),
+        "preset_pairing_sha256": preset_pairing_digest(preset),
         "overrides": args.overrides,
         "command": " ".join([Path(sys.argv[0]).name, *sys.argv[1:]]),
         "machine": {**capability(), "hostname": platform.node()},
