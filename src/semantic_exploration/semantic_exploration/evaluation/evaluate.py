@@ -418,7 +418,6 @@ def preset_pairing_digest(preset: Preset) -> str:
     return preset_eval_digest(with_overrides(preset, defaults))
 
 
-
 MERGE_PROTOCOL = ("split", "starts_per_kind", "buildings", "batch", "seed", "episode_steps")
 """Protocol fields two runs must share for their tables to be merged (then every method ran the same starts)."""
 
