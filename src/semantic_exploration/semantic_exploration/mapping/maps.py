@@ -157,6 +157,11 @@ def _evidence_constants(map_cfg: MapConfig) -> tuple[np.float32, np.float32]:
     return np.float32(1.0 + map_cfg.non_floor_evidence), np.float32(map_cfg.non_floor_evidence)
 
 
+def evidence_gain(map_cfg: MapConfig) -> float:
+    """dM_t/dc, the slope of :func:`floor_evidence`: 1 + w (1, the paper's, where w = 0)."""
+    return float(_evidence_constants(map_cfg)[0])
+
+
 def floor_evidence(confidence: torch.Tensor, map_cfg: MapConfig) -> torch.Tensor:
     """M_t of an observed cell of floor confidence c: c * (1 + w) - w with w = ``map_cfg.non_floor_evidence``
     (c itself, the paper's, where w = 0), in float32 as the C kernel computes it."""
