@@ -2,6 +2,7 @@
 
 import math
 
+import pytest
 import torch
 
 from semantic_exploration.agent import NO_ACTION, MoveReport, attempted_poses, build_agent, select_actions
@@ -84,12 +85,14 @@ def test_attempted_poses_follow_the_body_frame() -> None:
     torch.testing.assert_close(target, torch.tensor([[1.0, 2.4, math.pi / 2], [0.0, 0.4, 0.0]], dtype=torch.float64))
 
 
-def test_map_step_gradient_equals_that_of_cropping_the_updated_map() -> None:
+@pytest.mark.parametrize("non_floor_evidence", [0.0, 0.5])  # the paper's AEM (slope 1 in c) and lite's (1.5)
+def test_map_step_gradient_equals_that_of_cropping_the_updated_map(non_floor_evidence: float) -> None:
     """The in-place maps pass the gradient of crop(A_{t-1} + M_t) through this frame's evidence."""
     from semantic_exploration.mapping.crops import egocentric_crops
     from semantic_exploration.mapping.maps import update_maps
 
-    agent = build_agent(PRESET)
+    preset = with_overrides(PRESET, {"map.non_floor_evidence": non_floor_evidence})
+    agent = build_agent(preset)
     poses = torch.tensor([[0.4, -0.4, math.pi / 2], [0.0, 0.8, 0.0]])
     start = first_step(2)
     maps = agent.init_maps(2)
@@ -101,21 +104,21 @@ def test_map_step_gradient_equals_that_of_cropping_the_updated_map() -> None:
     reference_maps = type(maps)(before.clone(), maps.bem.clone(), maps.bumped.clone())
     frame = agent.projector.project(confidence, poses)
     updated, _ = update_maps(reference_maps, frame, poses, start.episode_start, start.collided, poses,
-                             PRESET.robot, PRESET.map)  # fmt: skip
+                             preset.robot, preset.map)  # fmt: skip
     (reference_grad,) = torch.autograd.grad(
-        (egocentric_crops(updated.aem, poses, PRESET.map) * weights).sum(), confidence
+        (egocentric_crops(updated.aem, poses, preset.map) * weights).sum(), confidence
     )
 
     no_reset = MoveReport(start.last_action, start.collided, torch.zeros(2, dtype=torch.bool))
     _, _, crops = agent.map_step(maps, confidence, poses, no_reset)
-    saturation = PRESET.map.aem_saturation
+    saturation = preset.map.aem_saturation
     # Undo the tanh's local slope to compare the crops' own gradient.
-    slope = 1 - torch.tanh(egocentric_crops(maps.aem, poses, PRESET.map) / saturation) ** 2
+    slope = 1 - torch.tanh(egocentric_crops(maps.aem, poses, preset.map) / saturation) ** 2
     (grad,) = torch.autograd.grad((crops * weights * saturation / slope).sum(), confidence)
     torch.testing.assert_close(grad, reference_grad, rtol=1e-4, atol=1e-6)
     assert not torch.equal(maps.aem, before)  # updated in place
 
-    scaled = build_agent(with_overrides(PRESET, {"train.segmenter_policy_grad": 0.1}))
+    scaled = build_agent(with_overrides(preset, {"train.segmenter_policy_grad": 0.1}))
     scaled_maps = scaled.init_maps(2)
     scaled_maps.aem.copy_(before)
     _, _, scaled_crops = scaled.map_step(scaled_maps, confidence, poses, no_reset)
