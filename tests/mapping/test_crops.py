@@ -12,7 +12,7 @@ from torch.nn.functional import avg_pool2d, pad
 from semantic_exploration import native
 from semantic_exploration.config import LITE
 from semantic_exploration.mapping import crops as crops_module
-from semantic_exploration.mapping.crops import egocentric_crops, window_crop_gradient
+from semantic_exploration.mapping.crops import crops_with_window_gradient, egocentric_crops, window_crop_gradient
 
 MAP = dataclasses.replace(LITE.map, cell_m=0.05, size_cells=161, crop_cells=33, crop_scales=(1, 3, 5))
 CENTRE = (MAP.size_cells - 1) // 2
@@ -195,6 +195,26 @@ def test_window_crop_gradient_is_zero_with_the_crops_gradient(lattice: bool) -> 
     (reference,) = torch.autograd.grad(crops, evidence, upstream)
     assert reference.abs().sum() > 0
     torch.testing.assert_close(ours, reference, rtol=1e-5, atol=1e-6)  # summed in another order
+
+
+@pytest.mark.parametrize("gradient_scale", [0.1, 1.5])
+def test_policy_crops_take_the_maps_values_and_the_windows_scaled_gradient(gradient_scale: float) -> None:
+    window = 21
+    generator = torch.Generator().manual_seed(4)
+    maps = random_map(5).repeat(2, 1, 1)
+    evidence = torch.rand((2, window, window), generator=generator, requires_grad=True)
+    origin = (torch.tensor([CENTRE - 10, CENTRE - 3]), torch.tensor([CENTRE - 10, CENTRE - 17]))
+    pose = torch.tensor([[0.0, 0.0, 0.0], [0.4, -0.2, math.pi / 2]])
+    crops = crops_with_window_gradient(maps, evidence, pose, MAP, origin, gradient_scale)
+    torch.testing.assert_close(crops.detach(), egocentric_crops(maps, pose, MAP), rtol=0, atol=0)
+    upstream = torch.randn(crops.shape, generator=generator)
+    (ours,) = torch.autograd.grad(crops, evidence, upstream)
+    (reference,) = torch.autograd.grad(egocentric_crops(evidence, pose, MAP, origin), evidence, upstream)
+    assert reference.abs().sum() > 0
+    torch.testing.assert_close(ours, gradient_scale * reference, rtol=1e-5, atol=1e-6)
+    untracked = crops_with_window_gradient(maps, evidence.detach(), pose, MAP, origin, gradient_scale)
+    assert not untracked.requires_grad
+    assert not crops_with_window_gradient(maps, None, pose, MAP, origin, gradient_scale).requires_grad
 
 
 @pytest.mark.skipif(native.load() is None, reason="no C compiler: the kernels cannot be built")

@@ -44,7 +44,7 @@ from semantic_exploration.checkpoint import (
     with_agent_input_fields,
 )
 from semantic_exploration.config import CameraConfig, MapConfig, Preset
-from semantic_exploration.mapping.crops import egocentric_crops, window_crop_gradient
+from semantic_exploration.mapping.crops import crops_with_window_gradient
 from semantic_exploration.mapping.depth_free_space import DepthFreeSpaceProjector
 from semantic_exploration.mapping.grid import cell_centre_xy, nearest_cell
 from semantic_exploration.mapping.mapper import Mapper, MoveReport
@@ -165,10 +165,9 @@ class ProjectingFeaturesAgent(ExplorationAgent):
         with torch.no_grad():
             _add_window(maps.features, evidence.detach().view(batch, len(others), *evidence.shape[-2:]),
                         frame.row0, frame.col0)
-            crops = egocentric_crops(maps.features.view(batch * len(others), size, size), poses, map_cfg)
-        if evidence.requires_grad:
-            gradient = window_crop_gradient(evidence, poses, map_cfg, origin=(features.row0, features.col0))
-            crops.add_(gradient, alpha=self.preset.train.segmenter_policy_grad)  # in place: crops is a fresh tensor
+        crops = crops_with_window_gradient(maps.features.view(batch * len(others), size, size), evidence, poses,
+                                           map_cfg, (features.row0, features.col0),
+                                           self.preset.train.segmenter_policy_grad)
         # [B * (C - 1), scales, c, c] -> [B, (C - 1) * scales, c, c]: class-major channels after the floor's.
         feature_input = policy_input(crops, map_cfg.aem_saturation).reshape(batch, -1, *crops.shape[-2:])
         aux = per_frame_cross_entropy(seg_logits, labels) if labels is not None else None

@@ -34,12 +34,12 @@ import torch
 from semantic_exploration.agent import build_agent
 from semantic_exploration.baselines.learned import build_method_agent
 from semantic_exploration.checkpoint import (
-    AGENT_INPUT_FIELDS,
     CheckpointError,
     load_checkpoint,
     preset_field_default,
     preset_fingerprint,
     resolve_checkpoint,
+    with_agent_input_fields,
 )
 from semantic_exploration.cli import check_at_least, parse_override
 from semantic_exploration.config import Preset, get_preset, with_overrides
@@ -409,13 +409,12 @@ def preset_eval_digest(preset: Preset) -> str:
 
 
 def preset_pairing_digest(preset: Preset) -> str:
-    """:func:`preset_eval_digest` with the :data:`AGENT_INPUT_FIELDS` at their defaults: what two runs must share
+    """:func:`preset_eval_digest` with checkpoint.AGENT_INPUT_FIELDS at their defaults: what two runs must share
     for their rows to pair (merge, carry over). Those fields shape only the input ours' own policy computes (each
     learned baseline maps as its checkpoint records), so a row that depends on them comes from ours' checkpoint,
     whose settings check_preset ties to the preset and whose weights :func:`merge_base` compares. At the defaults
     the fields leave the digest (FIELDS_ADDED_SINCE_DIGESTS), so it equals the eval digest runs recorded before."""
-    defaults = {f"{section}.{key}": preset_field_default(section, key) for section, key in AGENT_INPUT_FIELDS}
-    return preset_eval_digest(with_overrides(preset, defaults))
+    return preset_eval_digest(with_agent_input_fields({}, preset))  # a payload without a preset: the defaults
 
 
 MERGE_PROTOCOL = ("split", "starts_per_kind", "buildings", "batch", "seed", "episode_steps")

@@ -306,6 +306,24 @@ def window_crop_gradient(
     return _CropGradient.apply(window, scatter, (window.shape[0], len(map_cfg.crop_scales), crop_cells, crop_cells))
 
 
+def crops_with_window_gradient(
+    maps: torch.Tensor,
+    window: torch.Tensor | None,
+    pose: torch.Tensor,
+    map_cfg: MapConfig,
+    origin: tuple[torch.Tensor, torch.Tensor],
+    gradient_scale: float,
+) -> torch.Tensor:
+    """The policy input's crops: the values of ``egocentric_crops(maps, ...)`` (the map with this frame already
+    added, untracked) and, where ``window`` (the frame's evidence at ``origin``) is tracked, ``gradient_scale``
+    times the gradient of the window's crops, so the segmenter learns from the current frame only."""
+    with torch.no_grad():
+        crops = egocentric_crops(maps, pose, map_cfg)
+    if window is not None and window.requires_grad:
+        crops.add_(window_crop_gradient(window, pose, map_cfg, origin), alpha=gradient_scale)  # a fresh tensor
+    return crops
+
+
 def _crop_cell_of_window_cell(
     aligned: tuple[list[int], list[int], list[int]], window_cells: int, map_cfg: MapConfig, device: torch.device
 ) -> list[tuple[torch.Tensor, torch.Tensor, torch.Tensor]]:

@@ -11,7 +11,7 @@ import torch
 
 from semantic_exploration.actions import ACTION_UNIT_DELTAS, Action
 from semantic_exploration.config import Preset
-from semantic_exploration.mapping.crops import egocentric_crops, window_crop_gradient
+from semantic_exploration.mapping.crops import crops_with_window_gradient
 from semantic_exploration.mapping.maps import MapState, evidence_gain, init_maps, reset_maps, update_maps
 from semantic_exploration.mapping.occupancy import policy_input
 from semantic_exploration.mapping.projection import FloorProjector, ProjectedFrame
@@ -104,12 +104,9 @@ class Mapper:
             maps, newly_free = update_maps(
                 maps, frame.detached(), poses, moved, bumped, target, robot, map_cfg, in_place=True
             )
-            crops = egocentric_crops(maps.aem, poses, map_cfg)
-        if frame.confidence.requires_grad:
-            evidence = frame.evidence(map_cfg.size_cells)
-            gradient_path = window_crop_gradient(evidence, poses, map_cfg, origin=(frame.row0, frame.col0))
-            # The value stays exactly crop(A_t); only the gradient of crop(M_t) flows (M_t's slope in c times the
-            # confidence's), scaled as configured.
-            scale = self.preset.train.segmenter_policy_grad * evidence_gain(map_cfg)
-            crops.add_(gradient_path, alpha=scale)  # crops is a fresh tensor
+        # The value is exactly crop(A_t); only the gradient of crop(M_t) flows (M_t's slope in c times the
+        # confidence's), scaled as configured.
+        evidence = frame.evidence(map_cfg.size_cells) if frame.confidence.requires_grad else None
+        crops = crops_with_window_gradient(maps.aem, evidence, poses, map_cfg, (frame.row0, frame.col0),
+                                           self.preset.train.segmenter_policy_grad * evidence_gain(map_cfg))
         return maps, newly_free, policy_input(crops, map_cfg.aem_saturation)
