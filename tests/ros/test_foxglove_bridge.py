@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import contextlib
 import json
+import signal
 import socket
 import struct
 import subprocess
@@ -226,11 +227,12 @@ def test_a_client_sees_the_launched_graphs_map_live(ros: Harness) -> None:
     with socket.socket() as probe_socket:  # a free port for this test's bridge
         probe_socket.bind(("127.0.0.1", 0))
         port = probe_socket.getsockname()[1]
-    # An episode of several seconds: the graph must still run when the client has found /map and subscribed (a
-    # 40-step episode sometimes ended first, and the launcher took the bridge down with the graph).
+    # An episode far longer than the test: the graph must still run when the client has found /map and
+    # subscribed (a 300-step episode can end first on a fast machine, and the launcher takes the bridge down with
+    # the graph); the test stops it as Ctrl-C does.
     launcher = subprocess.Popen(
         [str(Path(sys.executable).parent / "explore-launch"), "--foxglove", "--foxglove-port", str(port),
-         "--episodes", "1", "-p", "train.episode_steps:=300", "--timeout", "120"],
+         "-p", "train.episode_steps:=100000", "--timeout", "300"],
         stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
     )  # fmt: skip
     try:
@@ -252,5 +254,6 @@ def test_a_client_sees_the_launched_graphs_map_live(ros: Harness) -> None:
         assert client.until(lambda: expected <= set(client.channels), 30), sorted(expected - set(client.channels))
         client.ws.close()
     finally:
-        output = launcher.communicate(timeout=150)[0].decode()
-    assert launcher.returncode == 0, output[-3000:]
+        launcher.send_signal(signal.SIGINT)
+        output = launcher.communicate(timeout=60)[0].decode()
+    assert launcher.returncode == 128 + signal.SIGINT, output[-3000:]

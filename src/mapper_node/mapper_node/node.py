@@ -14,7 +14,7 @@ from rclpy.publisher import Publisher
 from sensor_msgs.msg import CameraInfo, Image
 from std_msgs.msg import Header
 
-from semantic_exploration.mapping.mapper import NO_ACTION, Mapper, MoveReport
+from semantic_exploration.mapping.mapper import NO_ACTION, FramePlan, Mapper, MoveReport
 from semantic_exploration.mapping.occupancy import (
     crop_grid_geometry,
     crop_to_grid_rows,
@@ -41,9 +41,10 @@ class MapperNode(Node):
         self.trajectory = Path(header=convert.header(convert.stamp_of_ns(0), topics.ODOM_FRAME))
         self.last_outputs: list[tuple[Publisher | MatchedPublisher, OccupancyGrid]] = []
         self.sync = ExactStampSync((topics.FLOOR_CONFIDENCE, topics.ODOM, topics.MOVE_FEEDBACK))
+        self.planned: tuple[int, FramePlan] | None = None  # (stamp, plan) of the frame whose image is awaited
         self.camera_checked = False
 
-        self.map_pub = self.create_publisher(OccupancyGrid, topics.MAP, qos.LATCHED_MAP)
+        self.map_pub = self.create_publisher(OccupancyGrid, topics.MAP, qos.MAP)
         self.aem_pub = self.create_publisher(OccupancyGrid, topics.AEM, qos.LATCHED_MAP)
         # Held until matched: the first frame's crops must reach the policy.
         self.crop_pubs = {
@@ -114,56 +115,67 @@ class MapperNode(Node):
         if warning:
             self.get_logger().warning(warning)
         if frame is not None:
-            self.on_frame(header, frame)
+            self.on_frame(stamp, header, frame)
+        elif topic != topics.FLOOR_CONFIDENCE:
+            self.plan_ahead(stamp)
 
-    # -- one synchronised frame -------------------------------------------------------------------
-    def on_frame(self, header: Header, frame: dict[str, object]) -> None:
-        feedback: MoveFeedback = frame[topics.MOVE_FEEDBACK]
-        pose = np.asarray(frame[topics.ODOM], dtype=np.float64)
-        confidence = torch.from_numpy(frame[topics.FLOOR_CONFIDENCE]).unsqueeze(0).to(self.device)
+    def plan_ahead(self, stamp: int) -> None:
+        """Once a frame's odometry and move feedback are in, do the part of its mapping that needs no image: the
+        sim publishes the image first, so sem_seg is still segmenting it (on another core) while this runs."""
+        pending = self.sync.pending.get(stamp, {})
+        if topics.ODOM in pending and topics.MOVE_FEEDBACK in pending:
+            self.planned = (stamp, self.plan(pending[topics.ODOM], pending[topics.MOVE_FEEDBACK]))
+
+    def plan(self, pose: np.ndarray, feedback: MoveFeedback) -> FramePlan:
         action = NO_ACTION if feedback.action == MoveFeedback.NO_ACTION else int(feedback.action)
         move = MoveReport(
             last_action=torch.tensor([action], device=self.device),
             collided=torch.tensor([bool(feedback.collided)], device=self.device),
             episode_start=torch.tensor([bool(feedback.episode_start)], device=self.device),
         )
+        with torch.no_grad():
+            return self.mapper.plan(torch.from_numpy(pose).unsqueeze(0).to(self.device), move)
+
+    # -- one synchronised frame -------------------------------------------------------------------
+    def on_frame(self, stamp: int, header: Header, frame: dict[str, object]) -> None:
+        feedback: MoveFeedback = frame[topics.MOVE_FEEDBACK]
+        pose = np.asarray(frame[topics.ODOM], dtype=np.float64)
+        confidence = torch.from_numpy(frame[topics.FLOOR_CONFIDENCE]).unsqueeze(0).to(self.device)
+        planned, self.planned = self.planned, None
+        plan = planned[1] if planned is not None and planned[0] == stamp else self.plan(pose, feedback)
+        with torch.no_grad():
+            self.maps, _, crops = self.mapper.step_planned(self.maps, confidence, plan)
+        self.publish(header, pose, crops[0].cpu(), final=bool(feedback.episode_end))
         if feedback.episode_start:
             self.trajectory.poses = []
         self.trajectory.poses.append(convert.pose_stamped(pose, convert.header(header.stamp, topics.ODOM_FRAME)))
-        with torch.no_grad():
-            self.maps, _, crops = self.mapper.step(
-                self.maps, confidence, torch.from_numpy(pose).unsqueeze(0).to(self.device), move
-            )
-        self.publish(header, pose, crops[0].cpu(), final=bool(feedback.episode_end))
+        self.trajectory.header = convert.header(header.stamp, topics.ODOM_FRAME)  # grows by a pose, not rebuilt
+        if self.path_pub.get_subscription_count():  # the whole path each frame: 0.7 ms at 200 poses
+            self.path_pub.publish(self.trajectory)
 
     def publish(self, header: Header, pose: np.ndarray, crops: torch.Tensor, final: bool) -> None:
         map_cfg = self.preset.map
         odom_header = convert.header(header.stamp, topics.ODOM_FRAME)
         origin = (*map_origin_xy(map_cfg), 0.0)
-        # /map first, while the sim waits for the command: a latched (keep-last 1) writer can drop a map that
-        # the sim's process gets no CPU to receive before the next one, as when it arrives mid-render (seen
-        # under load with crops first). The AEM is only for viewers: after the crops, and only if subscribed.
-        # Only the known part of the map: a few percent of the whole grid's cells to encode, send and score.
-        free, bumped = self.maps.bem[0].cpu().numpy(), self.maps.bumped[0].cpu().numpy()
-        sent: list[tuple[Publisher | MatchedPublisher, OccupancyGrid]] = [
-            (self.map_pub, convert.known_map_msg(free, bumped, map_cfg, odom_header))
-        ]
+        sent: list[tuple[Publisher | MatchedPublisher, OccupancyGrid]] = []
         if not final:
-            # The last frame of an episode is only mapped and scored: no action follows it.
+            # The crops first: the policy's step is next in the lock-step loop (the last frame of an episode is
+            # only mapped and scored: no action follows it).
             grid_rows = crop_to_grid_rows(policy_input_codes(crops).numpy())  # all scales in one go
             for index, scale in enumerate(map_cfg.crop_scales):
                 geometry = crop_grid_geometry(pose, map_cfg.crop_cells, scale, map_cfg.cell_m)
                 grid = convert.occupancy_grid_msg(grid_rows[index], map_cfg.cell_m * scale, geometry, odom_header)
+                self.crop_pubs[scale].publish(grid)
                 sent.append((self.crop_pubs[scale], grid))
-        for publisher, msg in sent:
-            publisher.publish(msg)
+        # Then /map, which the sim scores while the policy runs (qos.MAP says why it keeps two). Only the known
+        # part of the map: a few percent of the whole grid's cells to encode, send and score.
+        free, bumped = self.maps.bem[0].cpu().numpy(), self.maps.bumped[0].cpu().numpy()
+        sent.append((self.map_pub, convert.known_map_msg(free, bumped, map_cfg, odom_header)))
+        self.map_pub.publish(sent[-1][1])
         if self.aem_pub.get_subscription_count():  # encoding the AEM costs as much as the BEM: only for listeners
             aem = encode_aem(self.maps.aem[0].detach().cpu().numpy(), map_cfg.aem_saturation)
             sent.append((self.aem_pub, convert.occupancy_grid_msg(aem, map_cfg.cell_m, origin, odom_header)))
             self.aem_pub.publish(sent[-1][1])
-        self.trajectory.header = odom_header  # the path grows by one pose per frame instead of being rebuilt
-        if self.path_pub.get_subscription_count():  # the whole path each frame: 0.7 ms at 200 poses
-            self.path_pub.publish(self.trajectory)
         self.last_outputs = sent
 
 

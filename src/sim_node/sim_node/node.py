@@ -206,6 +206,11 @@ class SimNode(SimWorldNode):
         stamp_ns = self.stamp_base_ns + self.frame_index * FRAME_PERIOD_NS
         self.frame_index += 1
         stamp = convert.stamp_of_ns(stamp_ns)
+        camera_header = convert.header(stamp, topics.CAMERA_FRAME)
+        # The image first, built and sent before anything else: segmenting it is the next step of the lock-step
+        # loop, and the rest is needed only after that (the mapper plans the frame from odom and feedback).
+        outputs = [(self.image_pub, convert.image_msg(obs["rgb"][0].cpu().numpy(), "rgb8", camera_header))]
+        self.image_pub.publish(outputs[0][1])
         episode, step = int(info["episode"][0]), int(info["step"][0])
         self.frames[stamp_ns] = FrameRecord(episode, step, is_final, self.scorer)
         feedback = MoveFeedback(header=convert.header(stamp, topics.BASE_FRAME), episode=episode, step=step)
@@ -213,11 +218,8 @@ class SimNode(SimWorldNode):
         feedback.collided = collided
         feedback.episode_start = bool(obs["episode_start"][0])
         feedback.episode_end = is_final
-        camera_header = convert.header(stamp, topics.CAMERA_FRAME)
         odom_header = convert.header(stamp, topics.ODOM_FRAME)
-        # The image first: segmenting it is the next step of the lock-step loop; the rest is needed later.
-        outputs = [
-            (self.image_pub, convert.image_msg(obs["rgb"][0].cpu().numpy(), "rgb8", camera_header)),
+        outputs += [
             (self.odom_pub, convert.odometry_msg(obs["odom"][0].cpu().numpy(), odom_header)),
             (self.feedback_pub, feedback),
         ]
@@ -233,7 +235,7 @@ class SimNode(SimWorldNode):
             )
         if self.tf_pub.get_subscription_count():  # /tf is volatile: a late listener gets the next frame's
             outputs.append((self.tf_pub, frames.odom_to_base(obs["odom"][0].cpu().numpy(), stamp)))
-        for publisher, msg in outputs:
+        for publisher, msg in outputs[1:]:
             publisher.publish(msg)
         self.last_frame = outputs
         self.last_frame_ns = self.get_clock().now().nanoseconds

@@ -12,9 +12,17 @@ import torch
 from semantic_exploration.actions import ACTION_UNIT_DELTAS, Action
 from semantic_exploration.config import Preset
 from semantic_exploration.mapping.crops import crops_with_window_gradient
-from semantic_exploration.mapping.maps import MapState, evidence_gain, init_maps, reset_maps, update_maps
+from semantic_exploration.mapping.maps import (
+    Footprints,
+    MapState,
+    evidence_gain,
+    fold_in_place,
+    footprints,
+    init_maps,
+    reset_maps,
+)
 from semantic_exploration.mapping.occupancy import policy_input
-from semantic_exploration.mapping.projection import FloorProjector, ProjectedFrame
+from semantic_exploration.mapping.projection import FloorProjector, ProjectedFrame, ViewGeometry
 
 NO_ACTION = -1
 """``MoveReport.last_action`` of the first frame of an episode."""
@@ -61,6 +69,19 @@ def attempted_poses(poses: torch.Tensor, actions: torch.Tensor, step_m: float, t
     )
 
 
+@dataclass(frozen=True)
+class FramePlan:
+    """What a frame's mapping works out from the poses and the base's report alone, before its image is
+    segmented: where the camera's pixels land and where the visit bonus and bump penalty go. mapper_node plans
+    a frame when its odometry and move feedback are in, while the frame's image is still being segmented."""
+
+    poses: torch.Tensor
+    """[B, 3] float32 odom poses of the frame."""
+    move: MoveReport
+    view: ViewGeometry
+    footprints: Footprints
+
+
 class Mapper:
     """Floor projection + AEM/BEM update + egocentric crops, for one preset."""
 
@@ -83,27 +104,47 @@ class Mapper:
         linear in the map, so crop(A_t) = crop(A_{t-1} + M_t) has the derivative of crop(M_t). Evidence
         of earlier frames enters as a constant, i.e. the map's gradient is truncated to the current frame.
         """
+        return self.step_planned(maps, confidence, self.plan(poses.to(confidence.device), move))
+
+    def plan(self, poses: torch.Tensor, move: MoveReport) -> FramePlan:
+        """The part of :meth:`step` that needs no image (on the poses' device); :meth:`step_planned` does the rest."""
         poses = poses.to(torch.float32)
-        return self.step_frame(maps, self.projector.project(confidence, poses), poses, move)
+        return FramePlan(poses, move, self.projector.view(poses), self._footprints(poses, move, poses.device))
+
+    def step_planned(
+        self, maps: MapState, confidence: torch.Tensor, plan: FramePlan
+    ) -> tuple[MapState, torch.Tensor, torch.Tensor]:
+        """:meth:`step` of the frame that ``plan`` was made for: the same maps and policy input."""
+        frame = self.projector.sample(confidence, plan.view)
+        return self._fold(maps, frame, plan.poses, plan.move, plan.footprints)
 
     def step_frame(
         self, maps: MapState, frame: ProjectedFrame, poses: torch.Tensor, move: MoveReport
     ) -> tuple[MapState, torch.Tensor, torch.Tensor]:
         """:meth:`step` for a frame already on the map's grid (the floor projection's, or a baseline's own:
         a depth camera's free space, a learned projection)."""
-        robot, map_cfg = self.preset.robot, self.preset.map
         poses = poses.to(torch.float32)
-        maps = reset_maps(maps, move.episode_start, in_place=True)
+        return self._fold(maps, frame, poses, move, self._footprints(poses, move, maps.aem.device))
+
+    def _footprints(self, poses: torch.Tensor, move: MoveReport, device: torch.device) -> Footprints:
+        """Where the visit bonus goes (the robot stands somewhere new: a translation succeeded or the episode
+        just started) and where the bump penalty goes (a translation was refused)."""
+        robot = self.preset.robot
         is_translation = torch.zeros_like(move.collided)
         for action in _TRANSLATIONS:
             is_translation |= move.last_action == int(action)
         moved = move.episode_start | (is_translation & ~move.collided)
         bumped = move.collided & is_translation & ~move.episode_start
         target = attempted_poses(poses, move.last_action, robot.step_m, robot.turn_rad)
+        return footprints(poses, moved, bumped, target, robot, self.preset.map, device)
+
+    def _fold(
+        self, maps: MapState, frame: ProjectedFrame, poses: torch.Tensor, move: MoveReport, planned: Footprints
+    ) -> tuple[MapState, torch.Tensor, torch.Tensor]:
+        map_cfg = self.preset.map
+        maps = reset_maps(maps, move.episode_start, in_place=True)
         with torch.no_grad():
-            maps, newly_free = update_maps(
-                maps, frame.detached(), poses, moved, bumped, target, robot, map_cfg, in_place=True
-            )
+            maps, newly_free = fold_in_place(maps, frame.detached(), planned, map_cfg)
         # The value is exactly crop(A_t); only the gradient of crop(M_t) flows (M_t's slope in c times the
         # confidence's), scaled as configured.
         evidence = frame.evidence(map_cfg.size_cells) if frame.confidence.requires_grad else None

@@ -197,17 +197,10 @@ def update_maps(
     size = map_cfg.size_cells
     batch = state.aem.shape[0]
     device = state.aem.device
-    here, visited, target, hit = _footprints(pose, moved, collided, attempted_pose, robot_cfg, map_cfg, device)
+    steps = footprints(pose, moved, collided, attempted_pose, robot_cfg, map_cfg, device)
     if in_place:
-        kernel = native.range_function("update_window", _MapUpdate) if use_kernel else None
-        if kernel is not None and _kernel_can_update(state, frame):
-            newly_free = _update_window_native(state, frame, map_cfg, kernel)
-        else:
-            newly_free = _update_window_by_slices(state, frame, map_cfg)
-        _add_footprints(state.aem.view(-1), here, visited, target, hit, map_cfg)
-        if bool(hit.any()):
-            state.bumped.view(-1)[target.flat[hit]] = True
-        return state, newly_free
+        return fold_in_place(state, frame, steps, map_cfg, use_kernel)
+    here, visited, target, hit = steps.here, steps.visited, steps.target, steps.hit
     window = frame.confidence.shape[-1]
     seen = _window_cells(frame.row0.to(device), frame.col0.to(device), window, window, size)
     confidence = frame.confidence.reshape(batch, -1)
@@ -232,7 +225,22 @@ def update_maps(
     return new_state, newly_free
 
 
-def _footprints(
+@dataclass(frozen=True)
+class Footprints:
+    """Where one step's visit bonus and bump penalty go: they depend on the poses and the base's report only, so
+    they can be worked out before the frame's image is segmented (see ``Mapper.plan``)."""
+
+    here: _Cells
+    """The cells around the robots."""
+    visited: torch.Tensor
+    """[B, N] bool: which of ``here`` get the visit bonus."""
+    target: _Cells
+    """The cells around the attempted poses."""
+    hit: torch.Tensor
+    """[B, N] bool: which of ``target`` get the bump penalty."""
+
+
+def footprints(
     pose: torch.Tensor,
     moved: torch.Tensor,
     collided: torch.Tensor,
@@ -240,16 +248,30 @@ def _footprints(
     robot_cfg: RobotConfig,
     map_cfg: MapConfig,
     device: torch.device,
-) -> tuple[_Cells, torch.Tensor, _Cells, torch.Tensor]:
-    """(cells around the robots, [B, N] where the visit bonus goes, cells around the attempted poses, [B, N]
-    where the bump penalty goes): see ``update_maps``."""
+) -> Footprints:
+    """The visit bonus's and bump penalty's cells of one step, on ``device``: see ``update_maps``."""
     xy = pose[:, :2].to(device)
     here, under_robot = _footprint_cells(xy, robot_cfg.radius_m, map_cfg)
     visited = under_robot & here.in_map & moved.to(device)[:, None]
     target, under_target = _footprint_cells(attempted_pose[:, :2].to(device), robot_cfg.radius_m, map_cfg)
     not_reached = ~_within(target, xy, robot_cfg.radius_m, map_cfg)
     hit = under_target & not_reached & target.in_map & collided.to(device)[:, None]
-    return here, visited, target, hit
+    return Footprints(here, visited, target, hit)
+
+
+def fold_in_place(
+    state: MapState, frame: ProjectedFrame, steps: Footprints, map_cfg: MapConfig, use_kernel: bool = True
+) -> tuple[MapState, torch.Tensor]:
+    """``update_maps(in_place=True)`` with the step's :func:`footprints` worked out already."""
+    kernel = native.range_function("update_window", _MapUpdate) if use_kernel else None
+    if kernel is not None and _kernel_can_update(state, frame):
+        newly_free = _update_window_native(state, frame, map_cfg, kernel)
+    else:
+        newly_free = _update_window_by_slices(state, frame, map_cfg)
+    _add_footprints(state.aem.view(-1), steps.here, steps.visited, steps.target, steps.hit, map_cfg)
+    if bool(steps.hit.any()):
+        state.bumped.view(-1)[steps.target.flat[steps.hit]] = True
+    return state, newly_free
 
 
 def _kernel_can_update(state: MapState, frame: ProjectedFrame) -> bool:

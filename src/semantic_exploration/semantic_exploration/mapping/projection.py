@@ -139,6 +139,21 @@ class _SampleObserved(torch.autograd.Function):
 
 
 @dataclass(frozen=True)
+class ViewGeometry:
+    """Where one frame's pixels land on a K x K window of the allocentric map, per robot: what the projection
+    works out from the pose alone (see :meth:`FloorProjector.view`)."""
+
+    grid: torch.Tensor
+    """[B, K, K, 2] float32: grid_sample coordinates of each window cell's centre in the image."""
+    observed: torch.Tensor
+    """[B, K, K] bool: the cell centre is in front of the camera, inside the image and within range."""
+    row0: torch.Tensor
+    """[B] int64: map row of the window's first row."""
+    col0: torch.Tensor
+    """[B] int64: map column of the window's first column."""
+
+
+@dataclass(frozen=True)
 class ProjectedFrame:
     """One projected frame per robot, on a K x K window of the allocentric map.
 
@@ -315,13 +330,13 @@ class FloorProjector:
 
         ``confidence`` [B, C, H, W] (e.g. every class's probability) projects all C channels on one geometry:
         the frame's ``confidence`` is then [B, C, K, K] (:meth:`ProjectedFrame.select` takes channels out)."""
-        if confidence.dim() not in (3, 4):
-            raise ValueError(f"confidence must be [B, H, W] or [B, C, H, W], got shape {tuple(confidence.shape)}")
-        height, width = confidence.shape[-2:]
-        if (height, width) != (self.camera.height, self.camera.width):
-            raise ValueError(f"confidence is {height}x{width}, camera is {self.camera.height}x{self.camera.width}")
-        device = confidence.device
-        pose = pose.to(device=device, dtype=torch.float64)
+        return self.sample(confidence, self.view(pose.to(confidence.device)))
+
+    def view(self, pose: torch.Tensor) -> ViewGeometry:
+        """Where the camera's pixels land on the map seen from odom ``pose`` [B, 3] (on its device): everything
+        :meth:`project` works out before it looks at the image."""
+        device = pose.device
+        pose = pose.to(dtype=torch.float64)
         x, y, yaw = pose.unbind(dim=1)
         centre_row, centre_col = nearest_cell(x, y, self.map_cfg)
         centre_x, centre_y = cell_centre_xy(centre_row.double(), centre_col.double(), self.map_cfg)
@@ -347,14 +362,18 @@ class FloorProjector:
         window = _Window(homography, row_offsets, col_offsets, to_centre_x.float(), to_centre_y.float())
         native_kernel = self._kernel is not None and device.type == "cpu"
         grid, observed = self._geometry_native(window) if native_kernel else self._geometry(window)
+        return ViewGeometry(grid, observed, row0=centre_row + start[:, 0], col0=centre_col + start[:, 1])
 
+    def sample(self, confidence: torch.Tensor, view: ViewGeometry) -> ProjectedFrame:
+        """:meth:`project` of ``confidence`` from a pose whose :meth:`view` is ``view`` (on its device)."""
+        if confidence.dim() not in (3, 4):
+            raise ValueError(f"confidence must be [B, H, W] or [B, C, H, W], got shape {tuple(confidence.shape)}")
+        height, width = confidence.shape[-2:]
+        if (height, width) != (self.camera.height, self.camera.width):
+            raise ValueError(f"confidence is {height}x{width}, camera is {self.camera.height}x{self.camera.width}")
+        native_kernel = self._kernel is not None and confidence.device.type == "cpu"
         if native_kernel and confidence.requires_grad and confidence.dtype == torch.float32:
-            sampled = _SampleObserved.apply(confidence, grid, observed, self._sample_backward)
+            sampled = _SampleObserved.apply(confidence, view.grid, view.observed, self._sample_backward)
         else:
-            sampled = _sample_observed(confidence, grid, observed)
-        return ProjectedFrame(
-            confidence=sampled,
-            observed=observed,
-            row0=centre_row + start[:, 0],
-            col0=centre_col + start[:, 1],
-        )
+            sampled = _sample_observed(confidence, view.grid, view.observed)
+        return ProjectedFrame(confidence=sampled, observed=view.observed, row0=view.row0, col0=view.col0)

@@ -30,6 +30,14 @@ def deeper(profile: QoSProfile, depth: int) -> QoSProfile:
     )
 
 
+# /map's writer: latched, keeping the last two maps. The mapper sends a frame's crops before its map (the policy is
+# next in the lock-step loop), and the sim scores every map. A writer keeping one replaces map k by map k + 1 even
+# if the sim's process has not taken map k in yet (starved for CPU), and a reliable writer cannot resend what it
+# no longer has. Keeping two, map k goes only when map k + 2 is written, which needs the sim to have executed
+# command k + 1: that comes from crops k + 1, which the mapper sends after map k, so the sim's middleware has
+# taken in map k by then. A late subscriber gets the latest two maps (RViz shows the newer).
+MAP = deeper(LATCHED_MAP, 2)
+
 # Reading maps that must each be seen (the sim scores every one): with depth 1 a map that arrives while the
 # reader is busy rendering the next frame would be replaced by the following one before it is taken.
 EVERY_MAP = deeper(LATCHED_MAP, 10)
