@@ -1,7 +1,7 @@
 """ROS graph throughput against the in-process loop, and the per-hop latency of a camera image.
 
-1. The four nodes (one process each, lock-step over DDS) run one episode of the `lite` preset on the
-   default test building with the shipped model; steps/s comes from the arrival times of
+1. The four nodes (one process each, lock-step over DDS) run one 1000-step episode of the `lite` preset on
+   the default test building with the shipped model, from 3 s after the graph is up; steps/s comes from the arrival times of
    /exploration/status. The same four nodes composed in one process (explore-launch --compose) run it too,
    and the in-process loop (evaluation.rollout, batch 1, same preset, building, seed and checkpoint).
    The three alternate five times (once with --quick); each ratio is the median over the repeats of one
@@ -47,6 +47,11 @@ HOP_TOPIC = "/bench/image"
 _PIXELS, _CROP_CELLS = LITE.camera.width * LITE.camera.height, LITE.map.crop_cells**2
 RING_BYTES = (_PIXELS * 3, _PIXELS * 4, len(LITE.map.crop_scales) * _CROP_CELLS, 48)
 """Payload of each hop of the empty ring, as lite's graph sends them: image, confidence, crops, command."""
+
+
+STARTUP_DELAY_S = 3.0
+"""The sim's wait between seeing the loop and its first frame: time for discovery to settle (and for this
+benchmark's observer to be matched) before the steps are timed; the nodes' default is 1 s."""
 
 
 CPU_SAMPLE_PERIOD_S = 0.25
@@ -135,7 +140,8 @@ def graph_run(
             )
     launcher = subprocess.Popen(
         [str(Path(sys.executable).parent / "explore-launch"), "--episodes", "1", "--timeout", "900",
-         "-p", f"seed:={seed}", "-p", f"train.episode_steps:={steps}", *(a for p in params for a in ("-p", p)),
+         "-p", f"seed:={seed}", "-p", f"train.episode_steps:={steps}", "-p", f"startup_delay_s:={STARTUP_DELAY_S}",
+         *(a for p in params for a in ("-p", p)),
          *(["--compose"] if compose else [])],
         stdout=subprocess.DEVNULL,
         env={**os.environ, "SEMEXP_EXECUTOR": executor, **(env or {})},
@@ -525,7 +531,9 @@ def main() -> None:
     if args.ring_peer >= 0:
         ring_peer(args.ring_peer)
         return
-    steps, seed, repeats = (50 if args.quick else 200), 0, (1 if args.quick else 5)
+    # Episodes of 1000 steps (lite's are 200): a run of a few seconds, so that the last of discovery's traffic at
+    # startup (whose share of a 200-step run of 0.7 s varied from run to run) does not decide the ratio.
+    steps, seed, repeats = (50 if args.quick else 1000), 0, (1 if args.quick else 5)
     if args.versions:
         compare_versions(dict(v.split("=", 1) for v in args.versions), steps, seed, repeats=2)
         return

@@ -18,6 +18,7 @@ read-only, and a publisher does not change a message after publishing it.
 
 from __future__ import annotations
 
+import time
 from collections import deque
 from collections.abc import Callable, Sequence
 from typing import Any
@@ -27,9 +28,10 @@ from rclpy.publisher import Publisher
 from rclpy.qos import DurabilityPolicy
 from rclpy.subscription import Subscription
 
-BATCH = 16
-"""Local messages delivered between two turns of the executor, so that timers and middleware messages keep
-being served while a lock-step loop keeps the queue full."""
+TURN_S = 0.02
+"""Longest run of local deliveries between two turns of the executor, so that timers and middleware messages keep
+being served while a lock-step loop keeps the queue full. A turn costs about 0.1 ms even with nothing to do (one
+per 16 deliveries was 1.5 % of the composed graph's step; one per 20 ms is a few steps of lite)."""
 
 
 ECHOES_KEPT = 100
@@ -108,14 +110,15 @@ class LocalDelivery:
         return receive
 
     def deliver(self) -> bool:
-        """Run up to BATCH queued callbacks in publish order; whether more are waiting. Also hands held
+        """Run queued callbacks in publish order for up to TURN_S; whether more are waiting. Also hands held
         latched messages to the middleware once an outside subscriber has matched."""
         for publisher, release in list(self.held.items()):
             if release():
                 del self.held[publisher]
-        for _ in range(BATCH):
-            if not self.queue:
-                break
-            callback, msg = self.queue.popleft()
+        queue, deadline = self.queue, time.perf_counter() + TURN_S
+        while queue:
+            callback, msg = queue.popleft()
             callback(msg)
-        return bool(self.queue)
+            if time.perf_counter() >= deadline:
+                break
+        return bool(queue)
