@@ -1,22 +1,24 @@
 """ROS graph throughput against the in-process loop, and the per-hop latency of a camera image.
 
 1. The four nodes (one process each, lock-step over DDS) run one 1000-step episode of the `lite` preset on
-   the default test building with the shipped model, from 3 s after the graph is up; steps/s comes from the arrival times of
-   /exploration/status. The same four nodes composed in one process (explore-launch --compose) run it too,
-   and the in-process loop (evaluation.rollout, batch 1, same preset, building, seed and checkpoint).
-   The three alternate five times (once with --quick); each ratio is the median over the repeats of one
-   run against the in-process run beside it (this VM's speed drifts by tens of percent within minutes, so
-   runs minutes apart are not compared), with the CPU time the processes spent per step. One more graph
-   run with the nodes on rclpy's SingleThreadedExecutor, runs
-   with other thread settings of the node processes (threads:=2, OMP_WAIT_POLICY=PASSIVE, all on one CPU), a
-   breakdown of the processes' CPU time by thread, and one with an observer on the stage topics, whose
-   arrival times split the step into sim, sem_seg, mapper and policy; the in-process stages are timed
-   with and without 5 ms of idle before each, as every graph stage starts in a process just woken up.
+   the default test building with the shipped model, from 3 s after the graph is up; steps/s comes from the
+   arrival times of /exploration/status. The same four nodes composed in one process (explore-launch
+   --compose) run it too, and the in-process loop (evaluation.rollout, batch 1, same preset, building, seed
+   and checkpoint). The three alternate five times (once with --quick); each ratio is the median over the
+   repeats of one run against the in-process run beside it (this VM's speed drifts by tens of percent within
+   minutes, so runs minutes apart are not compared), with the CPU time the processes spent per step. One more
+   graph run with the nodes on rclpy's SingleThreadedExecutor, runs with other thread settings of the node
+   processes (threads:=2, OMP_WAIT_POLICY=PASSIVE, all on one CPU), a breakdown of the processes' CPU time by
+   thread, and one with an observer on the stage topics, whose arrival times split the step into sim,
+   sem_seg, mapper and policy; the in-process stages are timed with 0, 1 and 5 ms of idle before each, as
+   every graph stage starts in a process just woken up. With --halt-poll-study (root), the graphs once more
+   with the guest kernel polling idle vCPUs for 2 ms before halting them.
 2. A 257x257 rgb8 Image goes from one process to another N times; latency = receive time - send stamp.
 3. An empty ring: four processes pass lite-sized messages round in lock-step (image 12 kB -> confidence
    16 kB -> crops 8.4 kB -> command) and do nothing else. Its round trip is the least any four-process
    lock-step graph adds to the in-process step on this machine, so it bounds the reachable ratio.
-Writes benchmarks/results/graph.json.  Usage: python benchmarks/graph.py [--quick] [--conditions TEXT]
+Writes benchmarks/results/graph.json.
+Usage: python benchmarks/graph.py [--quick] [--halt-poll-study] [--conditions TEXT]
 """
 
 from __future__ import annotations
@@ -491,6 +493,46 @@ def compare_versions(trees: dict[str, str], steps: int, seed: int, repeats: int)
     print(json.dumps(runs))
 
 
+HALT_POLL_NS = Path("/sys/module/haltpoll/parameters/guest_halt_poll_ns")
+"""How long an idle vCPU of a KVM guest with the haltpoll cpuidle driver polls before it halts (0: at once)."""
+
+
+def _read_halt_poll_ns() -> int | None:
+    try:
+        return int(HALT_POLL_NS.read_text())
+    except (OSError, ValueError):
+        return None
+
+
+def halt_poll_study(steps: int, seed: int, repeats: int) -> dict[str, Any]:
+    """The four-process and composed graphs and the in-process loop, as set and with idle vCPUs polling for 2 ms
+    before they halt, alternating; whether the graphs' shortfall is the guest halting its vCPUs between stages."""
+    before = _read_halt_poll_ns()
+    if before is None or not os.access(HALT_POLL_NS, os.W_OK):
+        raise SystemExit(f"--halt-poll-study needs a writable {HALT_POLL_NS} (root, haltpoll cpuidle driver)")
+    runs: dict[str, dict[str, list[float]]] = {}
+    try:
+        for _ in range(repeats):
+            for label, poll_ns in ((f"guest_halt_poll_ns {before}", before), ("guest_halt_poll_ns 2000000", 2_000_000)):
+                HALT_POLL_NS.write_text(str(poll_ns))
+                loops = runs.setdefault(label, {"graph": [], "composed": [], "in_process": []})
+                loops["graph"].append(graph_steps_per_s(steps, seed)["steps_per_s"])
+                loops["composed"].append(graph_steps_per_s(steps, seed, compose=True)["steps_per_s"])
+                loops["in_process"].append(in_process_steps_per_s(steps, seed)["steps_per_s"])
+    finally:
+        HALT_POLL_NS.write_text(str(before))
+    return {
+        label: {
+            "steps_per_s_each": loops,
+            "ratio": float(np.median([g / i for g, i in zip(loops["graph"], loops["in_process"], strict=True)])),
+            "composed_ratio": float(
+                np.median([c / i for c, i in zip(loops["composed"], loops["in_process"], strict=True)])
+            ),
+        }
+        for label, loops in runs.items()
+    }
+
+
 def _median_run(runs: list[dict[str, float]]) -> dict[str, float]:
     return sorted(runs, key=lambda run: run["steps_per_s"])[len(runs) // 2]
 
@@ -507,6 +549,11 @@ def cold_stage_bound(in_process_ms: float, stages: dict[str, dict[str, float]], 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--quick", action="store_true")
+    parser.add_argument(
+        "--halt-poll-study", action="store_true",
+        help="also run the graphs with the guest kernel polling idle vCPUs for 2 ms before halting them (needs root "
+        "and the haltpoll cpuidle driver; the setting is restored afterwards)",
+    )
     parser.add_argument(
         "--conditions", default="not recorded",
         help="what else ran on the machine meanwhile (stored in the JSON as it is)",
@@ -564,8 +611,9 @@ def main() -> None:
     }
     observed = graph_steps_per_s(steps, seed, observe_stages=True)
     stages = {"graph": observed["stage_ms"]}
-    for idle_ms in (0, 5):
+    for idle_ms in (0, 1, 5):
         stages[f"in_process_idle_{idle_ms}ms"] = in_process_stage_ms(steps, seed, idle_ms / 1e3)
+    halt_poll = halt_poll_study(steps, seed, repeats=6) if args.halt_poll_study else None
     hop = hop_latency_ms(100 if args.quick else 500)
     ring = empty_ring(100 if args.quick else 500)
     in_process_ms = 1e3 / in_process["steps_per_s"]
@@ -598,6 +646,8 @@ def main() -> None:
         },
         "threads_study": threads_study,
         "stage_ms_median": stages,
+        "guest_halt_poll_ns": _read_halt_poll_ns(),
+        **({"halt_poll_study": halt_poll} if halt_poll else {}),
         "hop_257x257_rgb8": hop,
         "empty_ring": ring,
         # The graph's step is at least the in-process step plus the empty ring's round trip.

@@ -275,11 +275,21 @@ def _graph_figures(data: dict[str, Any]) -> list[str]:
                       f"{ring['ms_per_round_trip']:.2f} ms per round trip, a bound of "
                       f"{data['ratio_bound_from_empty_ring']:.2f} on the four-process ratio."]  # fmt: skip
     if "ratio_bound_from_cold_stages" in data:
-        cold, warm = (sum(data["stage_ms_median"][f"in_process_idle_{ms}ms"].values()) for ms in (5, 0))
-        lines += ["", f"Each in-process stage after 5 ms of idle (as every graph stage starts in a process that has "
-                      f"just waited): {cold:.1f} ms per step against {warm:.1f} back-to-back; with the ring, "
-                      f"{data['ratio_bound_from_cold_stages']:.2f} for the four-process ratio if every stage paid that "
-                      f"5 ms penalty (an estimate, not a bound: a graph whose stages wait less pays less)."]
+        stages = data["stage_ms_median"]
+        cold, warm = (sum(stages[f"in_process_idle_{ms}ms"].values()) for ms in (5, 0))
+        one = stages.get("in_process_idle_1ms")
+        after_1ms = f"{sum(one.values()):.1f} after 1 ms, " if one else ""
+        lines += ["", f"Each in-process stage after idling (as every graph stage starts in a process that has just "
+                      f"waited): {after_1ms}{cold:.1f} after 5 ms, against {warm:.1f} ms per step back-to-back; with "
+                      f"the ring, {data['ratio_bound_from_cold_stages']:.2f} for the four-process ratio if every stage "
+                      f"paid that 5 ms penalty (an estimate, not a bound: a graph whose stages wait less pays less)."]
+    if study := data.get("halt_poll_study"):
+        (as_set, as_run), (polling, poll_run) = study.items()
+        lines += ["", f"The guest kernel's handling of idle vCPUs ({as_set}: an idle vCPU halts at once), against "
+                      f"polling for 2 ms before halting ({polling}), alternating, "
+                      f"{len(as_run['steps_per_s_each']['graph'])} repeats each: four processes "
+                      f"{as_run['ratio']:.2f} against {poll_run['ratio']:.2f}, composed {as_run['composed_ratio']:.2f} "
+                      f"against {poll_run['composed_ratio']:.2f} (medians of the paired ratios)."]
     if (breakdown := data.get("graph_thread_breakdown")) and (study := data.get("threads_study")):
         variants = "; ".join(f"{name}: {run['steps_per_s']:.1f}" for name, run in study.items())
         single = data["graph_single_threaded_executor"]["steps_per_s"]

@@ -57,9 +57,11 @@ def test_maps_match_the_library_and_bad_input_is_dropped(ros: Harness) -> None:
             ros.spin_for(0.2)
         feedback = MoveFeedback(header=header, step=index, collided=collided, episode_start=start)
         feedback.action = MoveFeedback.NO_ACTION if action == NO_ACTION else action
-        feedback_pub.publish(feedback)
-        odom_pub.publish(convert.odometry_msg(pose, header))
-        conf_pub.publish(convert.image_msg(confidence, "32FC1", header))
+        inputs = [(feedback_pub, feedback), (odom_pub, convert.odometry_msg(pose, header)),
+                  (conf_pub, convert.image_msg(confidence, "32FC1", header))]  # fmt: skip
+        # Odometry and feedback before the image (the mapper plans the frame ahead), and the image first.
+        for publisher, msg in inputs if index % 2 == 0 else inputs[::-1]:
+            publisher.publish(msg)
         assert ros.spin_until(lambda n=index: len(last_crop) > n and len(maps) > n), f"no output for frame {index}"
         move = MoveReport(torch.tensor([action]), torch.tensor([collided]), torch.tensor([start]))
         with torch.no_grad():
