@@ -139,12 +139,13 @@ class Mapper:
         return footprints(poses, moved, bumped, target, robot, self.preset.map, device)
 
     def _fold(
-        self, maps: MapState, frame: ProjectedFrame, poses: torch.Tensor, move: MoveReport, planned: Footprints
+        self, maps: MapState, frame: ProjectedFrame, poses: torch.Tensor, move: MoveReport, marks: Footprints
     ) -> tuple[MapState, torch.Tensor, torch.Tensor]:
+        """Fold the projected frame and the step's footprints (``marks``) into the maps; crop them."""
         map_cfg = self.preset.map
         maps = reset_maps(maps, move.episode_start, in_place=True)
         with torch.no_grad():
-            maps, newly_free = fold_in_place(maps, frame.detached(), planned, map_cfg)
+            maps, newly_free = fold_in_place(maps, frame.detached(), marks, map_cfg)
         # The value is exactly crop(A_t); only the gradient of crop(M_t) flows (M_t's slope in c times the
         # confidence's), scaled as configured.
         evidence = frame.evidence(map_cfg.size_cells) if frame.confidence.requires_grad else None

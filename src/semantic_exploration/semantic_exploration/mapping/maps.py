@@ -197,10 +197,10 @@ def update_maps(
     size = map_cfg.size_cells
     batch = state.aem.shape[0]
     device = state.aem.device
-    steps = footprints(pose, moved, collided, attempted_pose, robot_cfg, map_cfg, device)
+    marks = footprints(pose, moved, collided, attempted_pose, robot_cfg, map_cfg, device)
     if in_place:
-        return fold_in_place(state, frame, steps, map_cfg, use_kernel)
-    here, visited, target, hit = steps.here, steps.visited, steps.target, steps.hit
+        return fold_in_place(state, frame, marks, map_cfg, use_kernel)
+    here, visited, target, hit = marks.here, marks.visited, marks.target, marks.hit
     window = frame.confidence.shape[-1]
     seen = _window_cells(frame.row0.to(device), frame.col0.to(device), window, window, size)
     confidence = frame.confidence.reshape(batch, -1)
@@ -260,17 +260,17 @@ def footprints(
 
 
 def fold_in_place(
-    state: MapState, frame: ProjectedFrame, steps: Footprints, map_cfg: MapConfig, use_kernel: bool = True
+    state: MapState, frame: ProjectedFrame, marks: Footprints, map_cfg: MapConfig, use_kernel: bool = True
 ) -> tuple[MapState, torch.Tensor]:
-    """``update_maps(in_place=True)`` with the step's :func:`footprints` worked out already."""
+    """``update_maps(in_place=True)`` with the step's :func:`footprints` (``marks``) worked out already."""
     kernel = native.range_function("update_window", _MapUpdate) if use_kernel else None
     if kernel is not None and _kernel_can_update(state, frame):
         newly_free = _update_window_native(state, frame, map_cfg, kernel)
     else:
         newly_free = _update_window_by_slices(state, frame, map_cfg)
-    _add_footprints(state.aem.view(-1), steps.here, steps.visited, steps.target, steps.hit, map_cfg)
-    if bool(steps.hit.any()):
-        state.bumped.view(-1)[steps.target.flat[steps.hit]] = True
+    _add_footprints(state.aem.view(-1), marks.here, marks.visited, marks.target, marks.hit, map_cfg)
+    if bool(marks.hit.any()):
+        state.bumped.view(-1)[marks.target.flat[marks.hit]] = True
     return state, newly_free
 
 
