@@ -6,8 +6,10 @@ from semantic_exploration.ros.sync import ExactStampSync
 def test_completes_when_every_topic_has_the_stamp() -> None:
     sync = ExactStampSync(("a", "b"))
     assert sync.add("a", 10, 1) == (None, None)
+    assert sync.received(10) == {"a": 1} and sync.received(11) == {}
     frame, warning = sync.add("b", 10, 2)
     assert frame == {"a": 1, "b": 2} and warning is None
+    assert sync.received(10) == {}
 
 
 def test_old_and_repeated_stamps_are_reported() -> None:

@@ -122,9 +122,9 @@ class MapperNode(Node):
     def plan_ahead(self, stamp: int) -> None:
         """Once a frame's odometry and move feedback are in, do the part of its mapping that needs no image: the
         sim publishes the image first, so sem_seg is still segmenting it (on another core) while this runs."""
-        pending = self.sync.pending.get(stamp, {})
-        if topics.ODOM in pending and topics.MOVE_FEEDBACK in pending:
-            self.planned = (stamp, self.plan(pending[topics.ODOM], pending[topics.MOVE_FEEDBACK]))
+        received = self.sync.received(stamp)
+        if topics.ODOM in received and topics.MOVE_FEEDBACK in received:
+            self.planned = (stamp, self.plan(received[topics.ODOM], received[topics.MOVE_FEEDBACK]))
 
     def plan(self, pose: np.ndarray, feedback: MoveFeedback) -> FramePlan:
         action = NO_ACTION if feedback.action == MoveFeedback.NO_ACTION else int(feedback.action)

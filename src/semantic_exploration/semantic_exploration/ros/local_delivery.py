@@ -30,8 +30,8 @@ from rclpy.subscription import Subscription
 
 TURN_S = 0.02
 """Longest run of local deliveries between two turns of the executor, so that timers and middleware messages keep
-being served while a lock-step loop keeps the queue full. A turn costs about 0.1 ms even with nothing to do (one
-per 16 deliveries was 1.5 % of the composed graph's step; one per 20 ms is a few steps of lite)."""
+being served while a lock-step loop keeps the queue full. Time, not a count of deliveries: a turn costs about
+0.1 ms even with nothing to do, so it comes once every few steps of lite rather than every step."""
 
 
 ECHOES_KEPT = 100

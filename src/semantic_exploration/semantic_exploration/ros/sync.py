@@ -41,6 +41,10 @@ class ExactStampSync:
         self.last_complete = stamp
         return slot, warning
 
+    def received(self, stamp: int) -> dict[str, Any]:
+        """The messages of ``stamp``'s incomplete set so far, by topic (empty if none or if it completed)."""
+        return self.pending.get(stamp, {})
+
     def is_repeat(self, stamp: int) -> bool:
         """Whether ``stamp`` is the frame last completed: the upstream re-sent it because our answer to it was
         lost, so the node answers it again (unchanged) instead of processing it."""
