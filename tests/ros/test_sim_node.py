@@ -57,7 +57,14 @@ def test_lockstep_episode(ros: Harness) -> None:
     assert feedback[1].action == Action.TURN_LEFT and feedback[1].step == 1 and not feedback[1].episode_start
     np.testing.assert_allclose(convert.pose_from_odometry(odoms[1])[2], np.pi / 2, atol=1e-9)
 
-    # A map for frame 1: scored against ground truth and reported with that frame's stamp.
+    # The second action ends the 2-step episode, sent before frame 1's map is in (the mapper sends the crops, so
+    # the command can come first): its frame is final, and the next episode begins only once that frame's map has
+    # been scored.
+    cmd_pub.publish(twist(*twist_of_action(Action.FORWARD)))
+    assert ros.spin_until(lambda: len(feedback) == 3)
+    assert feedback[2].episode_end and feedback[2].step == 2
+
+    # A map for frame 1: scored against ground truth and reported with that frame's stamp and its own action.
     map_cfg = sim.preset.map
     size = map_cfg.size_cells
     grid = np.full((size, size), -1, np.int8)
@@ -72,13 +79,8 @@ def test_lockstep_episode(ros: Harness) -> None:
     assert ros.spin_until(lambda: len(statuses) == 1)
     expected = score_odom_map(grid == 0, 0.05, np.asarray(sim.info["start_pose"][0]), sim.env.building_of(0))
     assert statuses[0].step == 1 and statuses[0].score_m2 == np.float32(expected.score_m2)
+    assert statuses[0].last_action == Action.TURN_LEFT and statuses[0].collisions == 0
     assert statuses[0].explored_free_area_m2 > 0
-
-    # The second action ends the 2-step episode: its frame is final, and the next episode begins only
-    # once that frame's map has been scored.
-    cmd_pub.publish(twist(*twist_of_action(Action.FORWARD)))
-    assert ros.spin_until(lambda: len(feedback) == 3)
-    assert feedback[2].episode_end and feedback[2].step == 2
     ros.spin_for(0.2)
     assert len(feedback) == 3
     map_pub.publish(convert.occupancy_grid_msg(grid, 0.05, (*map_origin_xy(map_cfg), 0.0), feedback[2].header))

@@ -38,6 +38,10 @@ class FrameRecord:
     step: int
     is_final: bool
     scorer: OdomMapScorer
+    collisions: int
+    """Refused moves of the episode up to this frame: its map can arrive after the next command was executed."""
+    action: int
+    """The action this frame follows (ExplorationStatus.NO_ACTION at an episode's start)."""
 
 
 class SimNode(SimWorldNode):
@@ -212,7 +216,9 @@ class SimNode(SimWorldNode):
         outputs = [(self.image_pub, convert.image_msg(obs["rgb"][0].cpu().numpy(), "rgb8", camera_header))]
         self.image_pub.publish(outputs[0][1])
         episode, step = int(info["episode"][0]), int(info["step"][0])
-        self.frames[stamp_ns] = FrameRecord(episode, step, is_final, self.scorer)
+        self.frames[stamp_ns] = FrameRecord(
+            episode, step, is_final, self.scorer, self.collisions, int(self.last_action)
+        )
         feedback = MoveFeedback(header=convert.header(stamp, topics.BASE_FRAME), episode=episode, step=step)
         feedback.action = int(action)
         feedback.collided = collided
@@ -263,11 +269,11 @@ class SimNode(SimWorldNode):
         free, _ = decode_bem(grid)
         score = frame.scorer.score(free, row0, col0)
         status = ExplorationStatus(header=msg.header, episode=frame.episode, step=frame.step)
-        status.collisions = self.collisions
+        status.collisions = frame.collisions
         status.explored_free_area_m2 = float(score.correct_m2)
         status.falsely_free_area_m2 = float(score.false_m2)
         status.score_m2 = float(score.score_m2)
-        status.last_action = int(self.last_action)
+        status.last_action = frame.action
         self.status_pub.publish(status)
         if frame.is_final and stamp_ns == self.waiting_for_final_map:
             self.finish_episode(status)
