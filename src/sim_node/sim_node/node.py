@@ -7,6 +7,7 @@ Lock-step by default: the next frame is published right after the action it foll
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass
 from typing import Any
 
@@ -94,7 +95,7 @@ class SimNode(SimWorldNode):
         self.started = False
         self.ready_since_ns: int | None = None
         self.last_frame: list[tuple[Any, Any]] = []
-        self.last_frame_ns = 0
+        self.last_frame_ns = 0  # time.monotonic_ns() of the last publish: a stall is wall time, and cheap to read
         self.create_timer(0.05, self.try_start)
         self.create_timer(0.5, self.resend_if_stalled)
         if self.rate_hz > 0:
@@ -154,12 +155,12 @@ class SimNode(SimWorldNode):
         limit_s = self.resend_after_s
         if self.wait_for_loop and not self.map_heard and self.startup_resend_s > 0:
             limit_s = min(limit_s, self.startup_resend_s) if limit_s > 0 else self.startup_resend_s
-        if limit_s <= 0 or self.get_clock().now().nanoseconds - self.last_frame_ns < limit_s * 1e9:
+        if limit_s <= 0 or time.monotonic_ns() - self.last_frame_ns < limit_s * 1e9:
             return
         self.get_logger().warning(f"no answer to the last frame for {limit_s:.1f} s; publishing it again")
         for publisher, msg in self.last_frame:
             publisher.publish(msg)
-        self.last_frame_ns = self.get_clock().now().nanoseconds
+        self.last_frame_ns = time.monotonic_ns()
 
     # -- commands ------------------------------------------------------------------------------------
     def on_cmd_vel(self, msg: Twist) -> None:
@@ -244,7 +245,7 @@ class SimNode(SimWorldNode):
         for publisher, msg in outputs[1:]:
             publisher.publish(msg)
         self.last_frame = outputs
-        self.last_frame_ns = self.get_clock().now().nanoseconds
+        self.last_frame_ns = time.monotonic_ns()
         return stamp_ns
 
     def publish_ground_truth(self) -> None:

@@ -9,6 +9,7 @@ Usage: python -m semantic_exploration.ros.compose --ros-args --params-file graph
 from __future__ import annotations
 
 import importlib
+import os
 from collections.abc import Callable, Sequence
 
 from rclpy.node import Node
@@ -35,7 +36,15 @@ def load_component(spec: str) -> Callable[[], Node]:
     return component
 
 
+PUBLICATION_MODE = ("RMW_FASTRTPS_PUBLICATION_MODE", "ASYNCHRONOUS")
+"""Fast DDS's sending mode for this process unless the environment sets one. Between the four nodes nothing goes
+through the middleware; what does (status, and whatever an outside listener takes) is handed to Fast DDS's own
+thread, which sends it on the other core while the lock-step loop goes on (measured: composed 264 -> 288 steps/s,
+median of 5 alternating rounds; the four-process graph is slower with it, its every hop waits for that thread)."""
+
+
 def main(args: list[str] | None = None) -> None:
+    os.environ.setdefault(*PUBLICATION_MODE)  # read when the nodes' middleware participant is made
     makers = [load_component(spec) for spec in COMPONENTS.values()]
     run_nodes(makers, args, until=lambda sim: bool(getattr(sim, "finished", False)), attach=attach_local_delivery)
 
