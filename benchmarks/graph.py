@@ -4,7 +4,7 @@
    the default test building with the shipped model, from 3 s after the graph is up; steps/s comes from the
    arrival times of /exploration/status. The same four nodes composed in one process (explore-launch
    --compose) run it too, and the in-process loop (evaluation.rollout, batch 1, same preset, building, seed
-   and checkpoint). The three alternate five times (once with --quick); each ratio is the median over the
+   and checkpoint). The three alternate --repeats times (7; once with --quick); each ratio is the median over the
    repeats of one run against the in-process run beside it (this VM's speed drifts by tens of percent within
    minutes, so runs minutes apart are not compared), with the CPU time the processes spent per step. One more
    graph run with the nodes on rclpy's SingleThreadedExecutor, runs with other thread settings of the node
@@ -550,6 +550,10 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--quick", action="store_true")
     parser.add_argument(
+        "--repeats", type=int, default=7,
+        help="alternating rounds of the four-process, composed and in-process loops; the ratios are their medians",
+    )  # fmt: skip
+    parser.add_argument(
         "--halt-poll-study", action="store_true",
         help="also run the graphs with the guest kernel polling idle vCPUs for 2 ms before halting them (needs root "
         "and the haltpoll cpuidle driver; the setting is restored afterwards)",
@@ -580,7 +584,9 @@ def main() -> None:
         return
     # Episodes of 1000 steps (lite's are 200): a run of a few seconds, so that the last of discovery's traffic at
     # startup (whose share of a 200-step run of 0.7 s varied from run to run) does not decide the ratio.
-    steps, seed, repeats = (50 if args.quick else 1000), 0, (1 if args.quick else 5)
+    steps, seed, repeats = (50 if args.quick else 1000), 0, (1 if args.quick else args.repeats)
+    if repeats < 1:
+        parser.error("--repeats must be at least 1")
     if args.versions:
         compare_versions(dict(v.split("=", 1) for v in args.versions), steps, seed, repeats=2)
         return

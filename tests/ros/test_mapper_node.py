@@ -96,3 +96,37 @@ def test_camera_info_is_checked_once_then_no_longer_taken(ros: Harness) -> None:
     assert ros.spin_until(lambda: mapper.camera_checked)
     assert ros.spin_until(lambda: info_pub.get_subscription_count() == 0), "camera_info still subscribed"
     assert mapper.preset.camera.width == 32
+
+
+def test_a_late_trajectory_listener_gets_the_whole_path_and_an_episode_start_clears_it(ros: Harness) -> None:
+    ros.add(MapperNode(cli_args=["--ros-args", *TINY, "-r", "__ns:=/late_path"]))
+    crops = ros.collect(OccupancyGrid, f"/late_path/policy/crop_s{PRESET.map.crop_scales[-1]}", qos.LOCKSTEP)
+    publishers = {
+        topic: ros.probe.create_publisher(msg_type, f"/late_path/{topic}", qos.LOCKSTEP)
+        for topic, msg_type in (("floor_confidence", Image), ("odom", Odometry), ("base/move_feedback", MoveFeedback))
+    }
+    for publisher in publishers.values():
+        ros.wait_for_subscribers(publisher)
+    poses = [np.array([0.4 * index, 0.1, 0.0]) for index in range(6)]
+
+    def send(index: int, episode_start: bool) -> None:
+        header = convert.header(convert.stamp_of_ns(1_000 + index), "odom")
+        feedback = MoveFeedback(header=header, step=index, episode_start=episode_start)
+        feedback.action = MoveFeedback.NO_ACTION if episode_start else int(Action.FORWARD)
+        publishers["base/move_feedback"].publish(feedback)
+        publishers["odom"].publish(convert.odometry_msg(poses[index], header))
+        publishers["floor_confidence"].publish(convert.image_msg(np.zeros((32, 32), np.float32), "32FC1", header))
+        assert ros.spin_until(lambda: len(crops) > index), f"no crops for frame {index}"
+
+    for index in range(3):  # nobody listens to the trajectory yet
+        send(index, episode_start=index == 0)
+    paths = ros.collect(Path, "/late_path/trajectory", qos.LATCHED_MAP)
+    send(3, episode_start=False)
+    assert ros.spin_until(lambda: bool(paths))
+    assert [round(p.pose.position.x, 6) for p in paths[-1].poses] == [round(p[0], 6) for p in poses[:4]]
+    assert [convert.stamp_ns(p.header.stamp) for p in paths[-1].poses] == [1_000 + i for i in range(4)]
+    assert convert.stamp_ns(paths[-1].header.stamp) == 1_003
+    send(4, episode_start=True)
+    send(5, episode_start=False)
+    assert ros.spin_until(lambda: len(paths) >= 3)
+    assert [round(p.pose.position.x, 6) for p in paths[-1].poses] == [round(p[0], 6) for p in poses[4:]]

@@ -7,6 +7,7 @@ from typing import Any
 
 import numpy as np
 import torch
+from builtin_interfaces.msg import Time
 from exploration_msgs.msg import MoveFeedback
 from nav_msgs.msg import OccupancyGrid, Odometry, Path
 from rclpy.node import Node
@@ -39,6 +40,7 @@ class MapperNode(Node):
         self.mapper = Mapper(self.preset)  # the mapping stage only: no network lives in this node
         self.maps = self.mapper.init_maps(1, self.device)
         self.trajectory = Path(header=convert.header(convert.stamp_of_ns(0), topics.ODOM_FRAME))
+        self.poses_to_add: list[tuple[Time, np.ndarray]] = []  # (stamp, x y yaw) not yet in the trajectory
         self.last_outputs: list[tuple[Publisher | MatchedPublisher, OccupancyGrid]] = []
         self.sync = ExactStampSync((topics.FLOOR_CONFIDENCE, topics.ODOM, topics.MOVE_FEEDBACK))
         self.planned: tuple[int, FramePlan] | None = None  # (stamp, plan) of the frame whose image is awaited
@@ -147,10 +149,16 @@ class MapperNode(Node):
             self.maps, _, crops = self.mapper.step_planned(self.maps, confidence, plan)
         self.publish(header, pose, crops[0].cpu(), final=bool(feedback.episode_end))
         if feedback.episode_start:
-            self.trajectory.poses = []
-        self.trajectory.poses.append(convert.pose_stamped(pose, convert.header(header.stamp, topics.ODOM_FRAME)))
-        self.trajectory.header = convert.header(header.stamp, topics.ODOM_FRAME)  # grows by a pose, not rebuilt
+            self.trajectory.poses, self.poses_to_add = [], []
+        self.poses_to_add.append((header.stamp, pose))
         if self.path_pub.get_subscription_count():  # the whole path each frame: 0.7 ms at 200 poses
+            # Grows by the poses since the last publish, not rebuilt; made into messages only for a listener.
+            self.trajectory.poses.extend(
+                convert.pose_stamped(xy_yaw, convert.header(stamp, topics.ODOM_FRAME))
+                for stamp, xy_yaw in self.poses_to_add
+            )
+            self.poses_to_add = []
+            self.trajectory.header = convert.header(header.stamp, topics.ODOM_FRAME)
             self.path_pub.publish(self.trajectory)
 
     def publish(self, header: Header, pose: np.ndarray, crops: torch.Tensor, final: bool) -> None:
