@@ -152,6 +152,7 @@ def graph_run(
     cpu_samples: list[tuple[int, float]] = []  # (statuses heard, CPU seconds of the launched processes so far)
     ticks: dict[int, int] = {}  # the latest CPU ticks of every process seen (one that exited keeps its last)
     threads: dict[str, float] = {}
+    switches: list[tuple[int, dict[str, tuple[int, int]]]] = []  # (statuses heard, context switches by thread)
     next_sample = 0.0
     unpinned = dict(node_cpus or {})
     while launcher.poll() is None:
@@ -165,6 +166,7 @@ def graph_run(
             cpu_samples.append((len(statuses), sum(ticks.values()) / os.sysconf("SC_CLK_TCK")))
             if thread_breakdown:
                 threads = _thread_cpu_s(launcher.pid) or threads
+                switches.append((len(statuses), _thread_switches(launcher.pid)))
     drain_until = time.monotonic() + 2.0
     while (not statuses or statuses[-1][0] < steps) and time.monotonic() < drain_until:
         spinner.spin_once(timeout_sec=0.05)
@@ -182,7 +184,8 @@ def graph_run(
         raise GraphRunFailed(f"{label} failed (exit {launcher.returncode}, {len(statuses)} statuses heard)")
     (first_step, first_time), (last_step, last_time) = statuses[0], statuses[-1]
     timed = last_step - first_step
-    result = {"steps": timed, "seconds": last_time - first_time, "steps_per_s": timed / (last_time - first_time)}
+    seconds = last_time - first_time
+    result: dict[str, Any] = {"steps": timed, "seconds": seconds, "steps_per_s": timed / seconds}
     # CPU time the graph's processes spent per step while stepping: the work, plus any spinning or polling.
     if len(cpu_samples) >= 2 and cpu_samples[-1][0] > cpu_samples[0][0]:
         (n0, cpu0), (n1, cpu1) = cpu_samples[0], cpu_samples[-1]
@@ -193,6 +196,8 @@ def graph_run(
         result["stage_ms"] = _stage_ms(heard, commands)
     if thread_breakdown:
         result["thread_cpu_s"] = threads
+        if len(switches) >= 2 and switches[-1][0] > switches[0][0]:
+            result["context_switches_per_step"] = _switches_per_step(switches[0], switches[-1])
     return result
 
 
@@ -248,6 +253,41 @@ def _thread_cpu_s(root: int) -> dict[str, float]:
         except OSError:
             continue
     return {key: round(value, 2) for key, value in sorted(out.items(), key=lambda kv: -kv[1]) if value > 0}
+
+
+def _thread_switches(root: int) -> dict[str, tuple[int, int]]:
+    """(voluntary, involuntary) context switches so far of the threads of ``root``'s descendants, summed by
+    "process: thread name" as in :func:`_thread_cpu_s`. Involuntary: preempted while it could have run on."""
+    out: dict[str, tuple[int, int]] = {}
+    for pid in _descendants(root):
+        try:
+            process = Path(f"/proc/{pid}/comm").read_text().strip()
+            for task in Path(f"/proc/{pid}/task").iterdir():
+                lines = (task / "status").read_text().splitlines()
+                status = dict(line.split(":\t", 1) for line in lines if ":\t" in line)
+                main = "main" if task.name == str(pid) else status["Name"].strip()
+                voluntary, involuntary = out.get(f"{process}: {main}", (0, 0))
+                out[f"{process}: {main}"] = (
+                    voluntary + int(status["voluntary_ctxt_switches"]),
+                    involuntary + int(status["nonvoluntary_ctxt_switches"]),
+                )
+        except (OSError, KeyError):
+            continue
+    return out
+
+
+def _switches_per_step(
+    first: tuple[int, dict[str, tuple[int, int]]], last: tuple[int, dict[str, tuple[int, int]]]
+) -> dict[str, dict[str, float]]:
+    """Context switches per step of each thread between two samples (threads with at least 0.05 a step)."""
+    steps = last[0] - first[0]
+    out = {}
+    for key, (voluntary, involuntary) in last[1].items():
+        before = first[1].get(key, (0, 0))
+        per_step = {"voluntary": (voluntary - before[0]) / steps, "involuntary": (involuntary - before[1]) / steps}
+        if sum(per_step.values()) >= 0.05:
+            out[key] = {name: round(value, 2) for name, value in per_step.items()}
+    return dict(sorted(out.items(), key=lambda kv: -sum(kv[1].values())))
 
 
 def _stage_ms(heard: dict[str, dict[int, float]], commands: list[float]) -> dict[str, float]:

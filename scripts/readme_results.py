@@ -296,6 +296,12 @@ def _graph_figures(data: dict[str, Any]) -> list[str]:
         lines += ["", f"What slows the four-process graph, one run each (steps/s): {variants}; SingleThreadedExecutor: "
                       f"{single:.1f}; the benchmark reading every thread's CPU time from /proc while it runs: "
                       f"{breakdown['steps_per_s']:.1f}."]  # fmt: skip
+        if switches := breakdown.get("context_switches_per_step"):
+            top = "; ".join(f"{thread} {counts['voluntary']:.1f} + {counts['involuntary']:.1f}"
+                            for thread, counts in list(switches.items())[:6])  # fmt: skip
+            total = sum(sum(counts.values()) for counts in switches.values())
+            lines += ["", f"Context switches per step in that run, waits + preemptions (a preemption: a thread that "
+                          f"could have run on was put aside), the most switching threads: {top}; {total:.0f} in all."]
     return lines
 
 
