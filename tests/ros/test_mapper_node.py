@@ -62,7 +62,8 @@ def test_maps_match_the_library_and_bad_input_is_dropped(ros: Harness) -> None:
         # Odometry and feedback before the image (the mapper plans the frame ahead), and the image first.
         for publisher, msg in inputs if index % 2 == 0 else inputs[::-1]:
             publisher.publish(msg)
-        assert ros.spin_until(lambda n=index: len(last_crop) > n and len(maps) > n), f"no output for frame {index}"
+        # /aem comes last (crops, /map, /aem): all three in before checking.
+        assert ros.spin_until(lambda n=index: min(len(last_crop), len(maps), len(aems)) > n), f"no output for {index}"
         move = MoveReport(torch.tensor([action]), torch.tensor([collided]), torch.tensor([start]))
         with torch.no_grad():
             expected, _, policy_input = agent.map_step(
