@@ -33,7 +33,7 @@ import subprocess
 import sys
 import tempfile
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -236,43 +236,46 @@ def _descendants(root: int) -> dict[int, int]:
     return mine
 
 
-def _thread_cpu_s(root: int) -> dict[str, float]:
-    """CPU seconds of the threads of ``root``'s descendants, summed by "process: thread name" (a node's main
-    thread carries the node's name; Fast DDS names its threads dds.*; OpenMP workers would be extra threads
-    named like the process)."""
-    out: dict[str, float] = {}
-    tick = os.sysconf("SC_CLK_TCK")
+def _threads(root: int) -> Iterator[tuple[str, Path]]:
+    """("process: thread name", /proc task directory) of every thread of ``root``'s descendants (a node's main
+    thread is "main"; Fast DDS names its threads dds.*; OpenMP workers would be extra threads named like the
+    process). Processes that exit meanwhile are skipped."""
     for pid in _descendants(root):
         try:
             process = Path(f"/proc/{pid}/comm").read_text().strip()
-            for task in Path(f"/proc/{pid}/task").iterdir():
-                fields = (task / "stat").read_text().rsplit(")", 1)[1].split()
-                main = "main" if task.name == str(pid) else (task / "comm").read_text().strip()
-                key = f"{process}: {main}"
-                out[key] = out.get(key, 0.0) + (int(fields[11]) + int(fields[12])) / tick
+            tasks = list(Path(f"/proc/{pid}/task").iterdir())
         except OSError:
             continue
+        for task in tasks:
+            with contextlib.suppress(OSError):
+                name = "main" if task.name == str(pid) else (task / "comm").read_text().strip()
+                yield f"{process}: {name}", task
+
+
+def _thread_cpu_s(root: int) -> dict[str, float]:
+    """CPU seconds of the threads of ``root``'s descendants, summed by "process: thread name"."""
+    out: dict[str, float] = {}
+    tick = os.sysconf("SC_CLK_TCK")
+    for key, task in _threads(root):
+        with contextlib.suppress(OSError):
+            fields = (task / "stat").read_text().rsplit(")", 1)[1].split()
+            out[key] = out.get(key, 0.0) + (int(fields[11]) + int(fields[12])) / tick
     return {key: round(value, 2) for key, value in sorted(out.items(), key=lambda kv: -kv[1]) if value > 0}
 
 
 def _thread_switches(root: int) -> dict[str, tuple[int, int]]:
     """(voluntary, involuntary) context switches so far of the threads of ``root``'s descendants, summed by
-    "process: thread name" as in :func:`_thread_cpu_s`. Involuntary: preempted while it could have run on."""
+    "process: thread name". Involuntary: preempted while it could have run on."""
     out: dict[str, tuple[int, int]] = {}
-    for pid in _descendants(root):
-        try:
-            process = Path(f"/proc/{pid}/comm").read_text().strip()
-            for task in Path(f"/proc/{pid}/task").iterdir():
-                lines = (task / "status").read_text().splitlines()
-                status = dict(line.split(":\t", 1) for line in lines if ":\t" in line)
-                main = "main" if task.name == str(pid) else status["Name"].strip()
-                voluntary, involuntary = out.get(f"{process}: {main}", (0, 0))
-                out[f"{process}: {main}"] = (
-                    voluntary + int(status["voluntary_ctxt_switches"]),
-                    involuntary + int(status["nonvoluntary_ctxt_switches"]),
-                )
-        except (OSError, KeyError):
-            continue
+    for key, task in _threads(root):
+        with contextlib.suppress(OSError, KeyError):
+            lines = (task / "status").read_text().splitlines()
+            status = dict(line.split(":\t", 1) for line in lines if ":\t" in line)
+            voluntary, involuntary = out.get(key, (0, 0))
+            out[key] = (
+                voluntary + int(status["voluntary_ctxt_switches"]),
+                involuntary + int(status["nonvoluntary_ctxt_switches"]),
+            )
     return out
 
 

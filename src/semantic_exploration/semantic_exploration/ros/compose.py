@@ -39,8 +39,9 @@ def load_component(spec: str) -> Callable[[], Node]:
 PUBLICATION_MODE = ("RMW_FASTRTPS_PUBLICATION_MODE", "ASYNCHRONOUS")
 """Fast DDS's sending mode for this process unless the environment sets one. Between the four nodes nothing goes
 through the middleware; what does (status, and whatever an outside listener takes) is handed to Fast DDS's own
-thread, which sends it on the other core while the lock-step loop goes on (measured: composed 264 -> 288 steps/s,
-median of 5 alternating rounds; the four-process graph is slower with it, its every hop waits for that thread)."""
+thread, which sends it on the other core while the lock-step loop goes on (measured against synchronous sends, 5
+alternating rounds: 259 -> 295 steps/s, 0.83 -> 0.90 of in-process; the four-process graph is slower with it, its
+every hop waits for that thread)."""
 
 
 def main(args: list[str] | None = None) -> None:
