@@ -196,10 +196,12 @@ def test_a_malformed_ros_message_is_forwarded_as_it_is(ros: Harness, bridge: Fox
     client = FoxgloveClient(ros, bridge.port)
     assert client.until(lambda: "/map" in client.channels)
     client.subscribe(1, "/map")
-    ros.spin_until(lambda: map_pub.get_subscription_count() == 1)
+    assert ros.spin_until(lambda: map_pub.get_subscription_count() == 1)
     bad = a_map(100)
     bad.info.width = 1000
+    # One at a time: a keep-last-1 writer may replace a message its reader has not taken yet.
     map_pub.publish(bad)
+    assert client.until(lambda: len(client.messages.get(1, [])) == 1)
     map_pub.publish(a_map(0))
     assert client.until(lambda: len(client.messages.get(1, [])) == 2)
     assert_forwarded(client.messages[1][0], bad)
