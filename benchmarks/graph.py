@@ -6,7 +6,9 @@
    --compose) run it too, and the in-process loop (evaluation.rollout, batch 1, same preset, building, seed
    and checkpoint). The three alternate --repeats times (7; once with --quick); each ratio is the median over the
    repeats of one run against the in-process run beside it (this VM's speed drifts by tens of percent within
-   minutes, so runs minutes apart are not compared), with the CPU time the processes spent per step. One more
+   minutes, so runs minutes apart are not compared), with the CPU time the processes spent per step; with
+   --idle-gate, a repeat counts only where the in-process loop just before it and in it ran at the host's idle
+   speed (others are recorded as rejected: a busy host slows the four processes far more than one). One more
    graph run with the nodes on rclpy's SingleThreadedExecutor, runs with other thread settings of the node
    processes (threads:=2, OMP_WAIT_POLICY=PASSIVE, all on one CPU), a breakdown of the processes' CPU time by
    thread, and one with an observer on the stage topics, whose arrival times split the step into sim,
@@ -18,7 +20,7 @@
    16 kB -> crops 8.4 kB -> command) and do nothing else. Its round trip is the least any four-process
    lock-step graph adds to the in-process step on this machine, so it bounds the reachable ratio.
 Writes benchmarks/results/graph.json.
-Usage: python benchmarks/graph.py [--quick] [--halt-poll-study] [--conditions TEXT]
+Usage: python benchmarks/graph.py [--quick] [--idle-gate CPU_MS] [--halt-poll-study] [--conditions TEXT]
 """
 
 from __future__ import annotations
@@ -576,6 +578,42 @@ def halt_poll_study(steps: int, seed: int, repeats: int) -> dict[str, Any]:
     }
 
 
+def alternating_repeats(
+    steps: int, seed: int, repeats: int, idle_gate_ms: float | None, wait_s: float
+) -> tuple[list[dict[str, Any]], list[dict[str, Any]], list[dict[str, Any]], dict[str, Any] | None]:
+    """The four-process, composed and in-process runs, alternating: this VM's speed drifts by tens of percent
+    within minutes, so each ratio pairs runs seconds apart. With an idle gate (CPU-ms per in-process step), a
+    repeat counts only when an in-process probe just before it and its own in-process run both stay under it: on a
+    host whose other tenants take the CPU for minutes at a time (no steal time is reported, so a busy host
+    shows as more CPU-ms per step), the four-process graph suffers far more than one process, and such a
+    repeat measures the host. Rejected repeats are kept in the record; after wait_s without enough, it stops."""
+    graphs: list[dict[str, Any]] = []
+    composed_runs: list[dict[str, Any]] = []
+    in_processes: list[dict[str, Any]] = []
+    rejected: list[dict[str, Any]] = []
+    deadline = time.monotonic() + wait_s
+    while len(graphs) < repeats:
+        probe = None
+        if idle_gate_ms is not None:
+            if time.monotonic() > deadline:
+                sys.exit(f"graph.py: only {len(graphs)} of {repeats} repeats found the host idle in {wait_s:.0f} s")
+            probe = in_process_steps_per_s(steps, seed)["cpu_ms_per_step"]  # like with like: the same episode
+            if probe > idle_gate_ms:
+                rejected.append({"probe_cpu_ms_per_step": probe})
+                time.sleep(10.0)
+                continue
+        runs = graph_steps_per_s(steps, seed), graph_steps_per_s(steps, seed, compose=True)
+        in_process = in_process_steps_per_s(steps, seed)
+        if idle_gate_ms is not None and in_process["cpu_ms_per_step"] > idle_gate_ms:
+            rejected.append({"probe_cpu_ms_per_step": probe, "in_process": in_process, "runs": list(runs)})
+            continue
+        graphs.append(runs[0])
+        composed_runs.append(runs[1])
+        in_processes.append(in_process)
+    gate = None if idle_gate_ms is None else {"cpu_ms_per_step_max": idle_gate_ms, "rejected": rejected}
+    return graphs, composed_runs, in_processes, gate
+
+
 def _median_run(runs: list[dict[str, float]]) -> dict[str, float]:
     return sorted(runs, key=lambda run: run["steps_per_s"])[len(runs) // 2]
 
@@ -600,6 +638,15 @@ def main() -> None:
         "--halt-poll-study", action="store_true",
         help="also run the graphs with the guest kernel polling idle vCPUs for 2 ms before halting them (needs root "
         "and the haltpoll cpuidle driver; the setting is restored afterwards)",
+    )
+    parser.add_argument(
+        "--idle-gate", type=float, default=None, metavar="CPU_MS",
+        help="count a repeat only when the in-process loop, probed just before it and run in it, spends at most "
+        "this many CPU-ms per step (e.g. 1.1 x its figure on an idle host); the others are recorded as rejected",
+    )
+    parser.add_argument(
+        "--gate-wait-s", type=float, default=3600.0,
+        help="with --idle-gate: give up after this long without enough idle repeats",
     )
     parser.add_argument(
         "--conditions", default="not recorded",
@@ -633,12 +680,9 @@ def main() -> None:
     if args.versions:
         compare_versions(dict(v.split("=", 1) for v in args.versions), steps, seed, repeats=2)
         return
-    # This VM's speed drifts by tens of percent within minutes: alternate the loops and compare medians.
-    graphs, composed_runs, in_processes = [], [], []
-    for _ in range(repeats):
-        graphs.append(graph_steps_per_s(steps, seed))
-        composed_runs.append(graph_steps_per_s(steps, seed, compose=True))
-        in_processes.append(in_process_steps_per_s(steps, seed))
+    graphs, composed_runs, in_processes, gate = alternating_repeats(
+        steps, seed, repeats, args.idle_gate, args.gate_wait_s
+    )
     graph, composed, in_process = _median_run(graphs), _median_run(composed_runs), _median_run(in_processes)
     ratio_each, composed_ratio_each = (
         [run["steps_per_s"] / beside["steps_per_s"] for run, beside in zip(runs, in_processes, strict=True)]
@@ -672,6 +716,7 @@ def main() -> None:
         "preset": "lite",
         "checkpoint": "shipped (models/lite.pt), in the graph and in-process alike",
         "repeats": repeats,
+        **({"idle_gate": gate} if gate else {}),
         "graph": graph,
         "composed": composed,
         "in_process": in_process,
