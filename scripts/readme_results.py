@@ -266,6 +266,13 @@ def _graph_figures(data: dict[str, Any]) -> list[str]:
     ratio_header = "ratio to in-process, median of repeats (range)" if paired else "ratio to in-process"
     header = ["loop", "steps/s, median (runs)", ratio_header, "goal", "CPU-ms per step"]
     lines = [f"Conditions: {data['conditions']}.", "", *_table(header, rows)]
+    if gate := data.get("idle_gate"):
+        rejected = gate["rejected"]
+        probes = sorted(r["probe_cpu_ms_per_step"] for r in rejected if r["probe_cpu_ms_per_step"] is not None)
+        busiest = f" (in-process probes up to {probes[-1]:.1f} CPU-ms per step)" if probes else ""
+        lines += ["", f"Idle gate: a repeat counts only where the in-process loop just before it and in it spent at "
+                      f"most {gate['cpu_ms_per_step_max']} CPU-ms per step; set aside on the busy host, and kept in "
+                      f"the JSON: {len(rejected)} probes or repeats{busiest}."]  # fmt: skip
     if hop := data.get("hop_257x257_rgb8"):
         lines += ["", f"One 257×257 rgb8 image between two processes: {hop['median_ms']:.2f} ms median, "
                       f"p99 {hop['p99_ms']:.1f} ms ({hop['messages']} messages)."]  # fmt: skip

@@ -60,8 +60,15 @@ def _set(data: dict[str, Any], keys: tuple[Any, ...], value: Any) -> None:
         ("train", ("runs", 0, "steps_per_s"), 123.4, "| 1 × 1 | 123 |"),
         ("graph", ("machine", "cpu"), "Some Other CPU", "Machine: Some Other CPU, 2 cores"),
         ("render", ("results", 1, "fps_median"), 4321.0, "| 128×128 | 64 | 2 | 4321 |"),
+        (
+            "graph",
+            ("idle_gate",),
+            {"cpu_ms_per_step_max": 9.25, "rejected": [{"probe_cpu_ms_per_step": 12.5}]},
+            "most 9.25 CPU-ms per step; set aside on the busy host, and kept in the JSON: 1 probes or repeats "
+            "(in-process probes up to 12.5 CPU-ms per step).",
+        ),
     ],
-    ids=["bag-ratio", "train-steps", "graph-machine", "render-fps"],
+    ids=["bag-ratio", "train-steps", "graph-machine", "render-fps", "graph-idle-gate"],
 )
 def test_a_changed_figure_is_in_the_regenerated_benchmarks_readme(tmp_path, name, keys, value, shown):
     results = tmp_path / "results"
