@@ -549,6 +549,12 @@ def _read_halt_poll_ns() -> int | None:
         return None
 
 
+def one_round(steps: int, seed: int) -> tuple[dict[str, Any], dict[str, Any], dict[str, Any]]:
+    """A four-process, a composed and an in-process run, back to back: the runs each paired ratio compares."""
+    graph, composed = graph_steps_per_s(steps, seed), graph_steps_per_s(steps, seed, compose=True)
+    return graph, composed, in_process_steps_per_s(steps, seed)
+
+
 def halt_poll_study(steps: int, seed: int, repeats: int) -> dict[str, Any]:
     """The four-process and composed graphs and the in-process loop, as set and with idle vCPUs polling for 2 ms
     before they halt, alternating; whether the graphs' shortfall is the guest halting its vCPUs between stages."""
@@ -561,9 +567,8 @@ def halt_poll_study(steps: int, seed: int, repeats: int) -> dict[str, Any]:
             for label, poll_ns in ((f"guest_halt_poll_ns {before}", before), ("guest_halt_poll_ns 2000000", 2_000_000)):
                 HALT_POLL_NS.write_text(str(poll_ns))
                 loops = runs.setdefault(label, {"graph": [], "composed": [], "in_process": []})
-                loops["graph"].append(graph_steps_per_s(steps, seed)["steps_per_s"])
-                loops["composed"].append(graph_steps_per_s(steps, seed, compose=True)["steps_per_s"])
-                loops["in_process"].append(in_process_steps_per_s(steps, seed)["steps_per_s"])
+                for key, run in zip(loops, one_round(steps, seed), strict=True):
+                    loops[key].append(run["steps_per_s"])
     finally:
         HALT_POLL_NS.write_text(str(before))
     return {
@@ -602,13 +607,12 @@ def alternating_repeats(
                 rejected.append({"probe_cpu_ms_per_step": probe})
                 time.sleep(10.0)
                 continue
-        runs = graph_steps_per_s(steps, seed), graph_steps_per_s(steps, seed, compose=True)
-        in_process = in_process_steps_per_s(steps, seed)
+        graph, composed, in_process = one_round(steps, seed)
         if idle_gate_ms is not None and in_process["cpu_ms_per_step"] > idle_gate_ms:
-            rejected.append({"probe_cpu_ms_per_step": probe, "in_process": in_process, "runs": list(runs)})
+            rejected.append({"probe_cpu_ms_per_step": probe, "in_process": in_process, "runs": [graph, composed]})
             continue
-        graphs.append(runs[0])
-        composed_runs.append(runs[1])
+        graphs.append(graph)
+        composed_runs.append(composed)
         in_processes.append(in_process)
     gate = None if idle_gate_ms is None else {"cpu_ms_per_step_max": idle_gate_ms, "rejected": rejected}
     return graphs, composed_runs, in_processes, gate

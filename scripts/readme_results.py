@@ -268,8 +268,8 @@ def _graph_figures(data: dict[str, Any]) -> list[str]:
     lines = [f"Conditions: {data['conditions']}.", "", *_table(header, rows)]
     if gate := data.get("idle_gate"):
         rejected = gate["rejected"]
-        probes = sorted(r["probe_cpu_ms_per_step"] for r in rejected if r["probe_cpu_ms_per_step"] is not None)
-        busiest = f" (in-process probes up to {probes[-1]:.1f} CPU-ms per step)" if probes else ""
+        top = max((r["probe_cpu_ms_per_step"] for r in rejected), default=None)
+        busiest = "" if top is None else f" (in-process probes up to {top:.1f} CPU-ms per step)"
         lines += ["", f"Idle gate: a repeat counts only where the in-process loop just before it and in it spent at "
                       f"most {gate['cpu_ms_per_step_max']} CPU-ms per step; set aside on the busy host, and kept in "
                       f"the JSON: {len(rejected)} probes or repeats{busiest}."]  # fmt: skip
