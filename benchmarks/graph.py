@@ -126,9 +126,11 @@ def graph_run(
     # A deep history: an observer that falls behind must not lose (keep-last) the messages it times.
     deep = qos.deeper(qos.LOCKSTEP, 10 * steps)
     statuses: list[tuple[int, float]] = []  # (step, arrival)
-    node.create_subscription(
-        ExplorationStatus, "/exploration/status", lambda m: statuses.append((m.step, time.perf_counter())), deep
-    )
+
+    def on_status(msg: ExplorationStatus) -> None:
+        statuses.append((msg.step, time.perf_counter()))
+
+    node.create_subscription(ExplorationStatus, "/exploration/status", on_status, deep)
     # Arrivals by frame stamp (the lock-step frame's stamp is shared by image, confidence and crops); /cmd_vel
     # has no header, so its arrivals are kept in order.
     heard: dict[str, dict[int, float]] = {topic: {} for topic in STAGE_TOPICS[1:]}
@@ -136,12 +138,11 @@ def graph_run(
     if observe_stages:
         node.create_subscription(Twist, STAGE_TOPICS[0], lambda _: commands.append(time.perf_counter()), deep)
         for topic in STAGE_TOPICS[1:]:
-            node.create_subscription(
-                OccupancyGrid if "crop" in topic else Image,
-                topic,
-                lambda m, t=topic: heard[t].setdefault(convert.stamp_ns(m.header.stamp), time.perf_counter()),
-                deep,
-            )
+
+            def on_stage(msg: Image | OccupancyGrid, arrivals: dict[int, float] = heard[topic]) -> None:
+                arrivals.setdefault(convert.stamp_ns(msg.header.stamp), time.perf_counter())
+
+            node.create_subscription(OccupancyGrid if "crop" in topic else Image, topic, on_stage, deep)
     launcher = subprocess.Popen(
         [str(Path(sys.executable).parent / "explore-launch"), "--episodes", "1", "--timeout", "900",
          "-p", f"seed:={seed}", "-p", f"train.episode_steps:={steps}", "-p", f"startup_delay_s:={STARTUP_DELAY_S}",
@@ -416,12 +417,11 @@ def hop_latency_ms(count: int) -> dict[str, float]:
     rclpy.init()
     node = rclpy.create_node("hop_subscriber")
     latencies: list[float] = []
-    node.create_subscription(
-        Image,
-        HOP_TOPIC,
-        lambda m: latencies.append((time.time_ns() - convert.stamp_ns(m.header.stamp)) / 1e6),
-        qos.LOCKSTEP,
-    )
+
+    def on_image(msg: Image) -> None:
+        latencies.append((time.time_ns() - convert.stamp_ns(msg.header.stamp)) / 1e6)
+
+    node.create_subscription(Image, HOP_TOPIC, on_image, qos.LOCKSTEP)
     executor = make_executor()  # as the nodes spin
     executor.add_node(node)
     peer = subprocess.Popen([sys.executable, __file__, "--hop-peer", str(count)])
@@ -476,8 +476,11 @@ def empty_ring(count: int) -> dict[str, float]:
     node = rclpy.create_node("ring_head")
     publisher = node.create_publisher(Image, _ring_topic(0), qos.LOCKSTEP)
     answered: list[int] = []
-    node.create_subscription(Image, _ring_topic(3), lambda m: answered.append(convert.stamp_ns(m.header.stamp)),
-                             qos.LOCKSTEP)  # fmt: skip
+
+    def on_answer(msg: Image) -> None:
+        answered.append(convert.stamp_ns(msg.header.stamp))
+
+    node.create_subscription(Image, _ring_topic(3), on_answer, qos.LOCKSTEP)
     executor = make_executor()
     executor.add_node(node)
     relays = [subprocess.Popen([sys.executable, __file__, "--ring-peer", str(hop)]) for hop in (0, 1, 2)]
