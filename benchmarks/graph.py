@@ -8,7 +8,10 @@
    repeats of one run against the in-process run beside it (this VM's speed drifts by tens of percent within
    minutes, so runs minutes apart are not compared), with the CPU time the processes spent per step; with
    --idle-gate, a repeat counts only where the in-process loop just before it and in it ran at the host's idle
-   speed (others are recorded as rejected: a busy host slows the four processes far more than one). One more
+   speed (others are recorded as rejected: a busy host slows the four processes far more than one). With
+   --interleave, each graph is launched once for episodes until stopped and timed in 2 s windows, its processes
+   stopped (SIGSTOP) in between, each window against the in-process episodes before and after it: a round takes
+   seconds where a repeat takes a launch, for a host that is idle only in short spells. One more
    graph run with the nodes on rclpy's SingleThreadedExecutor, runs with other thread settings of the node
    processes (threads:=2, OMP_WAIT_POLICY=PASSIVE, all on one CPU), a breakdown of the processes' CPU time by
    thread, and one with an observer on the stage topics, whose arrival times split the step into sim,
@@ -20,7 +23,8 @@
    16 kB -> crops 8.4 kB -> command) and do nothing else. Its round trip is the least any four-process
    lock-step graph adds to the in-process step on this machine, so it bounds the reachable ratio.
 Writes benchmarks/results/graph.json.
-Usage: python benchmarks/graph.py [--quick] [--idle-gate CPU_MS] [--halt-poll-study] [--conditions TEXT]
+Usage: python benchmarks/graph.py [--quick] [--interleave] [--idle-gate CPU_MS] [--halt-poll-study]
+       [--conditions TEXT]
 """
 
 from __future__ import annotations
@@ -621,6 +625,141 @@ def alternating_repeats(
     return graphs, composed_runs, in_processes, gate
 
 
+WINDOW_S = 2.0
+"""How long each graph of an --interleave round is timed (about 400 lite steps on an idle 2-core VM)."""
+
+WINDOW_WARMUP_S = 0.3
+"""Untimed start of each window: the processes were stopped, and statuses sent just before that arrive now."""
+
+
+class PausableGraph:
+    """A graph launched once for episodes until stopped, in a ROS domain of its own, whose processes are stopped
+    (SIGSTOP) between the windows in which its steps are timed: a window costs seconds, not a launch."""
+
+    def __init__(self, steps: int, seed: int, compose: bool, domain_id: int) -> None:
+        import rclpy
+        from exploration_msgs.msg import ExplorationStatus
+        from rclpy.experimental import EventsExecutor
+
+        from semantic_exploration.ros import qos
+
+        self.label = "composed" if compose else "four processes"
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context, domain_id=domain_id)
+        self.node = rclpy.create_node(f"graph_benchmark_{'composed' if compose else 'four'}", context=self.context)
+        self.executor = EventsExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self.arrivals: list[float] = []
+        self.node.create_subscription(
+            ExplorationStatus, "/exploration/status", lambda _: self.arrivals.append(time.perf_counter()),
+            qos.deeper(qos.LOCKSTEP, 10_000),
+        )  # fmt: skip
+        self.launcher = subprocess.Popen(
+            [str(Path(sys.executable).parent / "explore-launch"), "--episodes", "0", "-p", f"seed:={seed}",
+             "-p", f"train.episode_steps:={steps}", "-p", f"startup_delay_s:={STARTUP_DELAY_S}",
+             *(["--compose"] if compose else [])],
+            stdout=subprocess.DEVNULL,
+            env={**os.environ, "ROS_DOMAIN_ID": str(domain_id)},
+        )  # fmt: skip
+        self.pids: list[int] = []
+
+    def start(self, timeout_s: float = 120.0) -> None:
+        """Wait until its statuses come (discovery done, the episode running), let it step a while longer (the
+        first steps of a process are slower), then stop it."""
+        deadline = time.monotonic() + timeout_s
+        while len(self.arrivals) < 50:
+            if self.launcher.poll() is not None or time.monotonic() > deadline:
+                raise GraphRunFailed(f"{self.label}: no steps heard (launcher exit {self.launcher.poll()})")
+            self.executor.spin_once(timeout_sec=0.05)
+        self._spin_for(2.0)
+        self.pids = list(_descendants(self.launcher.pid))
+        self._signal(signal.SIGSTOP)
+
+    def window(self) -> dict[str, Any]:
+        """Let it run for WINDOW_WARMUP_S + WINDOW_S; steps/s and CPU-ms per step over the timed part."""
+        self._signal(signal.SIGCONT)
+        self._spin_for(WINDOW_WARMUP_S)
+        self.arrivals.clear()
+        ticks = sum(_descendants(self.launcher.pid).values())
+        self._spin_for(WINDOW_S)
+        ticks = sum(_descendants(self.launcher.pid).values()) - ticks
+        self._signal(signal.SIGSTOP)
+        if self.launcher.poll() is not None or len(self.arrivals) < 10:
+            raise GraphRunFailed(f"{self.label}: {len(self.arrivals)} steps in a window (exit {self.launcher.poll()})")
+        steps, seconds = len(self.arrivals) - 1, self.arrivals[-1] - self.arrivals[0]
+        cpu_ms = 1e3 * ticks / os.sysconf("SC_CLK_TCK") / len(self.arrivals)
+        return {"steps": steps, "seconds": seconds, "steps_per_s": steps / seconds, "cpu_ms_per_step": cpu_ms}
+
+    def close(self) -> None:
+        self._signal(signal.SIGCONT)
+        if self.launcher.poll() is None:
+            self.launcher.send_signal(signal.SIGINT)  # the launcher stops its nodes as on Ctrl-C
+            try:
+                self.launcher.wait(30)
+            except subprocess.TimeoutExpired:
+                self.launcher.kill()
+        self.executor.shutdown()
+        self.node.destroy_node()
+        self.context.try_shutdown()
+
+    def _spin_for(self, seconds: float) -> None:
+        end = time.perf_counter() + seconds
+        while time.perf_counter() < end:
+            self.executor.spin_once(timeout_sec=min(0.05, max(end - time.perf_counter(), 0.0)))
+
+    def _signal(self, signum: int) -> None:
+        for pid in self.pids:
+            with contextlib.suppress(ProcessLookupError):
+                os.kill(pid, signum)
+
+
+def interleaved_rounds(
+    steps: int, seed: int, rounds: int, idle_gate_ms: float | None, wait_s: float
+) -> tuple[list[dict[str, Any]], list[dict[str, Any]], list[dict[str, Any]], dict[str, Any] | None]:
+    """Both graphs launched once and kept stopped between windows; each round times the four-process graph and
+    the composed graph for WINDOW_S each, then runs the in-process episode; each window is paired with the mean
+    of the in-process runs before and after it, seconds apart. With an idle gate a round counts only when both
+    of those in-process runs stay under it (CPU-ms per step). The same question as :func:`alternating_repeats`,
+    for a host whose idle spells last a minute or two: a round takes ~8 s on it where a repeat takes ~40."""
+    base_domain = 102 + os.getpid() % 100
+    four = PausableGraph(steps, seed, compose=False, domain_id=base_domain)
+    composed = PausableGraph(steps, seed, compose=True, domain_id=base_domain + 1)
+    graphs: list[dict[str, Any]] = []
+    composed_runs: list[dict[str, Any]] = []
+    in_processes: list[dict[str, Any]] = []
+    rejected: list[dict[str, Any]] = []
+    try:
+        four.start()
+        composed.start()
+        before = in_process_steps_per_s(steps, seed)
+        deadline = time.monotonic() + wait_s
+        while len(graphs) < rounds:
+            if time.monotonic() > deadline:
+                sys.exit(f"graph.py: only {len(graphs)} of {rounds} rounds found the host idle in {wait_s:.0f} s")
+            four_window, composed_window = four.window(), composed.window()
+            after = in_process_steps_per_s(steps, seed)
+            pair = [before, after]
+            before = after
+            beside = {
+                key: float(np.mean([run[key] for run in pair])) for key in ("steps_per_s", "cpu_ms_per_step")
+            }
+            print(f"round: four processes {four_window['steps_per_s']:.1f}, composed "
+                  f"{composed_window['steps_per_s']:.1f}, in-process {beside['steps_per_s']:.1f} steps/s", flush=True)
+            worst = max(run["cpu_ms_per_step"] for run in pair)
+            if idle_gate_ms is not None and worst > idle_gate_ms:
+                windows = [four_window, composed_window]
+                rejected.append({"probe_cpu_ms_per_step": worst, "in_process": pair, "runs": windows})
+                continue
+            graphs.append(four_window)
+            composed_runs.append(composed_window)
+            in_processes.append({"steps": steps, **beside, "runs": pair})
+    finally:
+        four.close()
+        composed.close()
+    gate = None if idle_gate_ms is None else {"cpu_ms_per_step_max": idle_gate_ms, "rejected": rejected}
+    return graphs, composed_runs, in_processes, gate
+
+
 def _median_run(runs: list[dict[str, float]]) -> dict[str, float]:
     return sorted(runs, key=lambda run: run["steps_per_s"])[len(runs) // 2]
 
@@ -656,6 +795,11 @@ def main() -> None:
         help="with --idle-gate: give up after this long without enough idle repeats",
     )
     parser.add_argument(
+        "--interleave", action="store_true",
+        help="launch each graph once and time it in windows of a few seconds (its processes stopped in between), "
+        "interleaved with in-process episodes; --repeats then counts rounds (for a host idle only in short spells)",
+    )
+    parser.add_argument(
         "--conditions", default="not recorded",
         help="what else ran on the machine meanwhile (stored in the JSON as it is)",
     )
@@ -687,9 +831,8 @@ def main() -> None:
     if args.versions:
         compare_versions(dict(v.split("=", 1) for v in args.versions), steps, seed, repeats=2)
         return
-    graphs, composed_runs, in_processes, gate = alternating_repeats(
-        steps, seed, repeats, args.idle_gate, args.gate_wait_s
-    )
+    timing = interleaved_rounds if args.interleave else alternating_repeats
+    graphs, composed_runs, in_processes, gate = timing(steps, seed, repeats, args.idle_gate, args.gate_wait_s)
     graph, composed, in_process = _median_run(graphs), _median_run(composed_runs), _median_run(in_processes)
     ratio_each, composed_ratio_each = (
         [run["steps_per_s"] / beside["steps_per_s"] for run, beside in zip(runs, in_processes, strict=True)]
@@ -723,6 +866,13 @@ def main() -> None:
         "preset": "lite",
         "checkpoint": "shipped (models/lite.pt), in the graph and in-process alike",
         "repeats": repeats,
+        "timing": (
+            f"interleaved: each graph launched once, timed in {WINDOW_S:.0f} s windows (processes stopped between "
+            "them), each window against the mean of the in-process episodes before and after it"
+            if args.interleave
+            else "alternating: a launch of each graph per repeat, each against the in-process episode after it "
+            "(with --idle-gate also probed before it)"
+        ),
         **({"idle_gate": gate} if gate else {}),
         "graph": graph,
         "composed": composed,

@@ -265,12 +265,13 @@ def _graph_figures(data: dict[str, Any]) -> list[str]:
     paired = "ratio_each" in data  # older JSON: the ratio of the medians
     ratio_header = "ratio to in-process, median of repeats (range)" if paired else "ratio to in-process"
     header = ["loop", "steps/s, median (runs)", ratio_header, "goal", "CPU-ms per step"]
-    lines = [f"Conditions: {data['conditions']}.", "", *_table(header, rows)]
+    timing = f" Timing: {data['timing']}." if "timing" in data else ""
+    lines = [f"Conditions: {data['conditions']}.{timing}", "", *_table(header, rows)]
     if gate := data.get("idle_gate"):
         rejected = gate["rejected"]
         top = max((r["probe_cpu_ms_per_step"] for r in rejected), default=None)
         busiest = "" if top is None else f" (in-process probes up to {top:.1f} CPU-ms per step)"
-        lines += ["", f"Idle gate: a repeat counts only where the in-process loop just before it and in it spent at "
+        lines += ["", f"Idle gate: a repeat counts only where the in-process runs beside it (see Timing) spent at "
                       f"most {gate['cpu_ms_per_step_max']} CPU-ms per step; set aside on the busy host, and kept in "
                       f"the JSON: {len(rejected)} probes or repeats{busiest}."]  # fmt: skip
     if hop := data.get("hop_257x257_rgb8"):

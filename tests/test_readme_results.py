@@ -67,8 +67,9 @@ def _set(data: dict[str, Any], keys: tuple[Any, ...], value: Any) -> None:
             "most 9.25 CPU-ms per step; set aside on the busy host, and kept in the JSON: 1 probes or repeats "
             "(in-process probes up to 12.5 CPU-ms per step).",
         ),
+        ("graph", ("timing",), "windows of 9 s", ". Timing: windows of 9 s."),
     ],
-    ids=["bag-ratio", "train-steps", "graph-machine", "render-fps", "graph-idle-gate"],
+    ids=["bag-ratio", "train-steps", "graph-machine", "render-fps", "graph-idle-gate", "graph-timing"],
 )
 def test_a_changed_figure_is_in_the_regenerated_benchmarks_readme(tmp_path, name, keys, value, shown):
     results = tmp_path / "results"
