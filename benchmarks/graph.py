@@ -660,6 +660,9 @@ class PausableGraph:
              *(["--compose"] if compose else [])],
             stdout=subprocess.DEVNULL,
             env={**os.environ, "ROS_DOMAIN_ID": str(domain_id)},
+            # A group of its own under this process: were it in this process's group, the kernel would hang up
+            # (SIGHUP) the stopped nodes and their launcher once this group is orphaned (its shell exits).
+            process_group=0,
         )  # fmt: skip
         self.pids: list[int] = []
 
@@ -728,6 +731,8 @@ def interleaved_rounds(
     composed_runs: list[dict[str, Any]] = []
     in_processes: list[dict[str, Any]] = []
     rejected: list[dict[str, Any]] = []
+    # Stopped graphs must not outlive this process: a kill runs the finally below, as Ctrl-C does.
+    signal.signal(signal.SIGTERM, lambda *_: sys.exit("graph.py: terminated"))
     try:
         four.start()
         composed.start()
