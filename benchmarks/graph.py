@@ -9,8 +9,8 @@
    minutes, so runs minutes apart are not compared), with the CPU time the processes spent per step; with
    --idle-gate, a repeat counts only where the in-process loop just before it and in it ran at the host's idle
    speed (others are recorded as rejected: a busy host slows the four processes far more than one). With
-   --interleave, each graph is launched once for episodes until stopped and timed in 2 s windows, its processes
-   stopped (SIGSTOP) in between, each window against the in-process episodes before and after it: a round takes
+   --interleave, each graph is launched once for episodes until stopped and timed in 2 s windows, paused in
+   between (sim_node's ~/pause), each window against the in-process episodes before and after it: a round takes
    seconds where a repeat takes a launch, for a host that is idle only in short spells. One more
    graph run with the nodes on rclpy's SingleThreadedExecutor, runs with other thread settings of the node
    processes (threads:=2, OMP_WAIT_POLICY=PASSIVE, all on one CPU), a breakdown of the processes' CPU time by
@@ -629,17 +629,19 @@ WINDOW_S = 2.0
 """How long each graph of an --interleave round is timed (about 400 lite steps on an idle 2-core VM)."""
 
 WINDOW_WARMUP_S = 0.3
-"""Untimed start of each window: the processes were stopped, and statuses sent just before that arrive now."""
+"""Untimed start of each window: the graph was paused, and its processes' caches are cold."""
 
 
 class PausableGraph:
-    """A graph launched once for episodes until stopped, in a ROS domain of its own, whose processes are stopped
-    (SIGSTOP) between the windows in which its steps are timed: a window costs seconds, not a launch."""
+    """A graph launched once for episodes until stopped, in a ROS domain of its own, paused (sim_node's ~/pause
+    service: the nodes then wait for messages, as between any two frames) between the windows in which its steps
+    are timed: a window costs seconds, not a launch."""
 
     def __init__(self, steps: int, seed: int, compose: bool, domain_id: int) -> None:
         import rclpy
         from exploration_msgs.msg import ExplorationStatus
         from rclpy.experimental import EventsExecutor
+        from std_srvs.srv import SetBool
 
         from semantic_exploration.ros import qos
 
@@ -654,39 +656,36 @@ class PausableGraph:
             ExplorationStatus, "/exploration/status", lambda _: self.arrivals.append(time.perf_counter()),
             qos.deeper(qos.LOCKSTEP, 10_000),
         )  # fmt: skip
+        self.pause_client = self.node.create_client(SetBool, "/sim_node/pause")
+        self.request = SetBool.Request
         self.launcher = subprocess.Popen(
             [str(Path(sys.executable).parent / "explore-launch"), "--episodes", "0", "-p", f"seed:={seed}",
              "-p", f"train.episode_steps:={steps}", "-p", f"startup_delay_s:={STARTUP_DELAY_S}",
              *(["--compose"] if compose else [])],
             stdout=subprocess.DEVNULL,
             env={**os.environ, "ROS_DOMAIN_ID": str(domain_id)},
-            # A group of its own under this process: were it in this process's group, the kernel would hang up
-            # (SIGHUP) the stopped nodes and their launcher once this group is orphaned (its shell exits).
-            process_group=0,
         )  # fmt: skip
-        self.pids: list[int] = []
 
     def start(self, timeout_s: float = 120.0) -> None:
         """Wait until its statuses come (discovery done, the episode running), let it step a while longer (the
-        first steps of a process are slower), then stop it."""
+        first steps of a process are slower), then pause it."""
         deadline = time.monotonic() + timeout_s
-        while len(self.arrivals) < 50:
+        while len(self.arrivals) < 50 or not self.pause_client.service_is_ready():
             if self.launcher.poll() is not None or time.monotonic() > deadline:
                 raise GraphRunFailed(f"{self.label}: no steps heard (launcher exit {self.launcher.poll()})")
             self.executor.spin_once(timeout_sec=0.05)
         self._spin_for(2.0)
-        self.pids = list(_descendants(self.launcher.pid))
-        self._signal(signal.SIGSTOP)
+        self._pause(True)
 
     def window(self) -> dict[str, Any]:
         """Let it run for WINDOW_WARMUP_S + WINDOW_S; steps/s and CPU-ms per step over the timed part."""
-        self._signal(signal.SIGCONT)
+        self._pause(False)
         self._spin_for(WINDOW_WARMUP_S)
         self.arrivals.clear()
         ticks = sum(_descendants(self.launcher.pid).values())
         self._spin_for(WINDOW_S)
         ticks = sum(_descendants(self.launcher.pid).values()) - ticks
-        self._signal(signal.SIGSTOP)
+        self._pause(True)
         if self.launcher.poll() is not None or len(self.arrivals) < 10:
             raise GraphRunFailed(f"{self.label}: {len(self.arrivals)} steps in a window (exit {self.launcher.poll()})")
         steps, seconds = len(self.arrivals) - 1, self.arrivals[-1] - self.arrivals[0]
@@ -694,7 +693,6 @@ class PausableGraph:
         return {"steps": steps, "seconds": seconds, "steps_per_s": steps / seconds, "cpu_ms_per_step": cpu_ms}
 
     def close(self) -> None:
-        self._signal(signal.SIGCONT)
         if self.launcher.poll() is None:
             self.launcher.send_signal(signal.SIGINT)  # the launcher stops its nodes as on Ctrl-C
             try:
@@ -710,16 +708,19 @@ class PausableGraph:
         while time.perf_counter() < end:
             self.executor.spin_once(timeout_sec=min(0.05, max(end - time.perf_counter(), 0.0)))
 
-    def _signal(self, signum: int) -> None:
-        for pid in self.pids:
-            with contextlib.suppress(ProcessLookupError):
-                os.kill(pid, signum)
+    def _pause(self, paused: bool, timeout_s: float = 10.0) -> None:
+        future = self.pause_client.call_async(self.request(data=paused))
+        deadline = time.monotonic() + timeout_s
+        while not future.done():
+            if time.monotonic() > deadline:
+                raise GraphRunFailed(f"{self.label}: sim_node's pause service did not answer")
+            self.executor.spin_once(timeout_sec=0.05)
 
 
 def interleaved_rounds(
     steps: int, seed: int, rounds: int, idle_gate_ms: float | None, wait_s: float
 ) -> tuple[list[dict[str, Any]], list[dict[str, Any]], list[dict[str, Any]], dict[str, Any] | None]:
-    """Both graphs launched once and kept stopped between windows; each round times the four-process graph and
+    """Both graphs launched once and kept paused between windows; each round times the four-process graph and
     the composed graph for WINDOW_S each, then runs the in-process episode; each window is paired with the mean
     of the in-process runs before and after it, seconds apart. With an idle gate a round counts only when both
     of those in-process runs stay under it (CPU-ms per step). The same question as :func:`alternating_repeats`,
@@ -731,7 +732,7 @@ def interleaved_rounds(
     composed_runs: list[dict[str, Any]] = []
     in_processes: list[dict[str, Any]] = []
     rejected: list[dict[str, Any]] = []
-    # Stopped graphs must not outlive this process: a kill runs the finally below, as Ctrl-C does.
+    # The graphs run until stopped and must not outlive this process: a kill runs the finally below, as Ctrl-C does.
     signal.signal(signal.SIGTERM, lambda *_: sys.exit("graph.py: terminated"))
     try:
         four.start()
@@ -801,7 +802,7 @@ def main() -> None:
     )
     parser.add_argument(
         "--interleave", action="store_true",
-        help="launch each graph once and time it in windows of a few seconds (its processes stopped in between), "
+        help="launch each graph once and time it in windows of a few seconds (paused in between), "
         "interleaved with in-process episodes; --repeats then counts rounds (for a host idle only in short spells)",
     )
     parser.add_argument(
@@ -872,8 +873,8 @@ def main() -> None:
         "checkpoint": "shipped (models/lite.pt), in the graph and in-process alike",
         "repeats": repeats,
         "timing": (
-            f"interleaved: each graph launched once, timed in {WINDOW_S:.0f} s windows (processes stopped between "
-            "them), each window against the mean of the in-process episodes before and after it"
+            f"interleaved: each graph launched once, timed in {WINDOW_S:.0f} s windows (paused between them "
+            "by sim_node's ~/pause), each window against the mean of the in-process episodes before and after it"
             if args.interleave
             else "alternating: a launch of each graph per repeat, each against the in-process episode after it "
             "(with --idle-gate also probed before it)"

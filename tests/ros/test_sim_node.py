@@ -6,6 +6,7 @@ from geometry_msgs.msg import Twist
 from nav_msgs.msg import OccupancyGrid, Odometry
 from ros_harness import TINY, Harness
 from sensor_msgs.msg import CameraInfo, Image
+from std_srvs.srv import SetBool
 
 from semantic_exploration.actions import Action, twist_of_action
 from semantic_exploration.mapping.occupancy import map_origin_xy
@@ -88,6 +89,35 @@ def test_lockstep_episode(ros: Harness) -> None:
     assert feedback[3].episode_start and feedback[3].episode == 1 and feedback[3].step == 0
     assert ros.spin_until(lambda: len(statuses) == 2)
     assert statuses[-1].step == 2 and statuses[-1].episode == 0
+
+
+def test_pause_holds_a_command_until_resumed(ros: Harness) -> None:
+    args = [*TINY, "-p", "startup_delay_s:=0.0", "-p", "wait_for_loop:=false", "-p", "resend_after_s:=1.0",
+            "-r", f"__ns:={NS}"]  # fmt: skip
+    pause = ros.probe.create_client(SetBool, f"{NS}/sim_node/pause")
+    ros.add(SimNode(cli_args=["--ros-args", *args]))
+    ros.collect(Image, f"{NS}/camera/image_raw", qos.LOCKSTEP)  # the sim starts once someone listens
+    feedback = ros.collect(MoveFeedback, f"{NS}/base/move_feedback", qos.LOCKSTEP)
+    cmd_pub = ros.probe.create_publisher(Twist, f"{NS}/cmd_vel", qos.LOCKSTEP)
+    assert ros.spin_until(lambda: bool(feedback) and pause.service_is_ready()), "no first frame"
+
+    def call(data: bool) -> SetBool.Response:
+        future = pause.call_async(SetBool.Request(data=data))
+        assert ros.spin_until(future.done)
+        return future.result()
+
+    assert call(True).message == "paused"
+    frames = len(feedback)
+    ros.spin_for(1.5)  # longer than resend_after_s: a paused sim re-sends nothing
+    cmd_pub.publish(twist(*twist_of_action(Action.TURN_LEFT)))
+    ros.spin_for(0.3)  # and executes nothing
+    assert len(feedback) == frames
+    assert call(False).message == "running"
+    assert ros.spin_until(lambda: len(feedback) == frames + 1)
+    assert feedback[-1].action == Action.TURN_LEFT and feedback[-1].step == 1
+    cmd_pub.publish(twist(*twist_of_action(Action.FORWARD)))  # running again: executed at once
+    assert ros.spin_until(lambda: len(feedback) == frames + 2)
+    assert feedback[-1].action == Action.FORWARD
 
 
 def test_first_frame_waits_for_the_whole_lockstep_loop(ros: Harness) -> None:

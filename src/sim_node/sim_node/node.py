@@ -2,7 +2,9 @@
 each /cmd_vel Twist as one discrete action; scores each /map it hears against ground truth.
 
 Lock-step by default: the next frame is published right after the action it follows. With
-``rate_hz > 0`` at most ``rate_hz`` actions are executed per second (the latest command waits).
+``rate_hz > 0`` at most ``rate_hz`` actions are executed per second (the latest command waits). The
+``~/pause`` service (std_srvs/SetBool) pauses and resumes the simulation, as a simulator's pause: a command that
+comes while paused waits, and is executed on resume.
 """
 
 from __future__ import annotations
@@ -16,6 +18,7 @@ from exploration_msgs.msg import ExplorationStatus, MoveFeedback
 from geometry_msgs.msg import Twist
 from nav_msgs.msg import OccupancyGrid
 from rclpy.node import Node
+from std_srvs.srv import SetBool
 
 from semantic_exploration.actions import action_from_twist
 from semantic_exploration.mapping.occupancy import decode_bem
@@ -87,7 +90,9 @@ class SimNode(SimWorldNode):
         self.collisions = 0
         self.last_action = ExplorationStatus.NO_ACTION
         self.episodes_done = 0
-        self.pending_action: int | None = None
+        self.pending_action: int | None = None  # a command waiting for the rate's tick or for the resume
+        self.paused = False
+        self.create_service(SetBool, "~/pause", self.on_pause)
         self.next_episode_obs: tuple[dict, dict] | None = None
         self.waiting_for_final_map: int | None = None
         self.finished = False
@@ -150,8 +155,8 @@ class SimNode(SimWorldNode):
         because the mapper publishes /map before the crops the policy answers, so without a /map no command is
         on its way that a re-sent frame would duplicate. After that, only a frame unanswered for
         ``resend_after_s`` is re-sent."""
-        if not self.started or self.finished or not self.last_frame:
-            return
+        if not self.started or self.finished or not self.last_frame or self.paused or self.pending_action is not None:
+            return  # (paused, or a command is waiting: the frame was answered)
         limit_s = self.resend_after_s
         if self.wait_for_loop and not self.map_heard and self.startup_resend_s > 0:
             limit_s = min(limit_s, self.startup_resend_s) if limit_s > 0 else self.startup_resend_s
@@ -173,15 +178,26 @@ class SimNode(SimWorldNode):
         if self.finished or not self.started or self.waiting_for_final_map is not None:
             self.get_logger().warning("command arrived while no frame awaits an action; dropped")
             return
-        if self.rate_hz > 0:
+        if self.rate_hz > 0 or self.paused:
             self.pending_action = action
         else:
             self.execute(action)
 
     def on_rate_tick(self) -> None:
-        if self.pending_action is not None:
+        if self.pending_action is not None and not self.paused:
             action, self.pending_action = self.pending_action, None
             self.execute(action)
+
+    def on_pause(self, request: SetBool.Request, response: SetBool.Response) -> SetBool.Response:
+        """Pause (``data`` true) or resume the simulation; on resume a waiting command is executed (lock-step)."""
+        was_paused, self.paused = self.paused, bool(request.data)
+        if was_paused and not self.paused:
+            self.last_frame_ns = time.monotonic_ns()  # the pause was no stall
+            if self.rate_hz <= 0 and self.pending_action is not None:
+                action, self.pending_action = self.pending_action, None
+                self.execute(action)
+        response.success, response.message = True, "paused" if self.paused else "running"
+        return response
 
     def execute(self, action: int) -> None:
         self.obs, rewards, terminated, truncated, self.info = self.env.step(np.array([action]))
