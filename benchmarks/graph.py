@@ -803,7 +803,8 @@ def main() -> None:
     parser.add_argument(
         "--interleave", action="store_true",
         help="launch each graph once and time it in windows of a few seconds (paused in between), "
-        "interleaved with in-process episodes; --repeats then counts rounds (for a host idle only in short spells)",
+        "interleaved with in-process episodes; --repeats then counts rounds (for a host idle only in short spells; "
+        "check it against the default timing on the same host before relying on it)",
     )
     parser.add_argument(
         "--conditions", default="not recorded",
