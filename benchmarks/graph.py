@@ -90,6 +90,15 @@ def graph_steps_per_s(*args: Any, attempts: int = 3, **kwargs: Any) -> dict[str,
     raise SystemExit(f"the graph benchmark heard no full episode in {attempts} attempts")
 
 
+def launch_command(steps: int, seed: int, episodes: int, compose: bool, params: tuple[str, ...] = ()) -> list[str]:
+    """explore-launch for ``episodes`` episodes (0: until stopped) of ``steps`` steps, four processes or composed."""
+    return [
+        str(Path(sys.executable).parent / "explore-launch"), "--episodes", str(episodes), "-p", f"seed:={seed}",
+        "-p", f"train.episode_steps:={steps}", "-p", f"startup_delay_s:={STARTUP_DELAY_S}",
+        *(a for p in params for a in ("-p", p)), *(["--compose"] if compose else []),
+    ]  # fmt: skip
+
+
 class GraphRunFailed(RuntimeError):
     """One launched episode that failed or that the observer did not hear."""
 
@@ -148,10 +157,7 @@ def graph_run(
 
             node.create_subscription(OccupancyGrid if "crop" in topic else Image, topic, on_stage, deep)
     launcher = subprocess.Popen(
-        [str(Path(sys.executable).parent / "explore-launch"), "--episodes", "1", "--timeout", "900",
-         "-p", f"seed:={seed}", "-p", f"train.episode_steps:={steps}", "-p", f"startup_delay_s:={STARTUP_DELAY_S}",
-         *(a for p in params for a in ("-p", p)),
-         *(["--compose"] if compose else [])],
+        [*launch_command(steps, seed, episodes=1, compose=compose, params=params), "--timeout", "900"],
         stdout=subprocess.DEVNULL,
         env={**os.environ, "SEMEXP_EXECUTOR": executor, **(env or {})},
         preexec_fn=None if cpus is None else lambda: os.sched_setaffinity(0, cpus),
@@ -659,9 +665,7 @@ class PausableGraph:
         self.pause_client = self.node.create_client(SetBool, "/sim_node/pause")
         self.request = SetBool.Request
         self.launcher = subprocess.Popen(
-            [str(Path(sys.executable).parent / "explore-launch"), "--episodes", "0", "-p", f"seed:={seed}",
-             "-p", f"train.episode_steps:={steps}", "-p", f"startup_delay_s:={STARTUP_DELAY_S}",
-             *(["--compose"] if compose else [])],
+            launch_command(steps, seed, episodes=0, compose=compose),
             stdout=subprocess.DEVNULL,
             env={**os.environ, "ROS_DOMAIN_ID": str(domain_id)},
         )  # fmt: skip
