@@ -744,7 +744,7 @@ def interleaved_rounds(
         before = in_process_steps_per_s(steps, seed)
         deadline = time.monotonic() + wait_s
         while len(graphs) < rounds:
-            if time.monotonic() > deadline:
+            if idle_gate_ms is not None and time.monotonic() > deadline:
                 sys.exit(f"graph.py: only {len(graphs)} of {rounds} rounds found the host idle in {wait_s:.0f} s")
             four_window, composed_window = four.window(), composed.window()
             after = in_process_steps_per_s(steps, seed)
