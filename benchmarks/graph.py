@@ -663,7 +663,6 @@ class PausableGraph:
             qos.deeper(qos.LOCKSTEP, 10_000),
         )  # fmt: skip
         self.pause_client = self.node.create_client(SetBool, "/sim_node/pause")
-        self.request = SetBool.Request
         self.launcher = subprocess.Popen(
             launch_command(steps, seed, episodes=0, compose=compose),
             stdout=subprocess.DEVNULL,
@@ -713,7 +712,7 @@ class PausableGraph:
             self.executor.spin_once(timeout_sec=min(0.05, max(end - time.perf_counter(), 0.0)))
 
     def _pause(self, paused: bool, timeout_s: float = 10.0) -> None:
-        future = self.pause_client.call_async(self.request(data=paused))
+        future = self.pause_client.call_async(self.pause_client.srv_type.Request(data=paused))
         deadline = time.monotonic() + timeout_s
         while not future.done():
             if time.monotonic() > deadline:

@@ -184,7 +184,12 @@ class SimNode(SimWorldNode):
             self.execute(action)
 
     def on_rate_tick(self) -> None:
-        if self.pending_action is not None and not self.paused:
+        if not self.paused:
+            self.execute_pending()
+
+    def execute_pending(self) -> None:
+        """Execute the command that waited (for the rate's tick or the resume), if one did."""
+        if self.pending_action is not None:
             action, self.pending_action = self.pending_action, None
             self.execute(action)
 
@@ -193,9 +198,8 @@ class SimNode(SimWorldNode):
         was_paused, self.paused = self.paused, bool(request.data)
         if was_paused and not self.paused:
             self.last_frame_ns = time.monotonic_ns()  # the pause was no stall
-            if self.rate_hz <= 0 and self.pending_action is not None:
-                action, self.pending_action = self.pending_action, None
-                self.execute(action)
+            if self.rate_hz <= 0:
+                self.execute_pending()
         response.success, response.message = True, "paused" if self.paused else "running"
         return response
 
