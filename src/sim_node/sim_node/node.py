@@ -151,10 +151,10 @@ class SimNode(SimWorldNode):
 
         A reader that matched its writer only after a message was written never gets it (volatile durability),
         and at startup, with every process still loading, that happens even after the writers have seen their
-        readers. Until a /map has come back the first frame is re-sent every ``startup_resend_s``: that is safe,
-        because the mapper publishes /map before the crops the policy answers, so without a /map no command is
-        on its way that a re-sent frame would duplicate. After that, only a frame unanswered for
-        ``resend_after_s`` is re-sent."""
+        readers. Until a /map has come back the first frame is re-sent every ``startup_resend_s``: the mapper
+        sends /map right after the crops the policy answers, so a frame that long without a /map was lost, not
+        answered (a command on its way would be duplicated by the re-send). After that, only a frame unanswered
+        for ``resend_after_s`` is re-sent."""
         if not self.started or self.finished or not self.last_frame or self.paused or self.pending_action is not None:
             return  # (paused, or a command is waiting: the frame was answered)
         limit_s = self.resend_after_s
