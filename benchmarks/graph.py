@@ -11,7 +11,8 @@
    speed (others are recorded as rejected: a busy host slows the four processes far more than one). With
    --interleave, each graph is launched once for episodes until stopped and timed in 2 s windows, paused in
    between (sim_node's ~/pause), each window against the in-process episodes before and after it: a round takes
-   seconds where a repeat takes a launch, for a host that is idle only in short spells. One more
+   seconds where a repeat takes a launch, for a host that is idle only in short spells (--min-repeats N keeps
+   what the gate found when --gate-wait-s is over, if at least N). One more
    graph run with the nodes on rclpy's SingleThreadedExecutor, runs with other thread settings of the node
    processes (threads:=2, OMP_WAIT_POLICY=PASSIVE, all on one CPU), a breakdown of the processes' CPU time by
    thread, and one with an observer on the stage topics, whose arrival times split the step into sim,
@@ -23,8 +24,8 @@
    16 kB -> crops 8.4 kB -> command) and do nothing else. Its round trip is the least any four-process
    lock-step graph adds to the in-process step on this machine, so it bounds the reachable ratio.
 Writes benchmarks/results/graph.json.
-Usage: python benchmarks/graph.py [--quick] [--interleave] [--idle-gate CPU_MS] [--halt-poll-study]
-       [--conditions TEXT]
+Usage: python benchmarks/graph.py [--quick] [--interleave] [--idle-gate CPU_MS [--min-repeats N]]
+       [--halt-poll-study] [--conditions TEXT]
 """
 
 from __future__ import annotations
@@ -597,14 +598,15 @@ def halt_poll_study(steps: int, seed: int, repeats: int) -> dict[str, Any]:
 
 
 def alternating_repeats(
-    steps: int, seed: int, repeats: int, idle_gate_ms: float | None, wait_s: float
+    steps: int, seed: int, repeats: int, idle_gate_ms: float | None, wait_s: float, min_repeats: int | None = None
 ) -> tuple[list[dict[str, Any]], list[dict[str, Any]], list[dict[str, Any]], dict[str, Any] | None]:
     """The four-process, composed and in-process runs, alternating: this VM's speed drifts by tens of percent
     within minutes, so each ratio pairs runs seconds apart. With an idle gate (CPU-ms per in-process step), a
     repeat counts only when an in-process probe just before it and its own in-process run both stay under it: on a
     host whose other tenants take the CPU for minutes at a time (no steal time is reported, so a busy host
     shows as more CPU-ms per step), the four-process graph suffers far more than one process, and such a
-    repeat measures the host. Rejected repeats are kept in the record; after wait_s without enough, it stops."""
+    repeat measures the host. Rejected repeats are kept in the record; after wait_s without enough it stops, or
+    with at least ``min_repeats`` keeps those (see :func:`_gave_up`)."""
     graphs: list[dict[str, Any]] = []
     composed_runs: list[dict[str, Any]] = []
     in_processes: list[dict[str, Any]] = []
@@ -614,7 +616,8 @@ def alternating_repeats(
         probe = None
         if idle_gate_ms is not None:
             if time.monotonic() > deadline:
-                sys.exit(f"graph.py: only {len(graphs)} of {repeats} repeats found the host idle in {wait_s:.0f} s")
+                _gave_up(len(graphs), repeats, "repeats", wait_s, min_repeats)
+                break
             probe = in_process_steps_per_s(steps, seed)["cpu_ms_per_step"]  # like with like: the same episode
             if probe > idle_gate_ms:
                 rejected.append({"probe_cpu_ms_per_step": probe})
@@ -629,6 +632,15 @@ def alternating_repeats(
         in_processes.append(in_process)
     gate = None if idle_gate_ms is None else {"cpu_ms_per_step_max": idle_gate_ms, "rejected": rejected}
     return graphs, composed_runs, in_processes, gate
+
+
+def _gave_up(found: int, wanted: int, what: str, wait_s: float, enough: int | None) -> None:
+    """The idle gate's wait is over with ``found`` of ``wanted``: exit, unless at least ``enough`` (then say so and
+    let the caller keep them; the record's ``repeats`` is the number kept)."""
+    message = f"only {found} of {wanted} {what} found the host idle in {wait_s:.0f} s"
+    if enough is None or found < max(enough, 1):
+        sys.exit(f"graph.py: {message}")
+    print(f"graph.py: {message}; keeping them (--min-repeats {enough})", file=sys.stderr, flush=True)
 
 
 WINDOW_S = 2.0
@@ -721,7 +733,7 @@ class PausableGraph:
 
 
 def interleaved_rounds(
-    steps: int, seed: int, rounds: int, idle_gate_ms: float | None, wait_s: float
+    steps: int, seed: int, rounds: int, idle_gate_ms: float | None, wait_s: float, min_rounds: int | None = None
 ) -> tuple[list[dict[str, Any]], list[dict[str, Any]], list[dict[str, Any]], dict[str, Any] | None]:
     """Both graphs launched once and kept paused between windows; each round times the four-process graph and
     the composed graph for WINDOW_S each, then runs the in-process episode; each window is paired with the mean
@@ -748,7 +760,8 @@ def interleaved_rounds(
         deadline = time.monotonic() + wait_s
         while len(graphs) < rounds:
             if idle_gate_ms is not None and time.monotonic() > deadline:
-                sys.exit(f"graph.py: only {len(graphs)} of {rounds} rounds found the host idle in {wait_s:.0f} s")
+                _gave_up(len(graphs), rounds, "rounds", wait_s, min_rounds)
+                break
             four_window, composed_window = four.window(), composed.window()
             after = in_process_steps_per_s(steps, seed)
             pair = [before, after]
@@ -808,6 +821,11 @@ def main() -> None:
         help="with --idle-gate: give up after this long without enough idle repeats",
     )
     parser.add_argument(
+        "--min-repeats", type=int, default=None, metavar="N",
+        help="with --idle-gate: when --gate-wait-s is over, keep the idle repeats (or rounds) found if there are at "
+        "least N, instead of giving up",
+    )
+    parser.add_argument(
         "--interleave", action="store_true",
         help="launch each graph once and time it in windows of a few seconds (paused in between), "
         "interleaved with in-process episodes; --repeats then counts rounds (for a host idle only in short spells; "
@@ -846,7 +864,10 @@ def main() -> None:
         compare_versions(dict(v.split("=", 1) for v in args.versions), steps, seed, repeats=2)
         return
     timing = interleaved_rounds if args.interleave else alternating_repeats
-    graphs, composed_runs, in_processes, gate = timing(steps, seed, repeats, args.idle_gate, args.gate_wait_s)
+    graphs, composed_runs, in_processes, gate = timing(
+        steps, seed, repeats, args.idle_gate, args.gate_wait_s, args.min_repeats
+    )
+    asked, repeats = repeats, len(graphs)
     graph, composed, in_process = _median_run(graphs), _median_run(composed_runs), _median_run(in_processes)
     ratio_each, composed_ratio_each = (
         [run["steps_per_s"] / beside["steps_per_s"] for run, beside in zip(runs, in_processes, strict=True)]
@@ -880,6 +901,7 @@ def main() -> None:
         "preset": "lite",
         "checkpoint": "shipped (models/lite.pt), in the graph and in-process alike",
         "repeats": repeats,
+        **({"repeats_asked": asked} if asked != repeats else {}),
         "timing": (
             f"interleaved: each graph launched once, timed in {WINDOW_S:.0f} s windows (paused between them "
             "by sim_node's ~/pause), each window against the mean of the in-process episodes before and after it"
