@@ -638,7 +638,7 @@ def _gave_up(found: int, wanted: int, what: str, wait_s: float, enough: int | No
     """The idle gate's wait is over with ``found`` of ``wanted``: exit, unless at least ``enough`` (then say so and
     let the caller keep them; the record's ``repeats`` is the number kept)."""
     message = f"only {found} of {wanted} {what} found the host idle in {wait_s:.0f} s"
-    if enough is None or found < max(enough, 1):
+    if enough is None or found < enough:
         sys.exit(f"graph.py: {message}")
     print(f"graph.py: {message}; keeping them (--min-repeats {enough})", file=sys.stderr, flush=True)
 
@@ -860,6 +860,8 @@ def main() -> None:
     steps, seed, repeats = (50 if args.quick else 1000), 0, (1 if args.quick else args.repeats)
     if repeats < 1:
         parser.error("--repeats must be at least 1")
+    if args.min_repeats is not None and (args.idle_gate is None or args.min_repeats < 1):
+        parser.error("--min-repeats takes N >= 1 and needs --idle-gate")
     if args.versions:
         compare_versions(dict(v.split("=", 1) for v in args.versions), steps, seed, repeats=2)
         return
