@@ -15,6 +15,7 @@ from semantic_exploration.agent import NO_ACTION, MoveReport, build_agent
 from semantic_exploration.config import LITE, with_overrides
 from semantic_exploration.mapping.occupancy import crop_to_grid_rows, encode_aem, encode_bem
 from semantic_exploration.ros import convert, qos
+from semantic_exploration.ros.lockstep import COUNT_MAX_AGE_S
 
 PRESET = with_overrides(
     LITE,
@@ -100,7 +101,7 @@ def test_camera_info_is_checked_once_then_no_longer_taken(ros: Harness) -> None:
 
 
 def test_a_late_trajectory_listener_gets_the_whole_path_and_an_episode_start_clears_it(ros: Harness) -> None:
-    ros.add(MapperNode(cli_args=["--ros-args", *TINY, "-r", "__ns:=/late_path"]))
+    mapper = ros.add(MapperNode(cli_args=["--ros-args", *TINY, "-r", "__ns:=/late_path"]))
     crops = ros.collect(OccupancyGrid, f"/late_path/policy/crop_s{PRESET.map.crop_scales[-1]}", qos.LOCKSTEP)
     publishers = {
         topic: ros.probe.create_publisher(msg_type, f"/late_path/{topic}", qos.LOCKSTEP)
@@ -122,6 +123,8 @@ def test_a_late_trajectory_listener_gets_the_whole_path_and_an_episode_start_cle
     for index in range(3):  # nobody listens to the trajectory yet
         send(index, episode_start=index == 0)
     paths = ros.collect(Path, "/late_path/trajectory", qos.LATCHED_MAP)
+    ros.wait_for_subscribers(mapper.path_pub)
+    ros.spin_for(COUNT_MAX_AGE_S)  # the mapper's cached count of listeners has seen it
     send(3, episode_start=False)
     assert ros.spin_until(lambda: bool(paths))
     assert [round(p.pose.position.x, 6) for p in paths[-1].poses] == [round(p[0], 6) for p in poses[:4]]

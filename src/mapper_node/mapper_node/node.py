@@ -24,7 +24,7 @@ from semantic_exploration.mapping.occupancy import (
     policy_input_codes,
 )
 from semantic_exploration.ros import convert, qos, topics
-from semantic_exploration.ros.lockstep import MatchedPublisher, create_lockstep_publisher
+from semantic_exploration.ros.lockstep import MatchedPublisher, create_lockstep_publisher, subscriber_count
 from semantic_exploration.ros.node_main import run_node
 from semantic_exploration.ros.parameters import declare_device, declare_preset
 from semantic_exploration.ros.sync import ExactStampSync
@@ -151,7 +151,7 @@ class MapperNode(Node):
         if feedback.episode_start:
             self.trajectory.poses, self.poses_to_add = [], []
         self.poses_to_add.append((header.stamp, pose))
-        if self.path_pub.get_subscription_count():  # the whole path each frame: 0.7 ms at 200 poses
+        if subscriber_count(self.path_pub):  # the whole path each frame: 0.7 ms at 200 poses
             # Grows by the poses since the last publish, not rebuilt; made into messages only for a listener.
             self.trajectory.poses.extend(
                 convert.pose_stamped(xy_yaw, convert.header(stamp, topics.ODOM_FRAME))
@@ -180,7 +180,7 @@ class MapperNode(Node):
         free, bumped = self.maps.bem[0].cpu().numpy(), self.maps.bumped[0].cpu().numpy()
         sent.append((self.map_pub, convert.known_map_msg(free, bumped, map_cfg, odom_header)))
         self.map_pub.publish(sent[-1][1])
-        if self.aem_pub.get_subscription_count():  # encoding the AEM costs as much as the BEM: only for listeners
+        if subscriber_count(self.aem_pub):  # encoding the AEM costs as much as the BEM: only for listeners
             aem = encode_aem(self.maps.aem[0].detach().cpu().numpy(), map_cfg.aem_saturation)
             sent.append((self.aem_pub, convert.occupancy_grid_msg(aem, map_cfg.cell_m, origin, odom_header)))
             self.aem_pub.publish(sent[-1][1])

@@ -21,6 +21,7 @@ from std_msgs.msg import Bool
 from semantic_exploration.mapping.occupancy import decode_bem
 from semantic_exploration.ros import convert, frames, qos, topics
 from semantic_exploration.ros.ground_truth import ground_truth_grid
+from semantic_exploration.ros.lockstep import subscriber_count
 from semantic_exploration.ros.parameters import declare, declare_float
 from semantic_exploration.sim.continuous import DRIVES, ContinuousRobot
 from semantic_exploration.sim.score import OdomMapScorer
@@ -149,9 +150,9 @@ class ContinuousSimNode(SimWorldNode):
         header = convert.header(stamp, topics.CAMERA_FRAME)
         self.image_pub.publish(convert.image_msg(view["rgb"][0].cpu().numpy(), "rgb8", header))
         self.info_pub.publish(convert.camera_info_msg(self.preset.camera, header))
-        if self.publish_extras and self.depth_pub.get_subscription_count():
+        if self.publish_extras and subscriber_count(self.depth_pub):
             self.depth_pub.publish(convert.image_msg(view["depth"][0].cpu().numpy(), "32FC1", header))
-        if self.publish_extras and self.semantic_pub.get_subscription_count():
+        if self.publish_extras and subscriber_count(self.semantic_pub):
             self.semantic_pub.publish(convert.image_msg(view["labels"][0].cpu().numpy(), "mono8", header))
 
     # -- scoring -------------------------------------------------------------------------------------

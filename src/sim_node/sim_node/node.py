@@ -24,6 +24,7 @@ from semantic_exploration.actions import action_from_twist
 from semantic_exploration.mapping.occupancy import decode_bem
 from semantic_exploration.ros import convert, frames, qos, topics
 from semantic_exploration.ros.ground_truth import ground_truth_grid
+from semantic_exploration.ros.lockstep import subscriber_count
 from semantic_exploration.ros.node_main import run_node
 from semantic_exploration.ros.parameters import declare, declare_float, declare_int
 from semantic_exploration.sim.score import OdomMapScorer
@@ -252,15 +253,15 @@ class SimNode(SimWorldNode):
         ]
         # camera_info, depth and labels are volatile, for checks, baselines and recordings: built only when
         # someone listens (the mapper checks camera_info once, then unsubscribes).
-        if self.info_pub.get_subscription_count():
+        if subscriber_count(self.info_pub):
             outputs.append((self.info_pub, convert.camera_info_msg(self.preset.camera, camera_header)))
-        if self.publish_extras and self.depth_pub.get_subscription_count():
+        if self.publish_extras and subscriber_count(self.depth_pub):
             outputs.append((self.depth_pub, convert.image_msg(obs["depth"][0].cpu().numpy(), "32FC1", camera_header)))
-        if self.publish_extras and self.semantic_pub.get_subscription_count():
+        if self.publish_extras and subscriber_count(self.semantic_pub):
             outputs.append(
                 (self.semantic_pub, convert.image_msg(obs["labels"][0].cpu().numpy(), "mono8", camera_header))
             )
-        if self.tf_pub.get_subscription_count():  # /tf is volatile: a late listener gets the next frame's
+        if subscriber_count(self.tf_pub):  # /tf is volatile: a late listener gets the next frame's
             outputs.append((self.tf_pub, frames.odom_to_base(obs["odom"][0].cpu().numpy(), stamp)))
         for publisher, msg in outputs[1:]:
             publisher.publish(msg)

@@ -28,6 +28,8 @@ from rclpy.publisher import Publisher
 from rclpy.qos import DurabilityPolicy
 from rclpy.subscription import Subscription
 
+from semantic_exploration.ros.lockstep import subscriber_count
+
 TURN_S = 0.02
 """Longest run of local deliveries between two turns of the executor, so that timers and middleware messages keep
 being served while a lock-step loop keeps the queue full. Time, not a count of deliveries: a turn costs about
@@ -78,7 +80,7 @@ class LocalDelivery:
         def publish(msg: Any) -> None:
             for callback in callbacks:
                 queue.append((callback, msg))
-            if publisher.get_subscription_count() > len(local):
+            if subscriber_count(publisher) > len(local):
                 held.pop(publisher, None)
                 to_middleware(msg)
             elif latched:
@@ -86,7 +88,7 @@ class LocalDelivery:
 
         def release(msg: Any) -> bool:
             """Hand the held message to the middleware once someone outside listens; whether it went."""
-            if publisher.get_subscription_count() <= len(local):
+            if subscriber_count(publisher) <= len(local):
                 return False
             to_middleware(msg)
             return True

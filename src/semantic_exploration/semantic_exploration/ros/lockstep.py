@@ -10,7 +10,9 @@ timer as soon as one matches.
 
 from __future__ import annotations
 
+from time import monotonic
 from typing import Any
+from weakref import WeakKeyDictionary
 
 from rclpy.node import Node
 from rclpy.publisher import Publisher
@@ -19,6 +21,24 @@ from semantic_exploration.ros import qos
 
 HOLD_CHECK_S = 0.005
 """How often a held message's publisher is checked for a matched subscriber."""
+
+
+COUNT_MAX_AGE_S = 0.05
+"""How long :func:`subscriber_count` trusts a count it read from the middleware."""
+
+_counts: WeakKeyDictionary[Publisher, tuple[int, float]] = WeakKeyDictionary()  # publisher -> (count, read at)
+
+
+def subscriber_count(publisher: Publisher, fresh: bool = False) -> int:
+    """``publisher.get_subscription_count()``, read from the middleware at most every COUNT_MAX_AGE_S (or now,
+    with ``fresh``). In the lock-step loop every step asks it about a dozen times, and after a step's network
+    work each call runs cold, ~6 us (in the composed graph ~1.5 % of a step, more than the whole intra-process
+    delivery); subscribers come and go on a scale of seconds, and a new one is served within COUNT_MAX_AGE_S."""
+    now = monotonic()
+    cached = _counts.get(publisher)
+    if fresh or cached is None or now - cached[1] >= COUNT_MAX_AGE_S:
+        cached = _counts[publisher] = (publisher.get_subscription_count(), now)
+    return cached[0]
 
 
 class MatchedPublisher:
@@ -32,7 +52,8 @@ class MatchedPublisher:
 
     def publish(self, msg: Any) -> None:
         """Publish ``msg`` now if a subscriber is matched, else hold it (replacing an older held one)."""
-        if self.publisher.get_subscription_count() > 0:
+        # A zero is read again: the first frame's answer must not wait a stale count out.
+        if subscriber_count(self.publisher) > 0 or subscriber_count(self.publisher, fresh=True) > 0:
             self.held = None
             self.publisher.publish(msg)
             return
@@ -40,7 +61,7 @@ class MatchedPublisher:
         self.timer.reset()
 
     def _release(self) -> None:
-        if self.held is None or self.publisher.get_subscription_count() == 0:
+        if self.held is None or subscriber_count(self.publisher, fresh=True) == 0:
             return
         msg, self.held = self.held, None
         self.timer.cancel()
