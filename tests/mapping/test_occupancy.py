@@ -16,6 +16,7 @@ from semantic_exploration.mapping.occupancy import (
     AEM_CODE_MAX,
     OCCUPIED,
     UNKNOWN,
+    KnownMapCodes,
     crop_grid_geometry,
     crop_to_grid_rows,
     decode_aem_code,
@@ -160,3 +161,61 @@ def test_policy_input_codes_round_trip_to_the_same_policy_input() -> None:
     codes = policy_input_codes(value)
     assert codes.dtype == torch.int8 and int(codes.min()) == -127 and int(codes.max()) == 127
     assert torch.equal(decode_aem_code(codes), value.detach())
+
+
+def _full(free: np.ndarray, bumped: np.ndarray) -> tuple[tuple[slice, slice], np.ndarray]:
+    rows, cols = known_window(free, bumped)
+    return (rows, cols), encode_bem(free[rows, cols], bumped[rows, cols])
+
+
+def test_known_map_codes_match_a_full_encoding_as_the_maps_grow_window_by_window() -> None:
+    rng = np.random.default_rng(0)
+    size = 41
+    free, bumped = np.zeros((size, size), bool), np.zeros((size, size), bool)
+    known = KnownMapCodes(size)
+    assert known.update(free, bumped, (slice(0, 9), slice(0, 9))) == known_window(free, bumped)  # nothing known
+    for step in range(60):
+        if step % 20 == 0:  # a new episode: the maps start empty again
+            free[:], bumped[:] = False, False
+        row0, col0 = (int(v) for v in rng.integers(-6, size - 3, 2))  # windows reach outside the map too
+        rows, cols = slice(max(row0, 0), max(row0 + 9, 0)), slice(max(col0, 0), max(col0 + 9, 0))
+        free[rows, cols] |= rng.random(free[rows, cols].shape) > 0.7  # known cells stay known
+        bumped_now = step % 7 == 3
+        if bumped_now:
+            bumped[tuple(rng.integers(0, size, 2))] = True  # anywhere: the update is told nothing about where
+        changed = None if bumped_now or step % 20 == 0 else (slice(row0, row0 + 9), slice(col0, col0 + 9))
+        window = known.update(free, bumped, changed)
+        expected_window, expected_codes = _full(free, bumped)
+        assert window == expected_window, step
+        np.testing.assert_array_equal(known.codes[window], expected_codes)
+        np.testing.assert_array_equal(known.codes, encode_bem(free, bumped))  # unknown outside the window
+
+
+def test_known_map_codes_in_the_mapper_match_the_whole_maps_over_an_episode_with_collisions() -> None:
+    """FramePlan.changed_cells holds every cell the real mapper changes: the codes kept from it equal the whole
+    maps' encoding after every frame of simulated episodes (random actions, so refused moves too)."""
+    from semantic_exploration.mapping.mapper import Mapper, move_report
+    from semantic_exploration.sim.env import ExplorationVectorEnv
+
+    env = ExplorationVectorEnv(LITE, num_envs=1, split="val", building_pool=1)
+    mapper, rng = Mapper(LITE), np.random.default_rng(1)
+    maps, known = mapper.init_maps(1), KnownMapCodes(LITE.map.size_cells)
+    obs, _ = env.reset(seed=5)
+    last = torch.full((1,), -1, dtype=torch.long)
+    collisions = starts = 0
+    for _ in range(LITE.train.episode_steps + 30):
+        move = move_report(obs, last)
+        plan = mapper.plan(obs["odom"], move)
+        confidence = (obs["labels"] == 0).float() * 0.9 + 0.05  # the floor, seen with confidence
+        with torch.no_grad():
+            maps, _, _ = mapper.step_planned(maps, confidence, plan)
+        free, bumped = maps.bem[0].numpy(), maps.bumped[0].numpy()
+        window = known.update(free, bumped, plan.changed_cells())
+        expected_window, expected_codes = _full(free, bumped)
+        assert window == expected_window
+        np.testing.assert_array_equal(known.codes[window], expected_codes)
+        collisions += int(move.collided[0])
+        starts += int(move.episode_start[0])
+        last = torch.from_numpy(rng.integers(0, 6, 1))
+        obs = env.step(last.numpy())[0]  # after an episode's last frame: the next one's first
+    assert collisions > 0 and starts >= 2

@@ -17,6 +17,7 @@ from std_msgs.msg import Header
 
 from semantic_exploration.mapping.mapper import NO_ACTION, FramePlan, Mapper, MoveReport
 from semantic_exploration.mapping.occupancy import (
+    KnownMapCodes,
     crop_grid_geometry,
     crop_to_grid_rows,
     encode_aem,
@@ -39,6 +40,7 @@ class MapperNode(Node):
         self.device = declare_device(self)
         self.mapper = Mapper(self.preset)  # the mapping stage only: no network lives in this node
         self.maps = self.mapper.init_maps(1, self.device)
+        self.known_map = KnownMapCodes(self.preset.map.size_cells)  # /map's content, kept up to date
         self.trajectory = Path(header=convert.header(convert.stamp_of_ns(0), topics.ODOM_FRAME))
         self.poses_to_add: list[tuple[Time, np.ndarray]] = []  # (stamp, x y yaw) not yet in the trajectory
         self.last_outputs: list[tuple[Publisher | MatchedPublisher, OccupancyGrid]] = []
@@ -147,7 +149,7 @@ class MapperNode(Node):
         plan = planned[1] if planned is not None and planned[0] == stamp else self.plan(pose, feedback)
         with torch.no_grad():
             self.maps, _, crops = self.mapper.step_planned(self.maps, confidence, plan)
-        self.publish(header, pose, crops[0].cpu(), final=bool(feedback.episode_end))
+        self.publish(header, pose, crops[0].cpu(), plan.changed_cells(), final=bool(feedback.episode_end))
         if feedback.episode_start:
             self.trajectory.poses, self.poses_to_add = [], []
         self.poses_to_add.append((header.stamp, pose))
@@ -161,7 +163,9 @@ class MapperNode(Node):
             self.trajectory.header = convert.header(header.stamp, topics.ODOM_FRAME)
             self.path_pub.publish(self.trajectory)
 
-    def publish(self, header: Header, pose: np.ndarray, crops: torch.Tensor, final: bool) -> None:
+    def publish(
+        self, header: Header, pose: np.ndarray, crops: torch.Tensor, changed: tuple[slice, slice] | None, final: bool
+    ) -> None:
         map_cfg = self.preset.map
         odom_header = convert.header(header.stamp, topics.ODOM_FRAME)
         origin = (*map_origin_xy(map_cfg), 0.0)
@@ -176,9 +180,11 @@ class MapperNode(Node):
                 self.crop_pubs[scale].publish(grid)
                 sent.append((self.crop_pubs[scale], grid))
         # Then /map, which the sim scores while the policy runs (qos.MAP says why it keeps two). Only the known
-        # part of the map: a few percent of the whole grid's cells to encode, send and score.
-        free, bumped = self.maps.bem[0].cpu().numpy(), self.maps.bumped[0].cpu().numpy()
-        sent.append((self.map_pub, convert.known_map_msg(free, bumped, map_cfg, odom_header)))
+        # part of the map: a few percent of the whole grid's cells to encode, send and score, and only the frame's
+        # changed cells encoded anew.
+        rows, cols = self.known_map.update(self.maps.bem[0].cpu().numpy(), self.maps.bumped[0].cpu().numpy(), changed)
+        known = self.known_map.codes[rows, cols]
+        sent.append((self.map_pub, convert.map_window_msg(known, rows.start, cols.start, map_cfg, odom_header)))
         self.map_pub.publish(sent[-1][1])
         if subscriber_count(self.aem_pub):  # encoding the AEM costs as much as the BEM: only for listeners
             aem = encode_aem(self.maps.aem[0].detach().cpu().numpy(), map_cfg.aem_saturation)

@@ -81,6 +81,23 @@ class FramePlan:
     view: ViewGeometry
     footprints: Footprints
 
+    def changed_cells(self, robot: int = 0) -> tuple[slice, slice] | None:
+        """The (rows, cols) window of the map (it may reach outside it) that holds every BEM and bumped cell of
+        ``robot`` that folding this frame can change: its projection window, and where a move was refused the
+        cells around the move's target (the bump penalty's; the visit bonus changes the AEM only). None at an
+        episode's start, where the maps are emptied."""
+        if bool(self.move.episode_start[robot]):
+            return None
+        row0, col0 = int(self.view.row0[robot]), int(self.view.col0[robot])
+        size = self.view.observed.shape[-1]
+        rows, cols = (row0, row0 + size), (col0, col0 + size)
+        if bool(self.move.collided[robot]):
+            target = self.footprints.target
+            target_rows, target_cols = target.row[robot, [0, -1], 0].tolist(), target.col[robot, 0, [0, -1]].tolist()
+            rows = (min(rows[0], target_rows[0]), max(rows[1], target_rows[1] + 1))
+            cols = (min(cols[0], target_cols[0]), max(cols[1], target_cols[1] + 1))
+        return slice(*rows), slice(*cols)
+
 
 class Mapper:
     """Floor projection + AEM/BEM update + egocentric crops, for one preset."""

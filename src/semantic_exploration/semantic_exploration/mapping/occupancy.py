@@ -47,11 +47,19 @@ def _like(result: torch.Tensor, template: np.ndarray | torch.Tensor) -> np.ndarr
     return result if isinstance(template, torch.Tensor) else result.numpy()
 
 
+def _bits(mask: ArrayLike) -> np.ndarray:
+    """A uint8 0 / 1 view (or, for a non-bool mask, copy) of a mask's nonzero cells."""
+    values = np.asarray(mask)
+    return (values if values.dtype == np.bool_ else values != 0).view(np.uint8)
+
+
 def encode_bem(bem: ArrayLike, bumped: ArrayLike) -> ArrayLike:
     """int8 OccupancyGrid values of a BEM and its bumped cells (same shapes, bool)."""
     if not isinstance(bem, torch.Tensor):  # numpy is several times faster for whole maps on the CPU
-        codes = np.where(np.asarray(bumped, bool), np.int8(OCCUPIED), np.int8(UNKNOWN))
-        codes[np.asarray(bem, bool) & ~np.asarray(bumped, bool)] = FREE
+        # free - 1 (free 0, else unknown -1), then the bumped cells: ~1.7x (a window) to 2.4x (a whole map)
+        # faster than where(bumped, ...) followed by a masked assignment of the free ones.
+        codes = np.subtract(_bits(bem).view(np.int8), np.int8(1))
+        np.copyto(codes, np.int8(OCCUPIED), where=_bits(bumped).view(np.bool_))
         return codes
     free, occupied = _to_tensor(bem).bool(), _to_tensor(bumped).bool()
     codes = torch.full(free.shape, UNKNOWN, dtype=torch.int8, device=free.device)
@@ -143,6 +151,66 @@ def known_window(bem: np.ndarray, bumped: np.ndarray) -> tuple[slice, slice]:
     row_span = slice(int(rows[0]), int(rows[-1]) + 1)
     cols = np.flatnonzero(known[row_span].any(axis=0))  # only the known rows can hold known columns
     return row_span, slice(int(cols[0]), int(cols[-1]) + 1)
+
+
+class KnownMapCodes:
+    """One robot's /map, kept up to date frame by frame: the int8 codes of its BEM and bumped maps
+    (:func:`encode_bem`, ``codes`` [S, S]) and the window of their known cells (:func:`known_window`), worked
+    out from the part of the maps a frame changed instead of from both whole maps each frame.
+
+    Within an episode a known cell stays known (a BEM cell turns free once and stays free, a bumped one stays
+    bumped), so the window only grows, and cells change only where the frame was folded in: inside its
+    projection window and, where a move was refused, around its target (``FramePlan.changed_cells``). Scanning and
+    encoding that window (76 x 76 cells in lite) instead of the whole 321 x 321 maps takes /map's encoding from
+    ~2.5 % of a step of the composed graph to a fraction of it (the whole maps are out of cache by then)."""
+
+    def __init__(self, size: int) -> None:
+        self.codes = np.full((size, size), UNKNOWN, dtype=np.int8)
+        self.bounds: tuple[int, int, int, int] | None = None
+        """(first row, last row + 1, first col, last col + 1) of the known cells; None while none is known."""
+
+    @property
+    def window(self) -> tuple[slice, slice]:
+        """:func:`known_window` of the maps last folded in."""
+        if self.bounds is None:
+            centre = self.codes.shape[0] // 2
+            return slice(centre, centre + 1), slice(centre, centre + 1)
+        row0, row1, col0, col1 = self.bounds
+        return slice(row0, row1), slice(col0, col1)
+
+    def update(self, bem: np.ndarray, bumped: np.ndarray, changed: tuple[slice, slice] | None) -> tuple[slice, slice]:
+        """Fold in the [S, S] maps after a frame; returns the known window. ``changed`` (rows, cols, may reach
+        outside the map) holds every cell that changed since the last update, with no known cell turned unknown;
+        None: anything may have changed (e.g. the maps were emptied for a new episode)."""
+        if changed is None:
+            rows, cols = self.window
+            self.codes[rows, cols] = UNKNOWN  # outside the window every code is unknown already
+            self.bounds = None
+            rows, cols = known_window(bem, bumped)
+            if not (bem[rows, cols].any() or bumped[rows, cols].any()):
+                return self.window
+        else:
+            size = self.codes.shape[0]
+            rows = slice(max(changed[0].start, 0), min(changed[0].stop, size))
+            cols = slice(max(changed[1].start, 0), min(changed[1].stop, size))
+            if rows.start >= rows.stop or cols.start >= cols.stop:
+                return self.window
+        self.codes[rows, cols] = encode_bem(bem[rows, cols], bumped[rows, cols])
+        bounds = self.bounds
+        inside = bounds is not None and bounds[0] <= rows.start and rows.stop <= bounds[1]
+        if inside and bounds[2] <= cols.start and cols.stop <= bounds[3]:  # type: ignore[index]
+            return self.window  # changed inside the window: it cannot grow
+        known = self.codes[rows, cols] != UNKNOWN
+        known_rows = np.flatnonzero(known.any(axis=1))
+        if known_rows.size:
+            known_cols = np.flatnonzero(known.any(axis=0))
+            found = (rows.start + int(known_rows[0]), rows.start + int(known_rows[-1]) + 1,
+                     cols.start + int(known_cols[0]), cols.start + int(known_cols[-1]) + 1)  # fmt: skip
+            if bounds is not None:
+                found = (min(found[0], bounds[0]), max(found[1], bounds[1]),
+                         min(found[2], bounds[2]), max(found[3], bounds[3]))  # fmt: skip
+            self.bounds = found
+        return self.window
 
 
 def window_origin_xy(map_cfg: MapConfig, row0: int, col0: int) -> tuple[float, float]:

@@ -222,10 +222,13 @@ def known_map_msg(bem: np.ndarray, bumped: np.ndarray, map_cfg: MapConfig, msg_h
     masks (a grid that grows as the robot explores, as SLAM nodes publish), placed in the map's frame.
     :func:`map_window_from_grid` reads it back."""
     rows, cols = known_window(bem, bumped)
-    codes = encode_bem(bem[rows, cols], bumped[rows, cols])
-    return occupancy_grid_msg(
-        codes, map_cfg.cell_m, (*window_origin_xy(map_cfg, rows.start, cols.start), 0.0), msg_header
-    )
+    return map_window_msg(encode_bem(bem[rows, cols], bumped[rows, cols]), rows.start, cols.start, map_cfg, msg_header)
+
+
+def map_window_msg(codes: np.ndarray, row0: int, col0: int, map_cfg: MapConfig, msg_header: Header) -> OccupancyGrid:
+    """The OccupancyGrid of the window ``codes`` (int8 [rows, cols]) of the allocentric map whose first cell is
+    [row0, col0], placed in the map's frame (as :func:`known_map_msg` builds it from the maps)."""
+    return occupancy_grid_msg(codes, map_cfg.cell_m, (*window_origin_xy(map_cfg, row0, col0), 0.0), msg_header)
 
 
 def map_window_from_grid(msg: OccupancyGrid, map_cfg: MapConfig) -> tuple[np.ndarray, int, int]:
