@@ -53,15 +53,18 @@ def body_delta(action: int, step_m: float, turn_rad: float) -> tuple[float, floa
 
 def twist_of_action(action: int) -> tuple[float, float, float]:
     """(linear.x, linear.y, angular.z) of the Twist that encodes ``action``."""
-    return body_delta(action, TWIST_STEP_M, TWIST_TURN_RAD)
+    return _ACTION_TWISTS[int(action)]
 
 
 def action_from_twist(linear_x: float, linear_y: float, angular_z: float, tol: float = 1e-3) -> int | None:
     """The action whose Twist this is, or None when it matches no action (within ``tol``)."""
-    values = np.array([linear_x, linear_y, angular_z], dtype=np.float64)
-    if not np.all(np.isfinite(values)):
+    # Plain floats, not numpy: on three numbers numpy's per-call costs were ~1 % of a lock-step graph's step.
+    if not (math.isfinite(linear_x) and math.isfinite(linear_y) and math.isfinite(angular_z)):
         return None
-    scale = np.array([TWIST_STEP_M, TWIST_STEP_M, TWIST_TURN_RAD])
-    err = np.abs(ACTION_UNIT_DELTAS * scale - values).max(axis=1)
-    best = int(err.argmin())
-    return best if err[best] <= tol else None
+    errors = [max(abs(x - linear_x), abs(y - linear_y), abs(z - angular_z)) for x, y, z in _ACTION_TWISTS]
+    best = errors.index(min(errors))
+    return best if errors[best] <= tol else None
+
+
+_ACTION_TWISTS = tuple(body_delta(action, TWIST_STEP_M, TWIST_TURN_RAD) for action in range(NUM_ACTIONS))
+"""The Twist (linear.x, linear.y, angular.z) of each action."""

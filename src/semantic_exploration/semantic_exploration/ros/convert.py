@@ -178,8 +178,7 @@ def odometry_msg(pose_xyyaw: np.ndarray, msg_header: Header, child_frame_id: str
 def pose_from_odometry(msg: Odometry) -> np.ndarray:
     """(x, y, yaw) float64 of an Odometry message; rejects NaN/inf and non-unit quaternions."""
     p, q = msg.pose.pose.position, msg.pose.pose.orientation
-    values = np.array([p.x, p.y, p.z, q.x, q.y, q.z, q.w], dtype=np.float64)
-    if not np.all(np.isfinite(values)):
+    if not all(map(math.isfinite, (p.x, p.y, p.z, q.x, q.y, q.z, q.w))):  # plain floats: numpy costs more on 7
         raise BadMessage("odometry pose contains NaN or inf")
     norm = math.sqrt(q.x**2 + q.y**2 + q.z**2 + q.w**2)
     if abs(norm - 1.0) > 1e-3:
