@@ -241,11 +241,10 @@ class SimNode(SimWorldNode):
         self.frames[stamp_ns] = FrameRecord(
             episode, step, is_final, self.scorer, self.collisions, int(self.last_action)
         )
-        feedback = MoveFeedback(header=convert.header(stamp, topics.BASE_FRAME), episode=episode, step=step)
-        feedback.action = int(action)
-        feedback.collided = collided
-        feedback.episode_start = bool(obs["episode_start"][0])
-        feedback.episode_end = is_final
+        feedback = convert.build(
+            MoveFeedback, header=convert.header(stamp, topics.BASE_FRAME), episode=episode, step=step,
+            action=int(action), collided=collided, episode_start=bool(obs["episode_start"][0]), episode_end=is_final,
+        )  # fmt: skip
         odom_header = convert.header(stamp, topics.ODOM_FRAME)
         outputs += [
             (self.odom_pub, convert.odometry_msg(obs["odom"][0].cpu().numpy(), odom_header)),
@@ -290,12 +289,11 @@ class SimNode(SimWorldNode):
         self.map_heard = True
         free, _ = decode_bem(grid)
         score = frame.scorer.score(free, row0, col0)
-        status = ExplorationStatus(header=msg.header, episode=frame.episode, step=frame.step)
-        status.collisions = frame.collisions
-        status.explored_free_area_m2 = float(score.correct_m2)
-        status.falsely_free_area_m2 = float(score.false_m2)
-        status.score_m2 = float(score.score_m2)
-        status.last_action = frame.action
+        status = convert.build(
+            ExplorationStatus, header=msg.header, episode=frame.episode, step=frame.step,
+            explored_free_area_m2=float(score.correct_m2), falsely_free_area_m2=float(score.false_m2),
+            score_m2=float(score.score_m2), collisions=frame.collisions, last_action=frame.action,
+        )  # fmt: skip
         self.status_pub.publish(status)
         if frame.is_final and stamp_ns == self.waiting_for_final_map:
             self.finish_episode(status)
