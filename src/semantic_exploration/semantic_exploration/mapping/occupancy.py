@@ -161,8 +161,8 @@ class KnownMapCodes:
     Within an episode a known cell stays known (a BEM cell turns free once and stays free, a bumped one stays
     bumped), so the window only grows, and cells change only where the frame was folded in: inside its
     projection window and, where a move was refused, around its target (``FramePlan.changed_cells``). Scanning and
-    encoding that window (76 x 76 cells in lite) instead of the whole 321 x 321 maps takes /map's encoding from
-    ~2.5 % of a step of the composed graph to a fraction of it (the whole maps are out of cache by then)."""
+    encoding that window (76 x 76 cells in lite) instead of the whole 321 x 321 maps (out of cache by then) about
+    halves /map's cost in the composed graph (measured on a busy host: 190-250 us a step, ~2.5 %, to 95-135)."""
 
     def __init__(self, size: int) -> None:
         self.codes = np.full((size, size), UNKNOWN, dtype=np.int8)
@@ -197,8 +197,9 @@ class KnownMapCodes:
                 return self.window
         self.codes[rows, cols] = encode_bem(bem[rows, cols], bumped[rows, cols])
         bounds = self.bounds
-        inside = bounds is not None and bounds[0] <= rows.start and rows.stop <= bounds[1]
-        if inside and bounds[2] <= cols.start and cols.stop <= bounds[3]:  # type: ignore[index]
+        if bounds is not None and (
+            bounds[0] <= rows.start and rows.stop <= bounds[1] and bounds[2] <= cols.start and cols.stop <= bounds[3]
+        ):
             return self.window  # changed inside the window: it cannot grow
         known = self.codes[rows, cols] != UNKNOWN
         known_rows = np.flatnonzero(known.any(axis=1))

@@ -32,8 +32,9 @@ _counts: WeakKeyDictionary[Publisher, tuple[int, float]] = WeakKeyDictionary()  
 def subscriber_count(publisher: Publisher, fresh: bool = False) -> int:
     """``publisher.get_subscription_count()``, read from the middleware at most every COUNT_MAX_AGE_S (or now,
     with ``fresh``). In the lock-step loop every step asks it about a dozen times, and after a step's network
-    work each call runs cold, ~6 us (in the composed graph ~1.5 % of a step, more than the whole intra-process
-    delivery); subscribers come and go on a scale of seconds, and a new one is served within COUNT_MAX_AGE_S."""
+    work each call runs cold, ~10 us (measured in the composed graph: ~1.5 % of a step, more than the whole
+    intra-process delivery); subscribers come and go on a scale of seconds, and a new one is served within
+    COUNT_MAX_AGE_S."""
     now = monotonic()
     cached = _counts.get(publisher)
     if fresh or cached is None or now - cached[1] >= COUNT_MAX_AGE_S:
