@@ -186,9 +186,7 @@ class KnownMapCodes:
             rows, cols = self.window
             self.codes[rows, cols] = UNKNOWN  # outside the window every code is unknown already
             self.bounds = None
-            rows, cols = known_window(bem, bumped)
-            if not (bem[rows, cols].any() or bumped[rows, cols].any()):
-                return self.window
+            rows, cols = known_window(bem, bumped)  # the centre cell, unknown, while none is known
         else:
             size = self.codes.shape[0]
             rows = slice(max(changed[0].start, 0), min(changed[0].stop, size))
