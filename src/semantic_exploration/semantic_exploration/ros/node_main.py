@@ -5,6 +5,7 @@ from __future__ import annotations
 import os
 import sys
 from collections.abc import Callable, Sequence
+from pathlib import Path
 from typing import NoReturn
 
 import rclpy
@@ -61,28 +62,68 @@ def _stop(nodes: Sequence[Node], status: int) -> NoReturn:
 
 
 THREADS_PARAMETER = "threads"
+PRIORITY_PARAMETER = "thread_priority"
+MAX_PRIORITY = 99
+"""The highest SCHED_FIFO priority on Linux (sched_get_priority_max)."""
 
 
 def apply_thread_settings(nodes: Sequence[Node]) -> int:
-    """Declare ``threads`` on every node (torch's intra-op threads, which the C kernels share) and set the
-    process's to the largest asked for; returns it. The default 1 keeps several node processes on a few cores
-    from spinning OpenMP workers against each other (see the README's graph benchmark)."""
+    """Declare ``threads`` and ``thread_priority`` on every node and apply the largest of each that the process's
+    nodes ask for; returns the thread count.
+
+    ``threads``: torch's intra-op threads, which the C kernels share. The default 1 keeps several node processes
+    on a few cores from spinning OpenMP workers against each other (see the README's graph benchmark).
+    ``thread_priority``: 0 (default) leaves the OS's normal scheduling; 1-99 puts every thread of the process
+    (the middleware's too) under SCHED_FIFO at that priority, as ros2_control does for its loop: a lock-step
+    stage is then not preempted by the other processes' bookkeeping and hands over to the next process at once.
+    Without the right (root, CAP_SYS_NICE or ``ulimit -r``) the node says so and runs on normally."""
+    threads = _largest(nodes, THREADS_PARAMETER, 1, 1, None, "Torch intra-op (OpenMP) threads of this node's process")
+    torch.set_num_threads(threads)
+    priority = _largest(
+        nodes, PRIORITY_PARAMETER, 0, 0, MAX_PRIORITY,
+        "SCHED_FIFO priority of every thread of this node's process (0: normal scheduling)",
+    )  # fmt: skip
+    if priority:
+        refused = set_fifo_priority(priority)
+        if refused:
+            nodes[0].get_logger().warning(f"{PRIORITY_PARAMETER}:={priority} not applied ({refused}): normal priority")
+    return threads
+
+
+def _largest(nodes: Sequence[Node], name: str, default: int, low: int, high: int | None, description: str) -> int:
+    """Declare the process-wide integer parameter ``name`` on every node and return the largest value asked for;
+    a value outside [low, high] or not an integer is a ValueError naming the node."""
     descriptor = ParameterDescriptor(
-        description="Torch intra-op (OpenMP) threads of this node's process (the largest of a process's nodes).",
+        description=f"{description} (the largest of a process's nodes).",
         read_only=True,
         dynamic_typing=True,  # a wrong type gets this module's one-line error, not rclpy's exception
     )
     wanted = []
     for node in nodes:
-        if not node.has_parameter(THREADS_PARAMETER):
-            node.declare_parameter(THREADS_PARAMETER, 1, descriptor)
-        value = node.get_parameter(THREADS_PARAMETER).value
-        if not isinstance(value, int) or isinstance(value, bool) or value < 1:
-            raise ValueError(f"{node.get_name()}: parameter {THREADS_PARAMETER} must be an integer >= 1, got {value!r}")
+        if not node.has_parameter(name):
+            node.declare_parameter(name, default, descriptor)
+        value = node.get_parameter(name).value
+        if not isinstance(value, int) or isinstance(value, bool) or value < low or (high is not None and value > high):
+            expected = f"an integer >= {low}" if high is None else f"an integer from {low} to {high}"
+            raise ValueError(f"{node.get_name()}: parameter {name} must be {expected}, got {value!r}")
         wanted.append(value)
-    threads = max(wanted, default=1)
-    torch.set_num_threads(threads)
-    return threads
+    return max(wanted, default=default)
+
+
+def set_fifo_priority(priority: int) -> str | None:
+    """Put every thread of this process under SCHED_FIFO at ``priority`` (threads started later inherit it from
+    the thread that starts them); returns why not, or None when done."""
+    tasks = Path("/proc/self/task")
+    if not hasattr(os, "sched_setscheduler") or not tasks.is_dir():
+        return "SCHED_FIFO needs Linux"
+    for task in sorted(tasks.iterdir(), key=lambda path: path.name != str(os.getpid())):  # the main thread first
+        try:
+            os.sched_setscheduler(int(task.name), os.SCHED_FIFO, os.sched_param(priority))
+        except ProcessLookupError:
+            continue  # the thread ended meanwhile
+        except PermissionError:
+            return f"needs root, CAP_SYS_NICE or an rtprio limit of {priority} (ulimit -r)"
+    return None
 
 
 def make_executor(kind: str = "") -> Executor:
