@@ -655,7 +655,7 @@ class PausableGraph:
     service: the nodes then wait for messages, as between any two frames) between the windows in which its steps
     are timed: a window costs seconds, not a launch."""
 
-    def __init__(self, steps: int, seed: int, compose: bool, domain_id: int) -> None:
+    def __init__(self, steps: int, seed: int, compose: bool, domain_id: int, params: tuple[str, ...] = ()) -> None:
         import rclpy
         from exploration_msgs.msg import ExplorationStatus
         from rclpy.experimental import EventsExecutor
@@ -663,7 +663,7 @@ class PausableGraph:
 
         from semantic_exploration.ros import qos
 
-        self.label = "composed" if compose else "four processes"
+        self.label = ("composed" if compose else "four processes") + "".join(f" {p}" for p in params)
         self.context = rclpy.Context()
         rclpy.init(context=self.context, domain_id=domain_id)
         self.node = rclpy.create_node(f"graph_benchmark_{'composed' if compose else 'four'}", context=self.context)
@@ -676,7 +676,7 @@ class PausableGraph:
         )  # fmt: skip
         self.pause_client = self.node.create_client(SetBool, "/sim_node/pause")
         self.launcher = subprocess.Popen(
-            launch_command(steps, seed, episodes=0, compose=compose),
+            launch_command(steps, seed, episodes=0, compose=compose, params=params),
             stdout=subprocess.DEVNULL,
             env={**os.environ, "ROS_DOMAIN_ID": str(domain_id)},
         )  # fmt: skip
@@ -733,13 +733,21 @@ class PausableGraph:
 
 
 def interleaved_rounds(
-    steps: int, seed: int, rounds: int, idle_gate_ms: float | None, wait_s: float, min_rounds: int | None = None
-) -> tuple[list[dict[str, Any]], list[dict[str, Any]], list[dict[str, Any]], dict[str, Any] | None]:
+    steps: int,
+    seed: int,
+    rounds: int,
+    idle_gate_ms: float | None,
+    wait_s: float,
+    min_rounds: int | None = None,
+    thread_priority: int = 0,
+) -> tuple[list[dict[str, Any]], list[dict[str, Any]], list[dict[str, Any]], dict[str, Any] | None, list[Any]]:
     """Both graphs launched once and kept paused between windows; each round times the four-process graph and
     the composed graph for WINDOW_S each, then runs the in-process episode; each window is paired with the mean
     of the in-process runs before and after it, seconds apart. With an idle gate a round counts only when both
     of those in-process runs stay under it (CPU-ms per step). The same question as :func:`alternating_repeats`,
     for a host whose idle spells last a minute or two: a round takes ~8 s on it where a repeat takes ~40.
+    With ``thread_priority``, a third graph, the four processes with ``thread_priority:=N`` (SCHED_FIFO), is
+    timed in each round too, after the other two.
 
     Checked against :func:`alternating_repeats` on the same busy 2-core EPYC VM (in-process ~6 CPU-ms per step
     against 3.5 idle), in alternating blocks over 100 minutes: 112 rounds against 30 repeats, medians minus those
@@ -747,6 +755,11 @@ def interleaved_rounds(
     base_domain = 102 + os.getpid() % 100
     four = PausableGraph(steps, seed, compose=False, domain_id=base_domain)
     composed = PausableGraph(steps, seed, compose=True, domain_id=base_domain + 1)
+    fifo = None
+    if thread_priority:
+        params = (f"thread_priority:={thread_priority}",)
+        fifo = PausableGraph(steps, seed, compose=False, domain_id=base_domain + 2, params=params)
+    fifo_runs: list[dict[str, Any]] = []
     graphs: list[dict[str, Any]] = []
     composed_runs: list[dict[str, Any]] = []
     in_processes: list[dict[str, Any]] = []
@@ -754,8 +767,9 @@ def interleaved_rounds(
     # The graphs run until stopped and must not outlive this process: a kill runs the finally below, as Ctrl-C does.
     signal.signal(signal.SIGTERM, lambda *_: sys.exit("graph.py: terminated"))
     try:
-        four.start()
-        composed.start()
+        for launched in (four, composed, fifo):
+            if launched is not None:
+                launched.start()
         before = in_process_steps_per_s(steps, seed)
         deadline = time.monotonic() + wait_s
         while len(graphs) < rounds:
@@ -763,6 +777,7 @@ def interleaved_rounds(
                 _gave_up(len(graphs), rounds, "rounds", wait_s, min_rounds)
                 break
             four_window, composed_window = four.window(), composed.window()
+            fifo_window = fifo.window() if fifo is not None else None
             after = in_process_steps_per_s(steps, seed)
             pair = [before, after]
             before = after
@@ -770,20 +785,24 @@ def interleaved_rounds(
                 key: float(np.mean([run[key] for run in pair])) for key in ("steps_per_s", "cpu_ms_per_step")
             }
             print(f"round: four processes {four_window['steps_per_s']:.1f}, composed "
-                  f"{composed_window['steps_per_s']:.1f}, in-process {beside['steps_per_s']:.1f} steps/s", flush=True)
+                  f"{composed_window['steps_per_s']:.1f}, in-process {beside['steps_per_s']:.1f} steps/s"
+                  + (f", four processes FIFO {fifo_window['steps_per_s']:.1f}" if fifo_window else ""), flush=True)
             worst = max(run["cpu_ms_per_step"] for run in pair)
             if idle_gate_ms is not None and worst > idle_gate_ms:
-                windows = [four_window, composed_window]
+                windows = [four_window, composed_window, *([fifo_window] if fifo_window else [])]
                 rejected.append({"probe_cpu_ms_per_step": worst, "in_process": pair, "runs": windows})
                 continue
             graphs.append(four_window)
             composed_runs.append(composed_window)
+            if fifo_window is not None:
+                fifo_runs.append(fifo_window)
             in_processes.append({"steps": steps, **beside, "runs": pair})
     finally:
-        four.close()
-        composed.close()
+        for launched in (four, composed, fifo):
+            if launched is not None:
+                launched.close()
     gate = None if idle_gate_ms is None else {"cpu_ms_per_step_max": idle_gate_ms, "rejected": rejected}
-    return graphs, composed_runs, in_processes, gate
+    return graphs, composed_runs, in_processes, gate, fifo_runs
 
 
 def _median_run(runs: list[dict[str, float]]) -> dict[str, float]:
@@ -832,6 +851,11 @@ def main() -> None:
         "on one busy host its medians agreed with the default timing's, see interleaved_rounds)",
     )
     parser.add_argument(
+        "--thread-priority", type=int, default=0, metavar="N",
+        help="with --interleave: also time the four processes with thread_priority:=N (SCHED_FIFO, 1-99) in each "
+        "round (needs the right to it: root, CAP_SYS_NICE or ulimit -r)",
+    )
+    parser.add_argument(
         "--conditions", default="not recorded",
         help="what else ran on the machine meanwhile (stored in the JSON as it is)",
     )
@@ -860,21 +884,35 @@ def main() -> None:
     steps, seed, repeats = (50 if args.quick else 1000), 0, (1 if args.quick else args.repeats)
     if repeats < 1:
         parser.error("--repeats must be at least 1")
+    if args.thread_priority and (not args.interleave or not 1 <= args.thread_priority <= 99):
+        parser.error("--thread-priority takes N from 1 to 99 and needs --interleave")
     if args.min_repeats is not None and (args.idle_gate is None or args.min_repeats < 1):
         parser.error("--min-repeats takes N >= 1 and needs --idle-gate")
     if args.versions:
         compare_versions(dict(v.split("=", 1) for v in args.versions), steps, seed, repeats=2)
         return
-    timing = interleaved_rounds if args.interleave else alternating_repeats
-    graphs, composed_runs, in_processes, gate = timing(
-        steps, seed, repeats, args.idle_gate, args.gate_wait_s, args.min_repeats
-    )
+    fifo_runs: list[dict[str, Any]] = []
+    if args.interleave:
+        graphs, composed_runs, in_processes, gate, fifo_runs = interleaved_rounds(
+            steps, seed, repeats, args.idle_gate, args.gate_wait_s, args.min_repeats, args.thread_priority
+        )
+    else:
+        graphs, composed_runs, in_processes, gate = alternating_repeats(
+            steps, seed, repeats, args.idle_gate, args.gate_wait_s, args.min_repeats
+        )
     asked, repeats = repeats, len(graphs)
     graph, composed, in_process = _median_run(graphs), _median_run(composed_runs), _median_run(in_processes)
-    ratio_each, composed_ratio_each = (
+    ratio_each, composed_ratio_each, fifo_ratio_each = (
         [run["steps_per_s"] / beside["steps_per_s"] for run, beside in zip(runs, in_processes, strict=True)]
-        for runs in (graphs, composed_runs)
+        for runs in (graphs, composed_runs, fifo_runs or in_processes)
     )
+    fifo = {
+        "thread_priority": args.thread_priority,
+        "graph_fifo": _median_run(fifo_runs),
+        "graph_fifo_steps_per_s_each": [run["steps_per_s"] for run in fifo_runs],
+        "graph_fifo_ratio": float(np.median(fifo_ratio_each)),
+        "graph_fifo_ratio_each": fifo_ratio_each,
+    } if fifo_runs else {}  # fmt: skip
     # The breakdown reads every thread's /proc entry while the graph runs, which slows it: a run of its own.
     breakdown = graph_steps_per_s(steps, seed, thread_breakdown=True)
     single = graph_steps_per_s(steps, seed, executor="single")
@@ -927,6 +965,8 @@ def main() -> None:
         "composed_ratio": float(np.median(composed_ratio_each)),
         "composed_ratio_each": composed_ratio_each,
         "composed_ratio_goal": 0.9,
+        # The four processes with thread_priority:=N (every thread under SCHED_FIFO), timed in the same rounds.
+        **fifo,
         # CPU spent per step by all processes of each run against the in-process loop's (the median runs').
         "cpu_ms_per_step": {
             "graph": graph.get("cpu_ms_per_step"),

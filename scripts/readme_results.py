@@ -111,6 +111,9 @@ def benchmark_rows(results: Path = RESULTS) -> list[tuple[str, str, str, str]]:
         rows.append(
             ("graph: four processes / in-process", f"{graph['ratio']:.2f}", f"≥ {graph['ratio_goal']}", _machine(graph))
         )
+        if "graph_fifo_ratio" in graph:
+            label = f"graph: four processes, thread_priority:={graph['thread_priority']} / in-process"
+            rows.append((label, f"{graph['graph_fifo_ratio']:.2f}", f"≥ {graph['ratio_goal']}", _machine(graph)))
     if bag := _load("bag", results):
         rows.append(
             (
@@ -252,6 +255,9 @@ def _graph_figures(data: dict[str, Any]) -> list[str]:
     loops = (("in-process loop", "in_process", None, None), ("composed graph (`--compose`)", "composed",
              data["composed_ratio"], data["composed_ratio_goal"]), ("four-process graph", "graph", data["ratio"],
              data["ratio_goal"]))  # fmt: skip
+    if "graph_fifo" in data:
+        label = f"four-process graph, `thread_priority:={data['thread_priority']}`"
+        loops += ((label, "graph_fifo", data["graph_fifo_ratio"], data["ratio_goal"]),)
     rows = []
     for label, key, ratio, goal in loops:
         each = ", ".join(f"{v:.1f}" for v in data.get(f"{key}_steps_per_s_each", []))
