@@ -75,8 +75,9 @@ def apply_thread_settings(nodes: Sequence[Node]) -> int:
     on a few cores from spinning OpenMP workers against each other (see the README's graph benchmark).
     ``thread_priority``: 0 (default) leaves the OS's normal scheduling; 1-99 puts every thread of the process
     (the middleware's too) under SCHED_FIFO at that priority, as ros2_control does for its loop: a lock-step
-    stage is then not preempted by the other processes' bookkeeping and hands over to the next process at once.
-    Without the right (root, CAP_SYS_NICE or ``ulimit -r``) the node says so and runs on normally."""
+    stage is then not preempted by the other processes' bookkeeping (four processes on a busy 2-core EPYC VM: 24
+    context switches a step instead of 61, +18 % [15, 21] steps/s over 127 paired rounds). Without the right
+    (root, CAP_SYS_NICE or ``ulimit -r``) the node says so and runs on normally."""
     threads = _largest(nodes, THREADS_PARAMETER, 1, 1, None, "Torch intra-op (OpenMP) threads of this node's process")
     torch.set_num_threads(threads)
     priority = _largest(
