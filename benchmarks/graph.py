@@ -732,6 +732,10 @@ class PausableGraph:
             self.executor.spin_once(timeout_sec=0.05)
 
 
+Runs = list[dict[str, Any]]
+"""Timed runs or windows, each a dict with steps_per_s and cpu_ms_per_step."""
+
+
 def interleaved_rounds(
     steps: int,
     seed: int,
@@ -740,7 +744,7 @@ def interleaved_rounds(
     wait_s: float,
     min_rounds: int | None = None,
     thread_priority: int = 0,
-) -> tuple[list[dict[str, Any]], list[dict[str, Any]], list[dict[str, Any]], dict[str, Any] | None, list[Any]]:
+) -> tuple[Runs, Runs, Runs, dict[str, Any] | None, Runs]:
     """Both graphs launched once and kept paused between windows; each round times the four-process graph and
     the composed graph for WINDOW_S each, then runs the in-process episode; each window is paired with the mean
     of the in-process runs before and after it, seconds apart. With an idle gate a round counts only when both
@@ -902,16 +906,16 @@ def main() -> None:
         )
     asked, repeats = repeats, len(graphs)
     graph, composed, in_process = _median_run(graphs), _median_run(composed_runs), _median_run(in_processes)
-    ratio_each, composed_ratio_each, fifo_ratio_each = (
-        [run["steps_per_s"] / beside["steps_per_s"] for run, beside in zip(runs, in_processes, strict=True)]
-        for runs in (graphs, composed_runs, fifo_runs or in_processes)
-    )
+    def paired_ratios(runs: list[dict[str, Any]]) -> list[float]:
+        return [run["steps_per_s"] / beside["steps_per_s"] for run, beside in zip(runs, in_processes, strict=True)]
+
+    ratio_each, composed_ratio_each = paired_ratios(graphs), paired_ratios(composed_runs)
     fifo = {
         "thread_priority": args.thread_priority,
         "graph_fifo": _median_run(fifo_runs),
         "graph_fifo_steps_per_s_each": [run["steps_per_s"] for run in fifo_runs],
-        "graph_fifo_ratio": float(np.median(fifo_ratio_each)),
-        "graph_fifo_ratio_each": fifo_ratio_each,
+        "graph_fifo_ratio": float(np.median(paired_ratios(fifo_runs))),
+        "graph_fifo_ratio_each": paired_ratios(fifo_runs),
     } if fifo_runs else {}  # fmt: skip
     # The breakdown reads every thread's /proc entry while the graph runs, which slows it: a run of its own.
     breakdown = graph_steps_per_s(steps, seed, thread_breakdown=True)
