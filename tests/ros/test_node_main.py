@@ -116,3 +116,36 @@ def test_ctrl_c_while_a_node_is_still_being_built_exits_quietly() -> None:
     finally:
         process.kill()
     assert process.returncode == 130 and b"Traceback" not in stderr, stderr.decode()
+
+
+def test_shutdown_tolerates_the_signal_handler_shutting_down_in_between() -> None:
+    # The race behind a Ctrl-C that once ended a starting node with an RCLError traceback: try_shutdown saw the
+    # context up, rclpy's SIGINT handler shut it down on its own thread, then try_shutdown's shutdown failed. Here
+    # the context's first ok() answers from before the handler's shutdown. A process of its own: it ends rclpy.
+    script = """
+import rclpy
+from semantic_exploration.ros import node_main
+
+class StaleContext:
+    def __init__(self, context):
+        self.context, self.asked = context, False
+    def __enter__(self):
+        return self.context.__enter__()
+    def __exit__(self, *exc):
+        self.context.__exit__(*exc)
+    def ok(self):
+        first, self.asked = not self.asked, True
+        return first or self.context.ok()
+    def __getattr__(self, name):
+        return getattr(self.context, name)
+
+rclpy.init()
+context = rclpy.get_default_context()
+context._Context__context.shutdown()  # what the handler does
+context._Context__context = StaleContext(context._Context__context)
+node_main.shutdown()
+assert not rclpy.ok()
+print("quiet")
+"""
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=60)
+    assert done.returncode == 0 and done.stdout == "quiet\n", done.stderr

@@ -13,6 +13,7 @@ import torch
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
 from rclpy.experimental import EventsExecutor
+from rclpy.impl.implementation_singleton import rclpy_implementation
 from rclpy.node import Node
 
 from semantic_exploration.checkpoint import CheckpointError
@@ -57,8 +58,18 @@ def run_nodes(
 def _stop(nodes: Sequence[Node], status: int) -> NoReturn:
     for node in nodes:
         node.destroy_node()
-    rclpy.try_shutdown()
+    shutdown()
     sys.exit(status)
+
+
+def shutdown() -> None:
+    """``rclpy.try_shutdown()``, also when rclpy's own SIGINT handler shuts the context down on its thread at the
+    same moment: try_shutdown checks that the context is up, then shuts it down, and the handler can come between."""
+    try:
+        rclpy.try_shutdown()
+    except rclpy_implementation.RCLError:
+        if rclpy.ok():
+            raise
 
 
 THREADS_PARAMETER = "threads"
@@ -161,4 +172,4 @@ def spin(
         executor.shutdown()
         for node in nodes:
             node.destroy_node()
-        rclpy.try_shutdown()
+        shutdown()
