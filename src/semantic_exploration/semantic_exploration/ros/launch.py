@@ -212,7 +212,14 @@ def _sim(children: list[Child]) -> Child:
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(prog="explore-launch", description=__doc__.split("\n\n")[0])
     parser.add_argument("--params", type=Path, default=default_params_file(), help="ROS params file for all nodes")
-    parser.add_argument("-p", "--param", action="append", default=[], metavar="NAME:=VALUE", help="extra -p for all")
+    parser.add_argument(
+        "-p",
+        "--param",
+        action="append",
+        default=[],
+        metavar="NAME:=VALUE",
+        help="extra -p for all nodes, e.g. thread_priority:=10 (SCHED_FIFO, the fastest lock-step graph; docs/ros.md)",
+    )
     parser.add_argument(
         "--episodes", type=int, default=None, help="episode budget (overrides the params file; 0 = until stopped)"
     )
