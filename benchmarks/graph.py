@@ -52,6 +52,8 @@ sys.path.insert(0, str(Path(__file__).parent))
 from machine import machine_info  # noqa: E402
 
 RESULTS = Path(__file__).parent / "results" / "graph.json"
+Runs = list[dict[str, Any]]
+"""Timed runs or windows, each a dict with steps_per_s and cpu_ms_per_step."""
 HOP_TOPIC = "/bench/image"
 _PIXELS, _CROP_CELLS = LITE.camera.width * LITE.camera.height, LITE.map.crop_cells**2
 RING_BYTES = (_PIXELS * 3, _PIXELS * 4, len(LITE.map.crop_scales) * _CROP_CELLS, 48)
@@ -599,7 +601,7 @@ def halt_poll_study(steps: int, seed: int, repeats: int) -> dict[str, Any]:
 
 def alternating_repeats(
     steps: int, seed: int, repeats: int, idle_gate_ms: float | None, wait_s: float, min_repeats: int | None = None
-) -> tuple[list[dict[str, Any]], list[dict[str, Any]], list[dict[str, Any]], dict[str, Any] | None]:
+) -> tuple[Runs, Runs, Runs, dict[str, Any] | None]:
     """The four-process, composed and in-process runs, alternating: this VM's speed drifts by tens of percent
     within minutes, so each ratio pairs runs seconds apart. With an idle gate (CPU-ms per in-process step), a
     repeat counts only when an in-process probe just before it and its own in-process run both stay under it: on a
@@ -607,9 +609,9 @@ def alternating_repeats(
     shows as more CPU-ms per step), the four-process graph suffers far more than one process, and such a
     repeat measures the host. Rejected repeats are kept in the record; after wait_s without enough it stops, or
     with at least ``min_repeats`` keeps those (see :func:`_gave_up`)."""
-    graphs: list[dict[str, Any]] = []
-    composed_runs: list[dict[str, Any]] = []
-    in_processes: list[dict[str, Any]] = []
+    graphs: Runs = []
+    composed_runs: Runs = []
+    in_processes: Runs = []
     rejected: list[dict[str, Any]] = []
     deadline = time.monotonic() + wait_s
     while len(graphs) < repeats:
@@ -732,10 +734,6 @@ class PausableGraph:
             self.executor.spin_once(timeout_sec=0.05)
 
 
-Runs = list[dict[str, Any]]
-"""Timed runs or windows, each a dict with steps_per_s and cpu_ms_per_step."""
-
-
 def interleaved_rounds(
     steps: int,
     seed: int,
@@ -763,10 +761,10 @@ def interleaved_rounds(
     if thread_priority:
         params = (f"thread_priority:={thread_priority}",)
         fifo = PausableGraph(steps, seed, compose=False, domain_id=base_domain + 2, params=params)
-    fifo_runs: list[dict[str, Any]] = []
-    graphs: list[dict[str, Any]] = []
-    composed_runs: list[dict[str, Any]] = []
-    in_processes: list[dict[str, Any]] = []
+    fifo_runs: Runs = []
+    graphs: Runs = []
+    composed_runs: Runs = []
+    in_processes: Runs = []
     rejected: list[dict[str, Any]] = []
     # The graphs run until stopped and must not outlive this process: a kill runs the finally below, as Ctrl-C does.
     signal.signal(signal.SIGTERM, lambda *_: sys.exit("graph.py: terminated"))
@@ -895,7 +893,7 @@ def main() -> None:
     if args.versions:
         compare_versions(dict(v.split("=", 1) for v in args.versions), steps, seed, repeats=2)
         return
-    fifo_runs: list[dict[str, Any]] = []
+    fifo_runs: Runs = []
     if args.interleave:
         graphs, composed_runs, in_processes, gate, fifo_runs = interleaved_rounds(
             steps, seed, repeats, args.idle_gate, args.gate_wait_s, args.min_repeats, args.thread_priority
@@ -906,7 +904,8 @@ def main() -> None:
         )
     asked, repeats = repeats, len(graphs)
     graph, composed, in_process = _median_run(graphs), _median_run(composed_runs), _median_run(in_processes)
-    def paired_ratios(runs: list[dict[str, Any]]) -> list[float]:
+
+    def paired_ratios(runs: Runs) -> list[float]:
         return [run["steps_per_s"] / beside["steps_per_s"] for run, beside in zip(runs, in_processes, strict=True)]
 
     ratio_each, composed_ratio_each = paired_ratios(graphs), paired_ratios(composed_runs)
